@@ -1,0 +1,1 @@
+"""Reference (robust MPC + Voronoi coverage) and comparison pursuer controllers."""

@@ -1,0 +1,1 @@
+"""pursuit-env: multi-quadrotor pursuit-evasion with no-fly zones."""
