@@ -1,0 +1,287 @@
+"""The PettingZoo API: a thin batch-of-one view over ``simulator.Simulation``."""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import AECEnv, ParallelEnv
+from pettingzoo.utils import parallel_to_aec
+
+from .evaders import EvaderPolicy, make_evader_policy
+from .observations import evader_space
+from .scenario import Scenario
+from .scenarios import load_scenario
+from .simulator import Simulation, StepOutcome
+
+EVADER = "evader"
+
+
+class PursuitEvasionEnv(ParallelEnv):
+    """Quadrotor pursuers chase a ground evader that can hide inside no-fly zones.
+
+    ## Description
+    The world of Tolstaya, Pierson et al.'s "Cooperative multi-quadrotor pursuit of an evader in an environment
+    with no-fly zones": ``n`` quadrotors, each flying at its own altitude with the linearized translational model
+    of eq. (6) and a *true* model drawn from the interval set of eq. (8), chase a ground robot of bounded speed.
+    The pursuers must never enter a no-fly zone (a polygon, possibly non-convex); the evader drives through them
+    and is hidden while inside.  The world is given by a ``Scenario`` (see ``pursuit_env.scenario``).
+
+    ## Agents
+    ``pursuer_0`` ... ``pursuer_{n-1}`` and ``evader``.  With ``evader_policy`` the evader is driven inside the
+    env by that policy and only the pursuers are agents.
+
+    ## Action Space
+    Pursuer: ``Box(-1, 1, (3,), float32)``, scaled to ``[dU, phi_d, theta_d] = a * [max_thrust_deviation,
+    max_tilt, max_tilt]`` (thrust deviation in units of the hover thrust U*, roll and pitch in rad; eq. (6) makes
+    a positive pitch accelerate along -x, a positive roll along +y, a positive dU along -z).  Evader:
+    ``Box(-1, 1, (2,), float32)``, a velocity in units of ``evader_speed`` whose norm is clipped to 1.
+    Finite actions outside [-1, 1] are clipped; wrong shapes, NaN or inf raise ``ValueError``.
+
+    ## Observation Space
+    Flat float32 Boxes; the field layout is in ``pursuit_env.observations`` (``env.observation_layout(agent)``
+    gives ``split(obs)`` into named fields).  Pursuers see their own state, the other pursuers, the evader's last
+    known relative position, whether it is visible, the time since it was seen and the reachable radius
+    ``evader_speed * (t - tau)``, the nearest zone-boundary vector and signed distance, and ``n_rays`` range
+    readings.  While the evader hides, nothing about its true position reaches them.  The evader sees its own
+    position, every pursuer's relative position and velocity, whether it is inside a zone, the nearest boundary
+    vector and its range readings.  ``state()`` (``state_space``) is the global state for centralized critics.
+
+    ## Rewards
+    The pursuers share a team reward each step: ``capture_reward`` on capture, minus ``distance_weight * dt *``
+    (nearest pursuer's horizontal distance to the evader), minus ``zone_penalty`` per pursuer inside a zone.
+    The evader receives its negative (zero-sum).  Every agent's ``info`` has ``cost`` (for a pursuer 1.0 on a step
+    it ends inside a zone, else 0.0, as Safety-Gymnasium does; 0.0 for the evader), ``captured``,
+    ``evader_visible``, ``violation`` (some pursuer is inside a zone) and ``pursuers_in_zones``.
+
+    ## Starting State
+    Fixed spawns from the scenario, or uniform draws in the spawn regions at least ``spawn_clearance`` from every
+    zone, pursuers at least ``min_spawn_distance`` from the evader; pursuers start at rest at their altitudes.
+    The pursuers are told the evader's start position.
+
+    ## Episode End
+    1. Termination: capture, i.e. a pursuer within ``capture_radius`` horizontally of a *visible* evader.
+    2. Termination (optional, ``terminate_on_violation``): a pursuer inside a zone.
+    3. Truncation: ``max_steps`` steps.
+
+    ## Arguments
+    ```python
+    pursuit_env.parallel_env(scenario="paper", render_mode=None, evader_policy=None, **scenario_overrides)
+    ```
+    * ``scenario``: a built-in name (``paper``, ``open``, ``two_zones``, ``urban``), a TOML path or a ``Scenario``.
+    * ``render_mode``: ``None``, ``"rgb_array"`` (H x W x 3 uint8) or ``"human"`` (a matplotlib window).
+    * ``evader_policy``: ``None`` (the evader is an agent), a built-in name (``waypoints``, ``random``, ``flee``,
+      ``hide``) or a callable ``obs -> action`` (see ``pursuit_env.evaders``).
+    * ``scenario_overrides``: any ``Scenario`` field, e.g. ``uncertainty="worst"``, ``max_steps=300``.
+
+    ## Version History
+    * v0: initial release.
+
+    >>> import pursuit_env
+    >>> env = pursuit_env.parallel_env(scenario="paper")
+    >>> obs, infos = env.reset(seed=7)
+    >>> sorted(obs)
+    ['evader', 'pursuer_0', 'pursuer_1', 'pursuer_2']
+    >>> obs["pursuer_0"].shape
+    (34,)
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {
+        "name": "pursuit_evasion_v0",
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
+
+    def __init__(
+        self,
+        scenario: str | Path | Scenario = "paper",
+        render_mode: str | None = None,
+        evader_policy: str | EvaderPolicy | None = None,
+        **scenario_overrides: Any,
+    ) -> None:
+        base = load_scenario(scenario)
+        self.scenario = base.replace(**scenario_overrides) if scenario_overrides else base
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.render_mode = render_mode
+        self.sim = Simulation(self.scenario, n_worlds=1)
+        self.pursuers = [f"pursuer_{i}" for i in range(self.scenario.n_pursuers)]
+        self.evader_policy = make_evader_policy(evader_policy) if evader_policy is not None else None
+        self.possible_agents = self.pursuers + ([] if self.evader_policy is not None else [EVADER])
+        self.agents: list[str] = []
+        self._pursuer_space = self.sim.pursuer_layout.space()
+        self._evader_space = evader_space(self.scenario)
+        self._pursuer_action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
+        self._evader_action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.state_space = self.sim.state_layout.space()
+        self._has_reset = False
+        self._closed = False
+        self._renderer = None
+        self._overlay: Callable[[Any], None] | None = None
+        self.trail: list[np.ndarray] = []
+        self.last_outcome: StepOutcome | None = None
+
+    # ------------------------------------------------------------------ spaces
+    @functools.cache  # noqa: B019 - one env, a handful of agents: the same object every call
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self._evader_space if agent == EVADER else self._pursuer_space_for(agent)
+
+    @functools.cache  # noqa: B019
+    def action_space(self, agent: str) -> spaces.Box:
+        return self._evader_action_space if agent == EVADER else self._pursuer_action_space_for(agent)
+
+    def _pursuer_space_for(self, agent: str) -> spaces.Box:
+        self._check_known(agent)
+        return self._pursuer_space
+
+    def _pursuer_action_space_for(self, agent: str) -> spaces.Box:
+        self._check_known(agent)
+        return self._pursuer_action_space
+
+    def _check_known(self, agent: str) -> None:
+        if agent not in self.pursuers:
+            raise ValueError(f"unknown agent {agent!r}; agents are {[*self.pursuers, EVADER]}")
+
+    def observation_layout(self, agent: str):
+        """The ``observations.Layout`` of ``agent``'s observation (``layout.split(obs)`` names its fields)."""
+        if agent == EVADER:
+            return self.sim.evader_layout
+        self._check_known(agent)
+        return self.sim.pursuer_layout
+
+    # ------------------------------------------------------------------ API
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        self.sim.reset(seeds=[seed])
+        self._has_reset = True
+        self.agents = self.possible_agents[:]
+        if self.evader_policy is not None and hasattr(self.evader_policy, "reset"):
+            child = np.random.default_rng(self.sim.rngs[0].integers(0, 2**63))
+            self.evader_policy.reset(self.scenario, child)
+        self.trail = [self.sim.pursuer_state[0, :, :2].copy()]
+        self._evader_trail = [self.sim.evader_position[0].copy()]
+        self.last_outcome = None
+        return self._observations(), {a: self._info(a, None) for a in self.agents}
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        if not self._has_reset:
+            raise RuntimeError("step() called before reset(); call env.reset(seed=...) first")
+        if not self.agents:
+            raise RuntimeError("step() called after the episode ended; call env.reset() first")
+        pursuer_actions = np.zeros((1, len(self.pursuers), 3))
+        for agent in actions:
+            if agent not in self.agents:
+                raise ValueError(f"action given for agent {agent!r}, which is not live; live agents: {self.agents}")
+        for i, agent in enumerate(self.pursuers):
+            if agent not in actions:
+                raise ValueError(f"no action for live agent {agent!r}")
+            pursuer_actions[0, i] = _checked_action(agent, actions[agent], 3)
+        if self.evader_policy is not None:
+            evader_obs = self.sim.observe()[1][0]
+            evader_action = _checked_action(EVADER, self.evader_policy(evader_obs), 2, source="evader_policy")
+        else:
+            if EVADER not in actions:
+                raise ValueError(f"no action for live agent {EVADER!r}")
+            evader_action = _checked_action(EVADER, actions[EVADER], 2)
+
+        outcome = self.sim.step(pursuer_actions, evader_action[None])
+        self.last_outcome = outcome
+        if self.render_mode is not None:
+            self.trail.append(self.sim.pursuer_state[0, :, :2].copy())
+            self._evader_trail.append(self.sim.evader_position[0].copy())
+        observations = self._observations()
+        team = float(outcome.reward[0])
+        rewards = {a: (-team if a == EVADER else team) for a in self.agents}
+        terminated = bool(outcome.terminated[0])
+        truncated = bool(outcome.truncated[0])
+        terminations = dict.fromkeys(self.agents, terminated)
+        truncations = dict.fromkeys(self.agents, truncated)
+        infos = {a: self._info(a, outcome) for a in self.agents}
+        if terminated or truncated:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        pursuer_obs, evader_obs = self.sim.observe()
+        obs = {agent: pursuer_obs[0, i] for i, agent in enumerate(self.pursuers) if agent in self.agents}
+        if EVADER in self.agents:
+            obs[EVADER] = evader_obs[0]
+        return obs
+
+    def _info(self, agent: str, outcome: StepOutcome | None) -> dict[str, Any]:
+        inside = outcome.inside[0] if outcome is not None else self.sim.zones.inside(self.sim.pursuer_state[0, :, :2])
+        cost = 0.0 if agent == EVADER else float(inside[self.pursuers.index(agent)])
+        return {
+            "cost": cost,
+            "captured": bool(outcome.captured[0]) if outcome is not None else False,
+            "evader_visible": bool(self.sim.evader_visible[0]),
+            "violation": bool(inside.any()),
+            "pursuers_in_zones": int(inside.sum()),
+        }
+
+    def state(self) -> np.ndarray:
+        return self.sim.state()[0]
+
+    def ground_truth(self) -> dict[str, Any]:
+        """The true world (``pursuer_states`` (n, 6), ``evader_position`` (2,), ``evader_hidden``, ``time``,
+        ``entry_point`` or None, ...) for plots and metrics; pursuer policies must not read it."""
+        return self.sim.ground_truth(0)
+
+    @property
+    def pursuer_uncertainty(self):
+        """The ``UncertaintySet`` the true models are drawn from (what a robust controller may know)."""
+        return self.sim.uncertainty
+
+    # ------------------------------------------------------------------ rendering
+    def set_overlay(self, draw: Callable[[Any], None] | None) -> None:
+        """Register ``draw(ax)``, called on the matplotlib axes after the env has drawn each frame, so a controller
+        can show its own state (cells, targets, ellipses).  ``None`` removes it."""
+        self._overlay = draw
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            return None
+        if not self._has_reset:
+            raise RuntimeError("render() called before reset()")
+        if self._renderer is None:
+            from .rendering import Renderer
+
+            self._renderer = Renderer(self.scenario, human=self.render_mode == "human", fps=self.metadata["render_fps"])
+        frame = self._renderer.draw(self.ground_truth(), np.array(self.trail), np.array(self._evader_trail), self._overlay)
+        return frame if self.render_mode == "rgb_array" else None
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        self._closed = True
+
+
+def _checked_action(agent: str, action: Any, size: int, source: str = "action") -> np.ndarray:
+    try:
+        array = np.asarray(action, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{source} for agent {agent!r} must be a numeric array of shape ({size},), got {action!r}") from exc
+    if array.shape != (size,):
+        raise ValueError(f"{source} for agent {agent!r} must have shape ({size},), got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{source} for agent {agent!r} must be finite (no NaN or inf), got {array.tolist()}")
+    return array
+
+
+def parallel_env(
+    scenario: str | Path | Scenario = "paper", render_mode: str | None = None, **kwargs: Any
+) -> PursuitEvasionEnv:
+    """The ParallelEnv (see ``PursuitEvasionEnv`` for the arguments)."""
+    return PursuitEvasionEnv(scenario=scenario, render_mode=render_mode, **kwargs)
+
+
+def env(scenario: str | Path | Scenario = "paper", render_mode: str | None = None, **kwargs: Any) -> AECEnv:
+    """The AEC form of ``parallel_env`` (PettingZoo's ``parallel_to_aec`` conversion)."""
+    return parallel_to_aec(parallel_env(scenario=scenario, render_mode=render_mode, **kwargs))

@@ -1,0 +1,133 @@
+"""Batched geometry queries against the no-fly zones.
+
+Zones stay shapely polygons (prepared, so ``shapely.contains_xy`` answers many points at once); the queries shapely
+has no batched form for (nearest boundary point, ray casting, segment crossing) run in numpy over the zones' edges.
+Every function takes points of shape (..., 2) and keeps the leading shape.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+_EPS = 1e-12
+
+
+class ZoneMap:
+    """The zones of a scenario, with their edges as arrays.
+
+    :param polygons: the no-fly zones (simple, possibly non-convex, disjoint).
+    :param sensor_range: cap on range readings and reported distances (m); returned when there is no zone.
+    """
+
+    def __init__(self, polygons: Sequence[Polygon], sensor_range: float) -> None:
+        self.polygons = tuple(polygons)
+        self.sensor_range = float(sensor_range)
+        for poly in self.polygons:
+            shapely.prepare(poly)
+        self.union = shapely.union_all(self.polygons) if self.polygons else Polygon()
+        shapely.prepare(self.union)
+        starts, ends, owner = [], [], []
+        for k, poly in enumerate(self.polygons):
+            ring = np.asarray(poly.exterior.coords)
+            starts.append(ring[:-1])
+            ends.append(ring[1:])
+            owner.append(np.full(len(ring) - 1, k))
+        self.edge_start = np.concatenate(starts) if starts else np.zeros((0, 2))
+        self.edge_end = np.concatenate(ends) if ends else np.zeros((0, 2))
+        self.edge_zone = np.concatenate(owner) if owner else np.zeros(0, dtype=int)
+        self.edge_vec = self.edge_end - self.edge_start
+        self.edge_len2 = np.maximum(np.einsum("ij,ij->i", self.edge_vec, self.edge_vec), _EPS)
+
+    @property
+    def n_zones(self) -> int:
+        return len(self.polygons)
+
+    def inside(self, points: np.ndarray) -> np.ndarray:
+        """Whether each point lies in a zone (interior or boundary), shape (...)."""
+        points = np.asarray(points, dtype=float)
+        if not self.polygons:
+            return np.zeros(points.shape[:-1], dtype=bool)
+        return shapely.intersects_xy(self.union, points[..., 0], points[..., 1])
+
+    def zone_index(self, points: np.ndarray) -> np.ndarray:
+        """Index of the zone containing each point, -1 in free space, shape (...)."""
+        points = np.asarray(points, dtype=float)
+        out = np.full(points.shape[:-1], -1, dtype=int)
+        for k, poly in enumerate(self.polygons):
+            out[shapely.intersects_xy(poly, points[..., 0], points[..., 1])] = k
+        return out
+
+    def nearest_boundary(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The vector from each point to its nearest zone-boundary point, and the signed distance.
+
+        Returns ``(vector, distance)`` with shapes (..., 2) and (...); the distance is negative inside a zone and
+        both are capped at ``sensor_range`` (with no zone: vector 0, distance ``sensor_range``).
+        """
+        points = np.asarray(points, dtype=float)
+        lead = points.shape[:-1]
+        if not self.polygons:
+            return np.zeros((*lead, 2)), np.full(lead, self.sensor_range)
+        rel = points[..., None, :] - self.edge_start  # (..., E, 2)
+        t = np.clip(np.einsum("...ej,ej->...e", rel, self.edge_vec) / self.edge_len2, 0.0, 1.0)
+        foot = self.edge_start + t[..., None] * self.edge_vec
+        diff = foot - points[..., None, :]
+        d2 = np.einsum("...ej,...ej->...e", diff, diff)
+        best = np.argmin(d2, axis=-1)
+        vector = np.take_along_axis(diff, best[..., None, None], axis=-2)[..., 0, :]
+        distance = np.sqrt(np.take_along_axis(d2, best[..., None], axis=-1)[..., 0])
+        distance = np.where(self.inside(points), -distance, distance)
+        distance = np.clip(distance, -self.sensor_range, self.sensor_range)
+        return vector, distance
+
+    def ray_ranges(self, points: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """Distance along each unit direction (K, 2) to the first zone edge, capped at ``sensor_range``; (..., K)."""
+        points = np.asarray(points, dtype=float)
+        lead = points.shape[:-1]
+        n_rays = len(directions)
+        if not self.polygons or n_rays == 0:
+            return np.full((*lead, n_rays), self.sensor_range)
+        # Solve p + s d = a + t e for s >= 0, t in [0, 1]: cross-product form over (..., K, E).
+        rel = self.edge_start - points[..., None, :]  # (..., E, 2)
+        d = directions[:, None, :]  # (K, 1, 2)
+        e = self.edge_vec[None, :, :]  # (1, E, 2)
+        denom = d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]  # (K, E)
+        rel = rel[..., None, :, :]  # (..., 1, E, 2)
+        s_num = rel[..., 0] * e[..., 1] - rel[..., 1] * e[..., 0]
+        t_num = rel[..., 0] * d[..., 1] - rel[..., 1] * d[..., 0]
+        parallel = np.abs(denom) < _EPS
+        safe = np.where(parallel, 1.0, denom)
+        s = s_num / safe
+        t = t_num / safe
+        hit = (~parallel) & (s >= 0.0) & (t >= 0.0) & (t <= 1.0)
+        s = np.where(hit, s, np.inf)
+        return np.minimum(s.min(axis=-1), self.sensor_range)
+
+    def segment_clear(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Whether the segment from p to q (shapes broadcast to (..., 2)) crosses no zone: neither end inside a zone
+        and no zone edge crossed, shape (...)."""
+        p, q = np.broadcast_arrays(np.asarray(p, dtype=float), np.asarray(q, dtype=float))
+        lead = p.shape[:-1]
+        if not self.polygons:
+            return np.ones(lead, dtype=bool)
+        r = (q - p)[..., None, :]  # (..., 1, 2)
+        rel = self.edge_start - p[..., None, :]  # (..., E, 2)
+        e = self.edge_vec
+        denom = r[..., 0] * e[..., 1] - r[..., 1] * e[..., 0]
+        s_num = rel[..., 0] * e[..., 1] - rel[..., 1] * e[..., 0]
+        t_num = rel[..., 0] * r[..., 1] - rel[..., 1] * r[..., 0]
+        parallel = np.abs(denom) < _EPS
+        safe = np.where(parallel, 1.0, denom)
+        s = s_num / safe
+        t = t_num / safe
+        crosses = ((~parallel) & (s >= 0) & (s <= 1) & (t >= 0) & (t <= 1)).any(axis=-1)
+        return ~(crosses | self.inside(p) | self.inside(q))
+
+
+def ray_directions(n_rays: int) -> np.ndarray:
+    """Unit vectors at angles 2 pi k / n_rays (the first along +x), shape (n_rays, 2)."""
+    angles = 2 * np.pi * np.arange(n_rays) / max(n_rays, 1)
+    return np.stack([np.cos(angles), np.sin(angles)], axis=-1)

@@ -1,0 +1,369 @@
+"""The scenario: a typed, validated description of one pursuit-evasion world.
+
+Every field has a default, so ``Scenario()`` is a valid world (the paper's lab arena with no zone), and a TOML
+file or a constructor call only names what differs.  TOML keys are the field names; see ``Scenario.from_toml``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon, box
+from shapely.validation import explain_validity
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+UNCERTAINTY_MODES = ("nominal", "episode", "time_varying", "worst")
+VISIBILITY_MODES = ("zones", "line_of_sight")
+
+Point = tuple[float, float]
+Box4 = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One pursuit-evasion world.  All lengths in metres, times in seconds, angles in radians.
+
+    =========================  ======================  ===========================================================
+    field                      default                 meaning (and where the default comes from)
+    =========================  ======================  ===========================================================
+    ``name``                   ``"custom"``            label used in logs and plots
+    ``arena``                  ``(-2.5, -2, 2.5, 2)``  ``[xmin, ymin, xmax, ymax]``; the paper's lab (about 5 x 4 m,
+                                                       OptiTrack volume of Sec. V)
+    ``zones``                  ``()``                  no-fly polygons, each a list of ``[x, y]`` vertices; may be
+                                                       non-convex, must be simple, inside the arena and disjoint
+    ``n_pursuers``             ``3``                   the paper's three KMEL Nano+ quadrotors
+    ``pursuer_altitudes``      ``None``                one altitude per pursuer; ``None`` spreads them evenly over
+                                                       ``altitude_range`` (gives the paper's 0.8/1.0/1.2 m for 3)
+    ``altitude_range``         ``(0.8, 1.2)``          the paper's altitudes
+    ``pursuer_spawns``         ``None``                fixed ``[x, y]`` per pursuer; ``None`` draws them at random
+    ``evader_spawn``           ``None``                fixed ``[x, y]``; ``None`` draws it at random
+    ``pursuer_spawn_region``   ``None``                ``[xmin, ymin, xmax, ymax]`` for random pursuer spawns
+                                                       (``None``: the arena)
+    ``evader_spawn_region``    ``None``                the same for the evader
+    ``spawn_clearance``        ``0.3``                 random spawns keep this distance from every zone (above the
+                                                       reference planner's r_min = 0.15 m)
+    ``min_spawn_distance``     ``1.0``                 random pursuer spawns keep this horizontal distance from the
+                                                       evader, so no episode starts captured
+    ``evader_speed``           ``0.25``                m/s, the ground robot's bound (the paper's m3pi, Sec. V)
+    ``dt``                     ``0.1``                 sample time T_s of eq. (6)
+    ``capture_radius``         ``0.1``                 horizontal capture distance (the paper ends "within 10 cm")
+    ``max_steps``              ``600``                 truncation: 60 s at dt = 0.1
+    ``g``                      ``9.81``                gravitational acceleration in eq. (6)
+    ``hover_thrust``           ``1.0``                 U* of eq. (6); thrust deviations are in units of it
+    ``max_tilt``               ``0.3``                 roll/pitch command limit (about 17 deg, a conservative limit
+                                                       that keeps the small-angle linearization of eq. (6) fair)
+    ``max_thrust_deviation``   ``0.3``                 |dU| limit, fraction of U* (about +-0.3 g vertical)
+    ``uncertainty``            ``"episode"``           how the true model is drawn from eq. (8): ``nominal``,
+                                                       ``episode`` (once per reset), ``time_varying`` (every step,
+                                                       the paper's LTV view), ``worst`` (a random vertex per reset)
+    ``uncertainty_a``          ``0.05``                relative bound on A's T_s entries (Delta of eq. 8)
+    ``uncertainty_b``          ``0.10``                relative bound on B's non-zero entries
+    ``disturbance``            ``0.0``                 bound (m/s) of a uniform additive velocity disturbance per step
+    ``capture_reward``         ``10.0``                team reward on capture (the evader gets the negative)
+    ``distance_weight``        ``1.0``                 shaping: minus this times the nearest pursuer's horizontal
+                                                       distance (m) times dt, every step
+    ``zone_penalty``           ``1.0``                 minus this per pursuer inside a zone, every step
+    ``terminate_on_violation`` ``False``               end the episode when a pursuer enters a zone
+    ``visibility``             ``"zones"``             ``zones``: seen iff outside every zone (the paper);
+                                                       ``line_of_sight``: and some pursuer's segment to it crosses
+                                                       no zone (the paper's future work)
+    ``observation_noise``      ``0.0``                 std of Gaussian noise on the observed evader position (m)
+    ``n_rays``                 ``8``                   range readings to zone edges per agent (evenly spaced, world
+                                                       frame, the first along +x)
+    ``ray_range``              ``None``                range-reading cap; ``None``: the arena diagonal
+    =========================  ======================  ===========================================================
+    """
+
+    name: str = "custom"
+    arena: Box4 = (-2.5, -2.0, 2.5, 2.0)
+    zones: tuple[tuple[Point, ...], ...] = ()
+    n_pursuers: int = 3
+    pursuer_altitudes: tuple[float, ...] | None = None
+    altitude_range: tuple[float, float] = (0.8, 1.2)
+    pursuer_spawns: tuple[Point, ...] | None = None
+    evader_spawn: Point | None = None
+    pursuer_spawn_region: Box4 | None = None
+    evader_spawn_region: Box4 | None = None
+    spawn_clearance: float = 0.3
+    min_spawn_distance: float = 1.0
+    evader_speed: float = 0.25
+    dt: float = 0.1
+    capture_radius: float = 0.1
+    max_steps: int = 600
+    g: float = 9.81
+    hover_thrust: float = 1.0
+    max_tilt: float = 0.3
+    max_thrust_deviation: float = 0.3
+    uncertainty: str = "episode"
+    uncertainty_a: float = 0.05
+    uncertainty_b: float = 0.10
+    disturbance: float = 0.0
+    capture_reward: float = 10.0
+    distance_weight: float = 1.0
+    zone_penalty: float = 1.0
+    terminate_on_violation: bool = False
+    visibility: str = "zones"
+    observation_noise: float = 0.0
+    n_rays: int = 8
+    ray_range: float | None = None
+    _polygons: tuple[Polygon, ...] = field(init=False, repr=False, compare=False)
+
+    # ------------------------------------------------------------------ construction
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "arena", _box("arena", self.arena))
+        set_(self, "zones", tuple(_polygon_vertices(f"zones[{i}]", z) for i, z in enumerate(_seq("zones", self.zones))))
+        set_(self, "n_pursuers", _int("n_pursuers", self.n_pursuers, 1))
+        set_(self, "altitude_range", _pair("altitude_range", self.altitude_range))
+        if self.pursuer_altitudes is not None:
+            alts = tuple(
+                _float(f"pursuer_altitudes[{i}]", a) for i, a in enumerate(_seq("pursuer_altitudes", self.pursuer_altitudes))
+            )
+            set_(self, "pursuer_altitudes", alts)
+        if self.pursuer_spawns is not None:
+            spawns = tuple(
+                _point(f"pursuer_spawns[{i}]", p) for i, p in enumerate(_seq("pursuer_spawns", self.pursuer_spawns))
+            )
+            set_(self, "pursuer_spawns", spawns)
+        if self.evader_spawn is not None:
+            set_(self, "evader_spawn", _point("evader_spawn", self.evader_spawn))
+        for name in ("pursuer_spawn_region", "evader_spawn_region"):
+            if getattr(self, name) is not None:
+                set_(self, name, _box(name, getattr(self, name)))
+        for name in (
+            "spawn_clearance",
+            "min_spawn_distance",
+            "disturbance",
+            "observation_noise",
+            "capture_reward",
+            "distance_weight",
+            "zone_penalty",
+        ):
+            set_(self, name, _float(name, getattr(self, name), low=0.0))
+        for name in ("evader_speed", "dt", "capture_radius", "g", "hover_thrust"):
+            set_(self, name, _float(name, getattr(self, name), low=0.0, low_open=True))
+        set_(self, "max_steps", _int("max_steps", self.max_steps, 1))
+        set_(self, "n_rays", _int("n_rays", self.n_rays, 0))
+        set_(self, "max_tilt", _float("max_tilt", self.max_tilt, low=0.0, low_open=True, high=math.pi / 2))
+        set_(self, "max_thrust_deviation", _float("max_thrust_deviation", self.max_thrust_deviation, low=0.0, low_open=True))
+        set_(self, "uncertainty_a", _float("uncertainty_a", self.uncertainty_a, low=0.0, high=1.0))
+        set_(self, "uncertainty_b", _float("uncertainty_b", self.uncertainty_b, low=0.0, high=1.0))
+        if self.ray_range is not None:
+            set_(self, "ray_range", _float("ray_range", self.ray_range, low=0.0, low_open=True))
+        _choice("uncertainty", self.uncertainty, UNCERTAINTY_MODES)
+        _choice("visibility", self.visibility, VISIBILITY_MODES)
+        if not isinstance(self.terminate_on_violation, bool):
+            raise ValueError(f"terminate_on_violation must be true or false, got {self.terminate_on_violation!r}")
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"name must be a non-empty string, got {self.name!r}")
+        set_(self, "_polygons", tuple(Polygon(z) for z in self.zones))
+        self._check_geometry()
+
+    def _check_geometry(self) -> None:
+        arena = box(*self.arena)
+        for i, poly in enumerate(self._polygons):
+            if not poly.is_valid:
+                raise ValueError(f"zones[{i}] is not a simple polygon: {explain_validity(poly)}")
+            if poly.area <= 0:
+                raise ValueError(f"zones[{i}] has zero area")
+            if not arena.contains(poly):
+                raise ValueError(f"zones[{i}] must lie inside arena {list(self.arena)}")
+            for j in range(i):
+                if poly.intersects(self._polygons[j]):
+                    raise ValueError(f"zones[{i}] and zones[{j}] overlap or touch; zones must be disjoint")
+        self._check_altitudes()
+        self._check_spawns(arena)
+
+    def _check_altitudes(self) -> None:
+        if self.max_thrust_deviation >= self.hover_thrust:
+            raise ValueError(
+                f"max_thrust_deviation must be below hover_thrust={self.hover_thrust} (rotors cannot push down), "
+                f"got {self.max_thrust_deviation}"
+            )
+        lo, hi = self.altitude_range
+        if not 0 < lo <= hi:
+            raise ValueError(f"altitude_range must satisfy 0 < low <= high, got {list(self.altitude_range)}")
+        if self.pursuer_altitudes is not None:
+            alts = self.pursuer_altitudes
+            if len(alts) != self.n_pursuers:
+                raise ValueError(f"pursuer_altitudes must have n_pursuers={self.n_pursuers} entries, got {len(alts)}")
+            if any(a <= 0 for a in alts):
+                raise ValueError(f"pursuer_altitudes must all be > 0, got {list(alts)}")
+            if len(set(alts)) != len(alts):
+                raise ValueError(f"pursuer_altitudes must be distinct (the paper's h_pi != h_pj), got {list(alts)}")
+        elif self.n_pursuers > 1 and lo == hi:
+            raise ValueError("altitude_range must have low < high when several pursuers spread over it")
+
+    def _check_spawns(self, arena: Polygon) -> None:
+        if self.pursuer_spawns is not None:
+            if len(self.pursuer_spawns) != self.n_pursuers:
+                raise ValueError(
+                    f"pursuer_spawns must have n_pursuers={self.n_pursuers} entries, got {len(self.pursuer_spawns)}"
+                )
+            for i, p in enumerate(self.pursuer_spawns):
+                self._check_free_point(f"pursuer_spawns[{i}]", p)
+        if self.evader_spawn is not None:
+            self._check_free_point("evader_spawn", self.evader_spawn)
+        for name in ("pursuer_spawn_region", "evader_spawn_region"):
+            region = getattr(self, name)
+            if region is not None and not arena.buffer(1e-9).contains(box(*region)):
+                raise ValueError(f"{name} must lie inside arena {list(self.arena)}, got {list(region)}")
+
+    def _check_free_point(self, name: str, p: Point) -> None:
+        xmin, ymin, xmax, ymax = self.arena
+        if not (xmin <= p[0] <= xmax and ymin <= p[1] <= ymax):
+            raise ValueError(f"{name}={list(p)} must lie inside arena {list(self.arena)}")
+        for i, poly in enumerate(self._polygons):
+            if shapely.intersects_xy(poly, *p):
+                raise ValueError(f"{name}={list(p)} lies inside zones[{i}]; spawns must be in free space")
+
+    # ------------------------------------------------------------------ derived values
+    @property
+    def polygons(self) -> tuple[Polygon, ...]:
+        """The zones as shapely Polygons."""
+        return self._polygons
+
+    @property
+    def altitudes(self) -> np.ndarray:
+        """Altitude of each pursuer, shape (n_pursuers,)."""
+        if self.pursuer_altitudes is not None:
+            return np.array(self.pursuer_altitudes, dtype=float)
+        lo, hi = self.altitude_range
+        if self.n_pursuers == 1:
+            return np.array([(lo + hi) / 2])
+        return np.linspace(lo, hi, self.n_pursuers)
+
+    @property
+    def sensor_range(self) -> float:
+        """Cap of the range readings and of the reported zone distance."""
+        if self.ray_range is not None:
+            return self.ray_range
+        xmin, ymin, xmax, ymax = self.arena
+        return float(math.hypot(xmax - xmin, ymax - ymin))
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with some fields changed (validated again); unknown names raise ValueError."""
+        unknown = sorted(set(changes) - set(field_names()))
+        if unknown:
+            raise ValueError(f"unknown scenario field(s) {unknown}; allowed: {field_names()}")
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as plain lists and numbers (what ``from_dict`` and TOML take)."""
+        out: dict[str, Any] = {}
+        for name in field_names():
+            value = getattr(self, name)
+            out[name] = _plain(value)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Scenario:
+        """Build from a mapping of field names; unknown keys raise ValueError naming them."""
+        unknown = sorted(set(data) - set(field_names()))
+        if unknown:
+            raise ValueError(f"unknown scenario key(s) {unknown}; allowed: {field_names()}")
+        return cls(**dict(data))
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> Scenario:
+        """Load a TOML file whose top-level keys are field names, e.g.::
+
+        name = "corridor"
+        arena = [0.0, 0.0, 6.0, 3.0]
+        zones = [[[2, 0.5], [4, 0.5], [4, 2.5], [3.5, 2.5], [3.5, 1], [2, 1]]]
+        evader_speed = 0.3
+        """
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"scenario file {path} is not valid TOML: {exc}") from exc
+        data.setdefault("name", path.stem)
+        return cls.from_dict(data)
+
+
+def field_names() -> list[str]:
+    """The public scenario fields, in declaration order."""
+    return [f.name for f in dataclasses.fields(Scenario) if f.init]
+
+
+# ---------------------------------------------------------------------- validation helpers
+def _plain(value: Any) -> Any:
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _seq(name: str, value: Any) -> Sequence[Any]:
+    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
+        raise ValueError(f"{name} must be a list, got {value!r}")
+    return list(value)
+
+
+def _float(name: str, value: Any, low: float | None = None, high: float | None = None, low_open: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value}")
+    if low is not None and (value < low or (low_open and value == low)):
+        bound = f"> {low}" if low_open else f">= {low}"
+        raise ValueError(f"{name} must be {bound}, got {value}")
+    if high is not None and value >= high:
+        raise ValueError(f"{name} must be < {high}, got {value}")
+    return value
+
+
+def _int(name: str, value: Any, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    if value < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value}")
+    return int(value)
+
+
+def _point(name: str, value: Any) -> Point:
+    items = _seq(name, value)
+    if len(items) != 2:
+        raise ValueError(f"{name} must be [x, y], got {value!r}")
+    return (_float(f"{name}[0]", items[0]), _float(f"{name}[1]", items[1]))
+
+
+def _pair(name: str, value: Any) -> tuple[float, float]:
+    return _point(name, value)
+
+
+def _box(name: str, value: Any) -> Box4:
+    items = _seq(name, value)
+    if len(items) != 4:
+        raise ValueError(f"{name} must be [xmin, ymin, xmax, ymax], got {value!r}")
+    xmin, ymin, xmax, ymax = (_float(f"{name}[{i}]", v) for i, v in enumerate(items))
+    if not (xmin < xmax and ymin < ymax):
+        raise ValueError(f"{name} must satisfy xmin < xmax and ymin < ymax, got {[xmin, ymin, xmax, ymax]}")
+    return (xmin, ymin, xmax, ymax)
+
+
+def _polygon_vertices(name: str, value: Any) -> tuple[Point, ...]:
+    vertices = [_point(f"{name}[{k}]", v) for k, v in enumerate(_seq(name, value))]
+    if len(vertices) > 1 and vertices[0] == vertices[-1]:
+        vertices = vertices[:-1]  # a closed ring written out in full
+    if len(vertices) < 3:
+        raise ValueError(f"{name} must have at least 3 vertices, got {len(vertices)}")
+    return tuple(vertices)
+
+
+def _choice(name: str, value: Any, allowed: Sequence[str]) -> None:
+    if value not in allowed:
+        raise ValueError(f"{name} must be one of {list(allowed)}, got {value!r}")

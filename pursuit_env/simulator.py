@@ -1,0 +1,272 @@
+"""The simulation core: N worlds of one scenario stepped as arrays (leading dimension = world).
+
+This is the only place where physics, sensing, rewards and observations are computed; the PettingZoo env is a
+batch-of-one view over it, and vectorized views use it with many worlds.  Each world owns a
+``numpy.random.Generator``, drawn from in a fixed order, so a world's episode depends only on its seed and its
+actions, never on how many worlds are stepped beside it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .dynamics import UncertaintySet, quadrotor_model
+from .geometry import ZoneMap, ray_directions
+from .observations import evader_layout, pursuer_layout, state_layout
+from .scenario import Scenario
+
+_SPAWN_BATCH = 64
+_SPAWN_ROUNDS = 50
+
+
+@dataclass(frozen=True)
+class StepOutcome:
+    """What one step produced, per world (shape (W,) unless noted)."""
+
+    reward: np.ndarray  # team reward of the pursuers; the evader's is its negative
+    captured: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    inside: np.ndarray  # (W, n): pursuer inside a zone after the step
+    evader_visible: np.ndarray
+    min_distance: np.ndarray  # nearest pursuer's horizontal distance to the true evader
+
+
+class Simulation:
+    """``n_worlds`` independent copies of ``scenario``.
+
+    State arrays (public, read-only by convention):
+
+    - ``pursuer_state`` (W, n, 6): ``[x, y, z, vx, vy, vz]`` of each pursuer.
+    - ``evader_position`` (W, 2).
+    - ``step_count`` (W,): steps since reset.
+    - ``evader_visible`` (W,): seen by the pursuers this step.
+    - ``last_seen`` (W, 2) and ``last_seen_step`` (W,): the last observed evader position (the entry point while
+      it hides) and when.
+    - ``zeta`` (W, n, n_delta): each pursuer's true model as coefficients of eq. (9); ``A``, ``B`` the matrices.
+
+    :param scenario: the world.
+    :param n_worlds: number of worlds stepped together (>= 1).
+    """
+
+    def __init__(self, scenario: Scenario, n_worlds: int = 1) -> None:
+        if isinstance(n_worlds, bool) or not isinstance(n_worlds, (int, np.integer)) or n_worlds < 1:
+            raise ValueError(f"n_worlds must be an integer >= 1, got {n_worlds!r}")
+        s = self.scenario = scenario
+        self.n_worlds = W = int(n_worlds)
+        self.n_pursuers = n = s.n_pursuers
+        A, B = quadrotor_model(s.dt, s.g, s.hover_thrust)
+        self.uncertainty = UncertaintySet.relative(A, B, s.uncertainty_a, s.uncertainty_b)
+        self.zones = ZoneMap(s.polygons, s.sensor_range)
+        self.ray_directions = ray_directions(s.n_rays)
+        self.input_scale = np.array([s.max_thrust_deviation, s.max_tilt, s.max_tilt])
+        self.altitudes = s.altitudes
+        self.arena_low = np.array(s.arena[:2])
+        self.arena_high = np.array(s.arena[2:])
+        self.pursuer_layout = pursuer_layout(s)
+        self.evader_layout = evader_layout(s)
+        self.state_layout = state_layout(s)
+        self._others = np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=int).reshape(n, n - 1)
+
+        self.rngs = [np.random.default_rng() for _ in range(W)]
+        self.pursuer_state = np.zeros((W, n, 6))
+        self.evader_position = np.zeros((W, 2))
+        self.step_count = np.zeros(W, dtype=np.int64)
+        self.evader_visible = np.ones(W, dtype=bool)
+        self.last_seen = np.zeros((W, 2))
+        self.last_seen_step = np.zeros(W, dtype=np.int64)
+        self.zeta = np.zeros((W, n, self.uncertainty.n_delta))
+        self.A, self.B = self.uncertainty.matrices(self.zeta)
+        self._observation_cache: tuple[np.ndarray, np.ndarray] | None = None
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, worlds: np.ndarray | list[int] | None = None, seeds: list[int | None] | None = None) -> None:
+        """Start new episodes in ``worlds`` (default: all).  A seed re-creates that world's generator;
+        ``None`` continues its current stream (Gymnasium's convention)."""
+        worlds = np.arange(self.n_worlds) if worlds is None else np.asarray(worlds, dtype=int)
+        if seeds is None:
+            seeds = [None] * len(worlds)
+        if len(seeds) != len(worlds):
+            raise ValueError(f"seeds must have one entry per world ({len(worlds)}), got {len(seeds)}")
+        for w, seed in zip(worlds.tolist(), seeds, strict=True):
+            if seed is not None:
+                self.rngs[w] = np.random.default_rng(seed)
+            self._reset_world(w)
+        self._observation_cache = None
+
+    def _reset_world(self, w: int) -> None:
+        s, rng = self.scenario, self.rngs[w]
+        evader = np.array(s.evader_spawn) if s.evader_spawn is not None else self._draw_free(rng, s.evader_spawn_region, None)
+        if s.pursuer_spawns is not None:
+            pursuers = np.array(s.pursuer_spawns)
+        else:
+            pursuers = np.stack([self._draw_free(rng, s.pursuer_spawn_region, evader) for _ in range(self.n_pursuers)])
+        self.evader_position[w] = evader
+        self.pursuer_state[w] = 0.0
+        self.pursuer_state[w, :, :2] = pursuers
+        self.pursuer_state[w, :, 2] = self.altitudes
+        self.step_count[w] = 0
+        self.last_seen[w] = evader  # the pursuers are briefed on the evader's start, as in the paper's runs
+        self.last_seen_step[w] = 0
+        self.evader_visible[w] = self._visible(self.pursuer_state[w : w + 1], self.evader_position[w : w + 1])[0]
+        mode = s.uncertainty
+        if mode == "nominal":
+            self.zeta[w] = 0.0
+        else:
+            self.zeta[w] = self.uncertainty.sample_zeta(rng, (self.n_pursuers,), vertex=(mode == "worst"))
+        self.A[w], self.B[w] = self.uncertainty.matrices(self.zeta[w])
+
+    def _draw_free(self, rng: np.random.Generator, region: tuple | None, evader: np.ndarray | None) -> np.ndarray:
+        """A uniform point of ``region`` (default arena) at least ``spawn_clearance`` from every zone and, when
+        ``evader`` is given, ``min_spawn_distance`` from it."""
+        s = self.scenario
+        lo, hi = (np.array(region[:2]), np.array(region[2:])) if region is not None else (self.arena_low, self.arena_high)
+        for _ in range(_SPAWN_ROUNDS):
+            candidates = rng.uniform(lo, hi, size=(_SPAWN_BATCH, 2))
+            _, distance = self.zones.nearest_boundary(candidates)
+            ok = distance >= s.spawn_clearance
+            if evader is not None:
+                ok &= np.linalg.norm(candidates - evader, axis=-1) >= s.min_spawn_distance
+            if ok.any():
+                return candidates[np.argmax(ok)]
+        who = "pursuer" if evader is not None else "evader"
+        raise ValueError(
+            f"could not draw a free {who} spawn in {_SPAWN_BATCH * _SPAWN_ROUNDS} tries: the spawn region is too "
+            f"crowded; lower spawn_clearance ({s.spawn_clearance}) or min_spawn_distance ({s.min_spawn_distance}), "
+            "or give pursuer_spawns / evader_spawn"
+        )
+
+    # ------------------------------------------------------------------ step
+    def step(self, pursuer_actions: np.ndarray, evader_actions: np.ndarray) -> StepOutcome:
+        """Advance every world by one step.
+
+        :param pursuer_actions: (W, n, 3) in [-1, 1] (clipped), scaled to ``[dU, phi, theta]`` limits.
+        :param evader_actions: (W, 2); the norm is clipped to 1 and scaled to ``evader_speed``.
+        """
+        s = self.scenario
+        if s.uncertainty == "time_varying":
+            for w in range(self.n_worlds):
+                self.zeta[w] = self.uncertainty.sample_zeta(self.rngs[w], (self.n_pursuers,))
+            self.A, self.B = self.uncertainty.matrices(self.zeta)
+        u = np.clip(pursuer_actions, -1.0, 1.0) * self.input_scale
+        x = self.pursuer_state
+        x_next = np.einsum("wnij,wnj->wni", self.A, x) + np.einsum("wnij,wnj->wni", self.B, u)
+        if s.disturbance > 0:
+            for w in range(self.n_worlds):
+                x_next[w, :, 3:] += self.rngs[w].uniform(-s.disturbance, s.disturbance, size=(self.n_pursuers, 3))
+        self.pursuer_state = x_next
+
+        a = np.asarray(evader_actions, dtype=float)
+        norm = np.linalg.norm(a, axis=-1, keepdims=True)
+        a = a / np.maximum(norm, 1.0)
+        self.evader_position = np.clip(self.evader_position + (s.evader_speed * s.dt) * a, self.arena_low, self.arena_high)
+        self.step_count += 1
+
+        visible = self._visible(x_next, self.evader_position)
+        observed = self.evader_position
+        if s.observation_noise > 0:
+            noise = np.stack([rng.normal(0.0, s.observation_noise, size=2) for rng in self.rngs])
+            observed = observed + noise
+        self.evader_visible = visible
+        self.last_seen = np.where(visible[:, None], observed, self.last_seen)
+        self.last_seen_step = np.where(visible, self.step_count, self.last_seen_step)
+        self._observation_cache = None
+
+        inside = self.zones.inside(x_next[..., :2])
+        min_distance = np.linalg.norm(x_next[..., :2] - self.evader_position[:, None, :], axis=-1).min(axis=-1)
+        captured = visible & (min_distance <= s.capture_radius)
+        reward = s.capture_reward * captured - (s.distance_weight * s.dt) * min_distance - s.zone_penalty * inside.sum(-1)
+        terminated = captured | (s.terminate_on_violation & inside.any(-1))
+        truncated = (self.step_count >= s.max_steps) & ~terminated
+        return StepOutcome(reward, captured, terminated, truncated, inside, visible, min_distance)
+
+    def _visible(self, pursuer_state: np.ndarray, evader_position: np.ndarray) -> np.ndarray:
+        visible = ~self.zones.inside(evader_position)
+        if self.scenario.visibility == "line_of_sight":
+            clear = self.zones.segment_clear(pursuer_state[..., :2], evader_position[:, None, :])
+            visible &= clear.any(axis=-1)
+        return visible
+
+    # ------------------------------------------------------------------ sensing
+    def observe(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(pursuer_obs, evader_obs)`` as float32 arrays of shape (W, n, P) and (W, E) (layouts in
+        ``observations``).  Cached until the next step or reset."""
+        if self._observation_cache is not None:
+            return self._observation_cache
+        s, n, W = self.scenario, self.n_pursuers, self.n_worlds
+        x = self.pursuer_state
+        points = np.concatenate([x[..., :2], self.evader_position[:, None, :]], axis=1)  # (W, n + 1, 2)
+        zone_vector, zone_distance = self.zones.nearest_boundary(points)
+        ranges = self.zones.ray_ranges(points, self.ray_directions)
+
+        time_since = ((self.step_count - self.last_seen_step) * s.dt)[:, None, None]
+        others = np.concatenate([x[:, self._others, :3] - x[:, :, None, :3], x[:, self._others, 3:]], axis=-1)
+        pursuer_obs = np.concatenate(
+            [
+                x,
+                others.reshape(W, n, 6 * (n - 1)),
+                self.last_seen[:, None, :] - x[..., :2],
+                np.broadcast_to(self.evader_visible[:, None, None], (W, n, 1)),
+                np.broadcast_to(time_since, (W, n, 1)),
+                np.broadcast_to(s.evader_speed * time_since, (W, n, 1)),
+                zone_vector[:, :n],
+                zone_distance[:, :n, None],
+                ranges[:, :n],
+            ],
+            axis=-1,
+        ).astype(np.float32)
+
+        relative = x[..., :3].copy()
+        relative[..., :2] -= self.evader_position[:, None, :]
+        evader_obs = np.concatenate(
+            [
+                self.evader_position,
+                np.concatenate([relative, x[..., 3:]], axis=-1).reshape(W, 6 * n),
+                (~self.evader_visible_by_zones())[:, None],
+                zone_vector[:, n],
+                zone_distance[:, n, None],
+                ranges[:, n],
+            ],
+            axis=-1,
+        ).astype(np.float32)
+        self._observation_cache = (pursuer_obs, evader_obs)
+        return self._observation_cache
+
+    def evader_visible_by_zones(self) -> np.ndarray:
+        """Whether each world's evader is outside every zone, shape (W,)."""
+        return ~self.zones.inside(self.evader_position)
+
+    def state(self) -> np.ndarray:
+        """Global state (W, S) for centralized critics (layout ``observations.state_layout``)."""
+        s, W = self.scenario, self.n_worlds
+        time_since = (self.step_count - self.last_seen_step) * s.dt
+        return np.concatenate(
+            [
+                self.pursuer_state.reshape(W, -1),
+                self.evader_position,
+                self.evader_visible[:, None],
+                self.last_seen,
+                time_since[:, None],
+                (self.step_count * s.dt)[:, None],
+            ],
+            axis=-1,
+        ).astype(np.float32)
+
+    def ground_truth(self, w: int = 0) -> dict:
+        """World ``w``'s true state, for plots and metrics (never for pursuer policies)."""
+        s = self.scenario
+        hidden = bool(self.zones.inside(self.evader_position[w]))
+        return {
+            "pursuer_states": self.pursuer_state[w].copy(),
+            "evader_position": self.evader_position[w].copy(),
+            "evader_hidden": hidden,
+            "evader_visible": bool(self.evader_visible[w]),
+            "time": float(self.step_count[w] * s.dt),
+            "step": int(self.step_count[w]),
+            "entry_point": self.last_seen[w].copy() if not self.evader_visible[w] else None,
+            "time_since_seen": float((self.step_count[w] - self.last_seen_step[w]) * s.dt),
+            "zone_index": int(self.zones.zone_index(self.evader_position[w])),
+            "pursuer_models": self.uncertainty.matrices(self.zeta[w]),
+        }
