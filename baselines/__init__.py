@@ -1,1 +1,28 @@
-"""Reference (robust MPC + Voronoi coverage) and comparison pursuer controllers."""
+"""Reference (robust MPC + Voronoi coverage) and comparison pursuer controllers.
+
+Every controller is built as ``Controller(env)`` and used as ``actions = controller(observations)``, with
+``controller.reset()`` at the start of each episode.  It reads only what the pursuers know (their observations,
+the scenario's map, the nominal model and its uncertainty set), exposes ``diagnostics`` for the last step and
+counts solver ``fallback_count`` for the current episode.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from .greedy import GreedyPursuers
+
+PURSUER_POLICIES: dict[str, Callable[..., Any]] = {
+    "greedy": GreedyPursuers,
+}
+
+
+def make_pursuer_policy(name: str, env: Any, **kwargs: Any) -> Any:
+    """The pursuer controller called ``name`` for ``env``."""
+    if name not in PURSUER_POLICIES:
+        raise ValueError(f"pursuer policy must be one of {sorted(PURSUER_POLICIES)} or a saved SB3 model (.zip), got {name!r}")
+    return PURSUER_POLICIES[name](env, **kwargs)
+
+
+__all__ = ["PURSUER_POLICIES", "GreedyPursuers", "make_pursuer_policy"]

@@ -1,0 +1,74 @@
+"""What every pursuer controller shares: reading the pursuers' observations and turning inputs into actions.
+
+Controllers only read what the pursuers know: their observations (own states, the evader when visible, the
+entry point and the time since it was seen while it hides), the map (the scenario's zones) and the nominal model
+with its uncertainty set.  They never call ``env.ground_truth()``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from pursuit_env.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class TeamKnowledge:
+    """The pursuers' shared picture at one step (parsed from their observations).
+
+    :ivar states: (n, 6) own states ``[x, y, z, vx, vy, vz]``.
+    :ivar evader: (2,) last known evader position (the current one while visible, the entry point while hidden).
+    :ivar visible: whether the evader is seen this step.
+    :ivar time_since_seen: ``t - tau`` in seconds.
+    :ivar reachable_radius: ``evader_speed * (t - tau)``.
+    """
+
+    states: np.ndarray
+    evader: np.ndarray
+    visible: bool
+    time_since_seen: float
+    reachable_radius: float
+
+
+def pursuer_names(env: Any) -> list[str]:
+    return list(env.unwrapped.pursuers)
+
+
+def read_team(env: Any, observations: dict[str, np.ndarray]) -> TeamKnowledge:
+    """Parse the pursuers' observations (all pursuers must be present)."""
+    names = pursuer_names(env)
+    missing = [a for a in names if a not in observations]
+    if missing:
+        raise ValueError(f"observations must hold every pursuer; missing {missing}")
+    layout = env.unwrapped.observation_layout(names[0])
+    fields = layout.split(np.stack([np.asarray(observations[a], dtype=float) for a in names]))
+    states = fields["own_state"]
+    evader = fields["evader_relative"][0] + states[0, :2]
+    return TeamKnowledge(
+        states=states,
+        evader=evader,
+        visible=bool(fields["evader_visible"][0, 0] > 0.5),
+        time_since_seen=float(fields["time_since_seen"][0, 0]),
+        reachable_radius=float(fields["reachable_radius"][0, 0]),
+    )
+
+
+def input_limits(scenario: Scenario) -> np.ndarray:
+    """``[max dU, max roll, max pitch]``: the inputs that actions of +-1 map to."""
+    return np.array([scenario.max_thrust_deviation, scenario.max_tilt, scenario.max_tilt])
+
+
+def inputs_to_action(u: np.ndarray, scenario: Scenario) -> np.ndarray:
+    """Inputs ``[dU, phi, theta]`` (..., 3) to env actions in [-1, 1] (clipped), float32."""
+    return np.clip(np.asarray(u, dtype=float) / input_limits(scenario), -1.0, 1.0).astype(np.float32)
+
+
+def acceleration_to_inputs(acceleration: np.ndarray, scenario: Scenario) -> np.ndarray:
+    """Invert eq. (6): the inputs that give ``acceleration`` (..., 3) in m/s^2 on the nominal model
+    (``ax = -g theta``, ``ay = g phi``, ``az = -g dU / U*``)."""
+    a = np.asarray(acceleration, dtype=float)
+    g, hover = scenario.g, scenario.hover_thrust
+    return np.stack([-a[..., 2] * hover / g, a[..., 1] / g, -a[..., 0] / g], axis=-1)

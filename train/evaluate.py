@@ -1,0 +1,209 @@
+"""``pursuit-eval``: seeded episodes of a pursuer policy against an evader, with the paper's metrics.
+
+    pursuit-eval                                   # the reference on `paper` against `waypoints`, a table
+    pursuit-eval --pursuers greedy --evader hide --episodes 20 --uncertainty worst --json out.json --plot fig4.png
+
+Episode ``k`` uses seed ``--seed + k``, so two policies evaluated with the same arguments meet the same worlds
+(same spawns, same true models, same scripted evader).  Metric definitions are in ``train.metrics``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import pursuit_env
+from pursuit_env.scenario import UNCERTAINTY_MODES
+
+from .metrics import EpisodeRecorder, EpisodeTrace, aggregate
+from .policies import describe_policies, make_evader, make_pursuers
+
+DEFAULT_EPISODES = 5
+DEFAULT_MAX_STEPS = 400
+
+
+def run_episode(
+    env: Any, pursuers: Any, seed: int, frames: list | None = None
+) -> tuple[dict[str, Any], EpisodeTrace, np.ndarray]:
+    """One episode; returns its summary, its trace and the controller time of every step (ms).
+    ``frames`` collects rendered frames when given."""
+    observations, _ = env.reset(seed=seed)
+    pursuers.reset()
+    recorder = EpisodeRecorder(env)
+    if frames is not None:
+        frames.append(env.render())
+    while env.agents:
+        start = time.perf_counter()
+        actions = pursuers({a: observations[a] for a in env.unwrapped.pursuers})
+        elapsed = time.perf_counter() - start
+        observations, _, _, _, infos = env.step(actions)
+        recorder.observe(elapsed, captured=bool(infos[env.unwrapped.pursuers[0]]["captured"]))
+        if frames is not None:
+            frames.append(env.render())
+    summary = recorder.summary(seed, getattr(pursuers, "fallback_count", 0))
+    return summary, recorder.trace, np.array(recorder.controller_seconds) * 1e3
+
+
+def evaluate(
+    pursuers: str = "reference",
+    evader: str = "waypoints",
+    scenario: str = "paper",
+    uncertainty: str | None = None,
+    seed: int = 0,
+    episodes: int = DEFAULT_EPISODES,
+    max_steps: int | None = DEFAULT_MAX_STEPS,
+    progress: bool = False,
+    video: str | Path | None = None,
+) -> tuple[dict[str, Any], list[EpisodeTrace]]:
+    """Evaluate and return ``({"aggregate": ..., "episodes": [...], "config": ...}, traces)``."""
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    overrides: dict[str, Any] = {}
+    if uncertainty is not None:
+        overrides["uncertainty"] = uncertainty
+    if max_steps is not None:
+        overrides["max_steps"] = max_steps
+    render_mode = "rgb_array" if video is not None else None
+    env = pursuit_env.parallel_env(scenario, render_mode=render_mode, evader_policy=make_evader(evader, scenario), **overrides)
+    policy = make_pursuers(pursuers, env)
+    if video is not None and hasattr(policy, "draw"):
+        env.unwrapped.set_overlay(policy.draw)
+    results, traces, controller_ms = [], [], []
+    iterator = range(episodes)
+    if progress:
+        from tqdm import tqdm
+
+        iterator = tqdm(iterator, desc=f"{pursuers} vs {evader}", unit="episode", file=sys.stderr)
+    frames: list | None = [] if video is not None else None
+    for k in iterator:
+        summary, trace, step_ms = run_episode(env, policy, seed + k, frames if k == 0 else None)
+        results.append(summary)
+        traces.append(trace)
+        controller_ms.append(step_ms)
+    env.close()
+    if video is not None:
+        from pursuit_env.rendering import save_video
+
+        save_video(frames, video, fps=env.metadata["render_fps"])
+    report = {
+        "config": {
+            "pursuers": pursuers,
+            "evader": evader,
+            "scenario": env.unwrapped.scenario.name,
+            "seed": seed,
+            "episodes": episodes,
+            "uncertainty": env.unwrapped.scenario.uncertainty,
+            "max_steps": env.unwrapped.scenario.max_steps,
+        },
+        "aggregate": aggregate(results, np.concatenate(controller_ms)),
+        "episodes": results,
+    }
+    return report, traces
+
+
+def format_table(report: dict[str, Any]) -> str:
+    """The aggregate as a markdown table."""
+    c = report["config"]
+    lines = [
+        f"{c['pursuers']} vs {c['evader']} on {c['scenario']} ({c['episodes']} episodes, seeds {c['seed']}.."
+        f"{c['seed'] + c['episodes'] - 1}, uncertainty {c['uncertainty']}, max {c['max_steps']} steps)",
+        "",
+        "| metric | value |",
+        "|---|---|",
+    ]
+    for key, value in report["aggregate"].items():
+        shown = "n/a" if value is None else (f"{value:.4g}" if isinstance(value, float) else str(value))
+        lines.append(f"| {key} | {shown} |")
+    return "\n".join(lines)
+
+
+def write_csv(report: dict[str, Any], path: str | Path) -> None:
+    episodes = report["episodes"]
+    with open(path, "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(episodes[0]))
+        writer.writeheader()
+        writer.writerows(episodes)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="pursuit-eval",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=describe_policies(),
+    )
+    parser.add_argument("--pursuers", default="reference", help="pursuer policy name or saved SB3 model (.zip)")
+    parser.add_argument("--evader", default="waypoints", help="scripted evader name or saved SB3 model (.zip)")
+    parser.add_argument("--scenario", default="paper", help=f"one of {pursuit_env.scenario_names()} or a .toml path")
+    parser.add_argument("--uncertainty", choices=UNCERTAINTY_MODES, default=None, help="override the scenario's model draw")
+    parser.add_argument("--seed", type=_non_negative_int, default=0, help="seed of the first episode")
+    parser.add_argument("--episodes", type=_positive_int, default=DEFAULT_EPISODES)
+    parser.add_argument("--max-steps", type=_positive_int, default=DEFAULT_MAX_STEPS, help="truncate episodes after this")
+    parser.add_argument("--json", type=Path, default=None, help="write {aggregate, episodes, config} here")
+    parser.add_argument("--csv", type=Path, default=None, help="write one row per episode here")
+    parser.add_argument("--plot", type=Path, default=Path("eval_fig4.png"), help="Figure 4 of the first episode ('' to skip)")
+    parser.add_argument("--video", type=Path, default=None, help="GIF/MP4 of the first episode")
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    for name in ("json", "csv", "plot", "video"):
+        path = getattr(args, name)
+        if path is not None and str(path) and not path.resolve().parent.is_dir():
+            parser.error(f"--{name}: directory {str(path.parent)!r} does not exist")
+    if args.video is not None and args.video.suffix.lower() not in (".gif", ".mp4"):
+        parser.error(f"--video must end in .gif or .mp4, got {str(args.video)!r}")
+    try:
+        report, traces = evaluate(
+            args.pursuers,
+            args.evader,
+            args.scenario,
+            args.uncertainty,
+            args.seed,
+            args.episodes,
+            args.max_steps,
+            progress=not args.no_progress,
+            video=args.video,
+        )
+    except ValueError as exc:
+        parser.error(str(exc))
+    print(format_table(report))
+    if args.json is not None:
+        args.json.write_text(json.dumps(report, indent=2))
+    if args.csv is not None:
+        write_csv(report, args.csv)
+    if args.plot is not None and str(args.plot):
+        from .plots import plot_episode
+
+        scenario = pursuit_env.load_scenario(args.scenario)
+        plot_episode(traces[0], scenario, args.plot, title=f"{args.pursuers} vs {args.evader}, seed {args.seed}")
+        print(f"\nFigure 4 of episode 0 written to {args.plot}")
+    return report
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
+    return value
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,172 @@
+"""Per-episode measurement for ``pursuit-eval``: what the paper plots and what a safety claim needs.
+
+The recorder reads the env's ground truth (an evaluator may; controllers may not).  Definitions:
+
+- ``time_to_capture``: seconds until capture (None if the episode was truncated).
+- ``zone_violations``: pursuer-steps that end inside a zone.
+- ``min_clearance``: the smallest signed distance (m) from any pursuer to any zone over the episode (negative:
+  it was inside).
+- ``mean_hidden_distance``: nearest pursuer's horizontal distance to the true evader, averaged over the steps
+  it hides; ``hidden_distance_ratio`` divides that mean by the mean of the reachable bound ``v_max (t - tau)``
+  over the same steps (the paper's Fig. 4 red line).
+- ``mean_emergence_distance``: nearest pursuer's distance on each step the evader becomes visible again after
+  hiding, averaged over emergences.
+- ``cost_of_capture``: equation (2) for the pursuers' actual positions over the reachable set
+  ``B(e(tau), v_max (t - tau)) ∩ Z_j``, averaged over the hidden steps (uniform density, exact).
+- ``controller_ms_mean`` / ``controller_ms_p95``: wall time of the pursuer policy call per step.
+- ``fallbacks``: solver fallbacks the policy reported (``policy.fallback_count``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from baselines.coverage import capture_cost, reachable_set
+
+
+@dataclass
+class EpisodeTrace:
+    """Arrays over the steps of one episode (index 0 is the reset state)."""
+
+    time: list[float] = field(default_factory=list)
+    pursuers: list[np.ndarray] = field(default_factory=list)  # (n, 2) per step
+    evader: list[np.ndarray] = field(default_factory=list)
+    hidden: list[bool] = field(default_factory=list)
+    min_distance: list[float] = field(default_factory=list)
+    bound: list[float] = field(default_factory=list)  # v_max (t - tau) while hidden, nan otherwise
+
+
+class EpisodeRecorder:
+    """Accumulates one episode's metrics from ``env.unwrapped`` after every step.
+
+    :param env: the ParallelEnv (its ``unwrapped.ground_truth()`` and zones are read).
+    """
+
+    def __init__(self, env: Any) -> None:
+        self.env = env.unwrapped
+        self.scenario = self.env.scenario
+        self.trace = EpisodeTrace()
+        self.controller_seconds: list[float] = []
+        self.violations = 0
+        self.min_clearance = np.inf
+        self.hidden_distances: list[float] = []
+        self.hidden_bounds: list[float] = []
+        self.emergence_distances: list[float] = []
+        self.costs: list[float] = []
+        self.captured_at: float | None = None
+        self._was_hidden = False
+        self.observe()
+
+    def observe(self, controller_seconds: float | None = None, captured: bool = False) -> None:
+        truth = self.env.ground_truth()
+        s = self.scenario
+        p = truth["pursuer_states"][:, :2]
+        e = truth["evader_position"]
+        distance = float(np.min(np.linalg.norm(p - e, axis=1)))
+        _, clearance = self.env.sim.zones.nearest_boundary(p)
+        if self.scenario.zones:
+            self.min_clearance = min(self.min_clearance, float(clearance.min()))
+        self.violations += int(self.env.sim.zones.inside(p).sum()) if controller_seconds is not None else 0
+        hidden = bool(truth["evader_hidden"])
+        bound = np.nan
+        if hidden and truth["entry_point"] is not None:
+            bound = s.evader_speed * truth["time_since_seen"]
+            self.hidden_distances.append(distance)
+            self.hidden_bounds.append(bound)
+            zone = s.polygons[truth["zone_index"]]
+            region = reachable_set(zone, truth["entry_point"], s.evader_speed, truth["time_since_seen"])
+            if not region.is_empty and region.area > 1e-9:
+                self.costs.append(capture_cost(region, p))
+        if self._was_hidden and not hidden:
+            self.emergence_distances.append(distance)
+        self._was_hidden = hidden
+        if controller_seconds is not None:
+            self.controller_seconds.append(controller_seconds)
+        if captured and self.captured_at is None:
+            self.captured_at = truth["time"]
+        t = self.trace
+        t.time.append(truth["time"])
+        t.pursuers.append(p.copy())
+        t.evader.append(e.copy())
+        t.hidden.append(hidden)
+        t.min_distance.append(distance)
+        t.bound.append(bound)
+
+    def summary(self, seed: int, fallbacks: int) -> dict[str, Any]:
+        ms = np.array(self.controller_seconds) * 1e3 if self.controller_seconds else np.zeros(1)
+        hidden_mean = _mean(self.hidden_distances)
+        bound_mean = _mean(self.hidden_bounds)
+        return asdict(
+            EpisodeSummary(
+                seed=seed,
+                captured=self.captured_at is not None,
+                time_to_capture=self.captured_at,
+                steps=len(self.controller_seconds),
+                zone_violations=self.violations,
+                min_clearance=float(self.min_clearance) if np.isfinite(self.min_clearance) else None,
+                hidden_steps=len(self.hidden_distances),
+                mean_hidden_distance=hidden_mean,
+                hidden_distance_ratio=(hidden_mean / bound_mean) if hidden_mean is not None and bound_mean else None,
+                emergences=len(self.emergence_distances),
+                mean_emergence_distance=_mean(self.emergence_distances),
+                cost_of_capture=_mean(self.costs),
+                controller_ms_mean=float(ms.mean()),
+                controller_ms_p95=float(np.percentile(ms, 95)),
+                fallbacks=int(fallbacks),
+            )
+        )
+
+
+@dataclass
+class EpisodeSummary:
+    seed: int
+    captured: bool
+    time_to_capture: float | None
+    steps: int
+    zone_violations: int
+    min_clearance: float | None
+    hidden_steps: int
+    mean_hidden_distance: float | None
+    hidden_distance_ratio: float | None
+    emergences: int
+    mean_emergence_distance: float | None
+    cost_of_capture: float | None
+    controller_ms_mean: float
+    controller_ms_p95: float
+    fallbacks: int
+
+
+def aggregate(episodes: list[dict[str, Any]], controller_ms: np.ndarray | None = None) -> dict[str, Any]:
+    """The aggregate over episodes (means over the episodes where a metric is defined).  ``controller_ms``, every
+    step's controller time, gives the exact mean and 95th percentile; without it they come from the episodes."""
+    if not episodes:
+        raise ValueError("episodes must not be empty")
+    emergence = [d for e in episodes for d in ([e["mean_emergence_distance"]] * e["emergences"] if e["emergences"] else [])]
+    clearances = [e["min_clearance"] for e in episodes if e["min_clearance"] is not None]
+    return {
+        "episodes": len(episodes),
+        "capture_rate": float(np.mean([e["captured"] for e in episodes])),
+        "mean_time_to_capture": _mean([e["time_to_capture"] for e in episodes if e["captured"]]),
+        "zone_violations": int(sum(e["zone_violations"] for e in episodes)),
+        "min_clearance": float(min(clearances)) if clearances else None,
+        "mean_hidden_distance": _mean([e["mean_hidden_distance"] for e in episodes if e["mean_hidden_distance"] is not None]),
+        "hidden_distance_ratio": _mean(
+            [e["hidden_distance_ratio"] for e in episodes if e["hidden_distance_ratio"] is not None]
+        ),
+        "mean_emergence_distance": _mean(emergence),
+        "cost_of_capture": _mean([e["cost_of_capture"] for e in episodes if e["cost_of_capture"] is not None]),
+        "controller_ms_mean": float(np.mean(controller_ms))
+        if controller_ms is not None and len(controller_ms)
+        else float(np.mean([e["controller_ms_mean"] for e in episodes])),
+        "controller_ms_p95": float(np.percentile(controller_ms, 95))
+        if controller_ms is not None and len(controller_ms)
+        else float(np.max([e["controller_ms_p95"] for e in episodes])),
+        "fallbacks": int(sum(e["fallbacks"] for e in episodes)),
+    }
+
+
+def _mean(values: list[float]) -> float | None:
+    return float(np.mean(values)) if values else None

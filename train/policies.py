@@ -1,0 +1,93 @@
+"""Names and saved models that ``pursuit-eval`` and ``pursuit-train`` accept for either side."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import baselines
+from pursuit_env.evaders import EVADER_POLICIES
+
+SB3_ALGORITHMS = ("PPO", "SAC", "TD3", "A2C")
+
+
+def describe_policies() -> str:
+    return (
+        f"pursuer policies: {', '.join(sorted(baselines.PURSUER_POLICIES))} or a saved SB3 model (.zip); "
+        f"evaders: {', '.join(sorted(EVADER_POLICIES))} or a saved SB3 model (.zip)"
+    )
+
+
+def load_model(path: str | Path) -> Any:
+    """Load a saved Stable-Baselines3 model, whichever of PPO/SAC/TD3/A2C saved it."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"saved model {str(path)!r} does not exist")
+    try:
+        import stable_baselines3 as sb3
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise ValueError("loading a saved model needs the train extra: pip install 'pursuit-env[train]'") from exc
+    errors = []
+    for name in SB3_ALGORITHMS:
+        try:
+            return getattr(sb3, name).load(path, device="cpu")
+        except Exception as exc:  # try the next algorithm, report all at the end
+            errors.append(f"{name}: {type(exc).__name__}")
+    raise ValueError(f"{str(path)!r} is not a loadable SB3 model ({'; '.join(errors)})")
+
+
+class ModelEvader:
+    """An evader policy from a saved SB3 model (deterministic actions)."""
+
+    def __init__(self, model: Any) -> None:
+        self.model = model
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        action, _ = self.model.predict(np.asarray(observation, dtype=np.float32), deterministic=True)
+        return np.asarray(action, dtype=np.float32)
+
+
+class ModelPursuers:
+    """Pursuers from a saved SB3 model trained with parameter sharing: one network, each pursuer's observation."""
+
+    name = "model"
+
+    def __init__(self, model: Any, env: Any) -> None:
+        self.model = model
+        self.names = list(env.unwrapped.pursuers)
+        self.fallback_count = 0
+        self.diagnostics: dict[str, Any] = {}
+
+    def reset(self) -> None:
+        self.fallback_count = 0
+
+    def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        batch = np.stack([observations[a] for a in self.names]).astype(np.float32)
+        actions, _ = self.model.predict(batch, deterministic=True)
+        return {a: np.asarray(actions[i], dtype=np.float32) for i, a in enumerate(self.names)}
+
+
+def _is_model_path(spec: Any) -> bool:
+    return isinstance(spec, (str, Path)) and str(spec).endswith(".zip")
+
+
+def make_evader(spec: str | Path | Any, scenario: Any = None) -> Any:
+    """A scripted evader name, a saved model path, or a callable (returned as is)."""
+    if _is_model_path(spec):
+        return ModelEvader(load_model(spec))
+    if isinstance(spec, str) and spec not in EVADER_POLICIES:
+        raise ValueError(f"evader must be one of {sorted(EVADER_POLICIES)} or a saved SB3 model (.zip), got {spec!r}")
+    return spec
+
+
+def make_pursuers(spec: str | Path | Any, env: Any) -> Any:
+    """A pursuer controller for ``env`` from a name in ``baselines.PURSUER_POLICIES`` or a saved model path."""
+    if _is_model_path(spec):
+        return ModelPursuers(load_model(spec), env)
+    if isinstance(spec, str):
+        return baselines.make_pursuer_policy(spec, env)
+    if callable(spec):
+        return spec
+    raise ValueError(f"pursuers must be a policy name or a saved model path, got {type(spec).__name__}")
