@@ -12,9 +12,13 @@ from collections.abc import Callable
 from typing import Any
 
 from .greedy import GreedyPursuers
+from .reference import EntryHoverPursuers, ReferencePursuers, UniformPerimeterPursuers
 
 PURSUER_POLICIES: dict[str, Callable[..., Any]] = {
+    "reference": ReferencePursuers,
     "greedy": GreedyPursuers,
+    "entry_hover": EntryHoverPursuers,
+    "uniform_perimeter": UniformPerimeterPursuers,
 }
 
 
@@ -25,4 +29,11 @@ def make_pursuer_policy(name: str, env: Any, **kwargs: Any) -> Any:
     return PURSUER_POLICIES[name](env, **kwargs)
 
 
-__all__ = ["PURSUER_POLICIES", "GreedyPursuers", "make_pursuer_policy"]
+__all__ = [
+    "PURSUER_POLICIES",
+    "EntryHoverPursuers",
+    "GreedyPursuers",
+    "ReferencePursuers",
+    "UniformPerimeterPursuers",
+    "make_pursuer_policy",
+]
