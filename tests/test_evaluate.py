@@ -1,0 +1,69 @@
+"""pursuit-eval: outputs, metrics against the episode, and argument errors."""
+
+import json
+
+import numpy as np
+import pytest
+
+from train import evaluate
+from train.metrics import aggregate
+
+
+def test_cli_writes_json_csv_plot_and_prints_the_table(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    report = evaluate.main(["--pursuers", "greedy", "--evader", "hide", "--episodes", "2", "--max-steps", "120",
+                            "--json", str(out), "--csv", str(tmp_path / "r.csv"), "--plot", str(tmp_path / "f.png"),
+                            "--no-progress"])
+    text = capsys.readouterr().out
+    assert "| capture_rate |" in text and "greedy vs hide on paper" in text
+    data = json.loads(out.read_text())
+    keys = {"capture_rate", "mean_time_to_capture", "zone_violations", "min_clearance", "mean_hidden_distance",
+            "mean_emergence_distance", "cost_of_capture", "controller_ms_mean", "controller_ms_p95", "fallbacks"}
+    assert keys <= set(data["aggregate"]) and len(data["episodes"]) == 2
+    assert data == json.loads(json.dumps(report))
+    assert (tmp_path / "f.png").stat().st_size > 10_000
+    assert len((tmp_path / "r.csv").read_text().splitlines()) == 3
+    assert [e["seed"] for e in data["episodes"]] == [0, 1]
+
+
+def test_metrics_match_the_episode_they_measure():
+    report, traces = evaluate.evaluate("greedy", "hide", "paper", episodes=1, max_steps=200)
+    episode, trace = report["episodes"][0], traces[0]
+    hidden = np.array(trace.hidden)
+    distance = np.array(trace.min_distance)
+    assert episode["hidden_steps"] == int(hidden.sum())
+    if hidden.any():
+        assert episode["mean_hidden_distance"] == pytest.approx(distance[hidden].mean())
+    assert episode["steps"] == len(trace.time) - 1
+    assert episode["captured"] == (episode["time_to_capture"] is not None)
+
+
+def test_same_arguments_same_report():
+    a, _ = evaluate.evaluate("greedy", "waypoints", "two_zones", uncertainty="time_varying", episodes=2, max_steps=80)
+    b, _ = evaluate.evaluate("greedy", "waypoints", "two_zones", uncertainty="time_varying", episodes=2, max_steps=80)
+    strip = lambda r: [{k: v for k, v in e.items() if not k.startswith("controller_ms")} for e in r["episodes"]]  # noqa: E731
+    assert strip(a) == strip(b)
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--episodes", "0"], "--episodes"),
+        (["--pursuers", "psychic"], "pursuer policy must be one of"),
+        (["--evader", "ghost"], "evader must be one of"),
+        (["--scenario", "moon"], "scenario must be one of"),
+        (["--uncertainty", "maybe"], "--uncertainty"),
+        (["--json", "/nonexistent/dir/x.json"], "--json"),
+        (["--video", "x.avi"], "--video"),
+        (["--pursuers", "missing_model.zip"], "does not exist"),
+    ],
+)
+def test_bad_arguments_exit_with_a_message(argv, message, capsys):
+    with pytest.raises(SystemExit):
+        evaluate.main([*argv, "--no-progress", "--plot", ""])
+    assert message in capsys.readouterr().err
+
+
+def test_aggregate_rejects_no_episodes():
+    with pytest.raises(ValueError, match="episodes"):
+        aggregate([])

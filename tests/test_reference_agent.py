@@ -1,0 +1,131 @@
+"""The reference agent end to end on short episodes: safe, finite, in limits, blind to the ground truth."""
+
+import numpy as np
+import pytest
+
+import baselines
+import pursuit_env
+from baselines import ReferencePursuers
+
+
+def _episode(env, controller, seed, steps):
+    obs, _ = env.reset(seed=seed)
+    controller.reset()
+    violations, actions_seen = 0, []
+    for _ in range(steps):
+        if not env.agents:
+            break
+        actions = controller({a: obs[a] for a in env.unwrapped.pursuers})
+        actions_seen.append(np.stack(list(actions.values())))
+        obs, _, _, _, info = env.step(actions)
+        violations += info["pursuer_0"]["pursuers_in_zones"]
+    return violations, np.array(actions_seen)
+
+
+class _Blindfold:
+    """Make ground_truth() fail while the controller runs (it may only use observations)."""
+
+    def __init__(self, env):
+        self.env = env
+
+    def __enter__(self):
+        self.saved = self.env.unwrapped.ground_truth
+        self.env.unwrapped.ground_truth = lambda: pytest.fail("controller read the ground truth")
+
+    def __exit__(self, *exc):
+        self.env.unwrapped.ground_truth = self.saved
+
+
+@pytest.mark.parametrize("name", ["reference", "entry_hover", "uniform_perimeter"])
+def test_coverage_variants_stay_out_of_zones_while_the_evader_hides(name):
+    env = pursuit_env.parallel_env("paper", evader_policy="hide", uncertainty="worst")
+    controller = baselines.make_pursuer_policy(name, env)
+    obs, _ = env.reset(seed=1)
+    controller.reset()
+    hidden = 0
+    for _ in range(150):
+        with _Blindfold(env):
+            actions = controller(obs)
+        for a in actions.values():
+            assert a.shape == (3,) and a.dtype == np.float32 and np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1)
+        obs, _, _, _, info = env.step(actions)
+        assert info["pursuer_0"]["pursuers_in_zones"] == 0
+        hidden += not info["pursuer_0"]["evader_visible"]
+        if not env.agents:
+            break
+    assert hidden > 20  # the coverage stage really ran
+    d = controller.diagnostics
+    assert d["dummy_evaders"].shape == (3, 2) and len(d["ellipses"]) == 3
+    assert not env.unwrapped.sim.zones.inside(d["dummy_evaders"]).any()
+
+
+def test_hiding_phase_targets_lie_on_the_zone_boundary_and_cells_cover_the_reachable_set():
+    env = pursuit_env.parallel_env("paper", evader_policy="hide")
+    controller = ReferencePursuers(env)
+    obs, _ = env.reset(seed=1)
+    controller.reset()
+    checked = 0
+    for _ in range(150):
+        actions = controller(obs)
+        d = controller.diagnostics
+        if d.get("region") is not None and d.get("cells"):
+            zone = env.unwrapped.scenario.polygons[d["zone_index"]]
+            for t in d["targets"]:
+                assert zone.exterior.distance(__import__("shapely").Point(t)) < 1e-9
+            assert sum(c.area for c in d["cells"]) == pytest.approx(d["region"].area, rel=1e-6)
+            checked += 1
+        obs, *_ = env.step(actions)
+        if not env.agents:
+            break
+    assert checked > 10
+
+
+def test_failed_solves_fall_back_safely_and_are_counted(monkeypatch):
+    env = pursuit_env.parallel_env("paper", evader_policy="waypoints", uncertainty="time_varying")
+    controller = ReferencePursuers(env, resolve="every_step")
+    calls = {"n": 0}
+    real = controller.rmpc._solve_problem
+
+    def flaky(problem):  # every third solve fails like a crashed solver
+        calls["n"] += 1
+        if calls["n"] % 3 == 0:
+            return "solver_error_injected"
+        return real(problem)
+
+    monkeypatch.setattr(controller.rmpc, "_solve_problem", flaky)
+    violations, actions = _episode(env, controller, seed=2, steps=80)
+    assert violations == 0
+    assert np.all(np.isfinite(actions)) and np.all(np.abs(actions) <= 1)
+    assert controller.fallback_count > 0
+    assert sum(controller.fallbacks[k] for k in ("previous_gain", "backoff", "hover")) > 0
+
+
+def test_solver_that_always_fails_ends_in_hover_not_nan(monkeypatch):
+    env = pursuit_env.parallel_env("paper", evader_policy="random")
+    controller = ReferencePursuers(env)
+    monkeypatch.setattr(controller.rmpc, "_solve_problem", lambda problem: "infeasible")
+    violations, actions = _episode(env, controller, seed=0, steps=30)
+    assert violations == 0 and np.all(np.isfinite(actions))
+    assert controller.fallbacks["hover"] == 30 * 3
+
+
+def test_certified_reuse_solves_less_with_the_same_safety():
+    env = pursuit_env.parallel_env("paper", evader_policy="waypoints")
+    counts = {}
+    for mode in ("every_step", "certified"):
+        controller = ReferencePursuers(env, resolve=mode)
+        violations, _ = _episode(env, controller, seed=3, steps=60)
+        assert violations == 0
+        counts[mode] = controller.solves
+    assert counts["every_step"] >= 3 * 60 - 3
+    assert counts["certified"] < counts["every_step"]
+
+
+def test_bad_arguments():
+    env = pursuit_env.parallel_env("paper")
+    with pytest.raises(ValueError, match="resolve must be one of"):
+        ReferencePursuers(env, resolve="sometimes")
+    with pytest.raises(ValueError, match="max_backoffs"):
+        ReferencePursuers(env, max_backoffs=-1)
+    with pytest.raises(ValueError, match="pursuer policy must be one of"):
+        baselines.make_pursuer_policy("telepathic", env)
