@@ -79,6 +79,8 @@ CLARABEL_DEFAULTS: dict[str, object] = {
 }
 #: States with a smaller norm are treated as being at the target (``gamma = 0``, ``u = 0``).
 _ZERO_STATE = 1e-12
+#: ... and are solved as if they were this far (in the units of x) along the first state axis.
+_ZERO_REF = 1e-6
 #: Above this many Proposition-2 vertices :meth:`RobustMPC.certificate_holds` uses the triangle-inequality bound.
 _MAX_CERT_VERTICES = 4096
 
@@ -448,9 +450,9 @@ class RobustMPC:
         s = float(np.linalg.norm(x))
         at_target = s <= _ZERO_STATE
         if at_target:
-            # gamma = 0 is the infimum but not attained (Q -> 0); any (Q, G) that satisfies the x-independent
-            # constraints certifies x = 0, so solve at unit scale for a fixed direction to get a usable gain.
-            s = 1.0
+            # gamma = 0 is the infimum but not attained (Q -> 0).  Any (Q, G) that satisfies the x-independent
+            # constraints certifies x = 0, so solve for the nearby state _ZERO_REF * e_1 to get a usable gain.
+            s = _ZERO_REF
             x_n = np.eye(self.n_x)[0]
         else:
             x_n = x / s
