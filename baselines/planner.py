@@ -55,6 +55,7 @@ DEFAULT_SPACING = 0.05
 DEFAULT_THETA_P = 0.5
 
 _CHECK_TOL = 1e-6  # accepted constraint violation of a returned SDP solution (relative to the bound)
+_POINT_LIKE = 1e-12  # segments shorter than this (metres) are treated as their start point
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -119,8 +120,8 @@ def line_of_sight(p: np.ndarray, q: np.ndarray, zones: Polygon | Sequence[Polygo
     """The paper's ``los(p, q)``: True unless ``line(p, q)`` crosses a no-fly zone.
 
     "Crosses" is read as "meets the zone's interior": a segment that only touches a zone's boundary (grazes a vertex,
-    runs along an edge, ends on the boundary) has line of sight.  A degenerate segment (``p == q``) has line of sight
-    when the point is not in a zone's interior.  Prepared zones (``shapely.prepare``) make this faster.
+    runs along an edge, ends on the boundary) has line of sight.  A degenerate segment (``||p - q|| <= 1e-12``) has
+    line of sight when ``p`` is not in a zone's interior.  Prepared zones (``shapely.prepare``) make this faster.
 
     :param p: shape (2,) or (n, 2).
     :param q: shape (2,) or (n, 2), broadcast against ``p``.
@@ -130,7 +131,8 @@ def line_of_sight(p: np.ndarray, q: np.ndarray, zones: Polygon | Sequence[Polygo
     a, b = _points("p", p), _points("q", q)
     scalar = a.ndim == 1 and b.ndim == 1
     a2, b2 = np.broadcast_arrays(np.atleast_2d(a), np.atleast_2d(b))
-    return _los(a2, b2, _zones(zones))[0] if scalar else _los(a2, b2, _zones(zones))
+    visible = _los(a2, b2, _zones(zones))
+    return bool(visible[0]) if scalar else visible
 
 
 def _los(a: np.ndarray, b: np.ndarray, zones: Sequence[Polygon]) -> np.ndarray:
@@ -139,7 +141,7 @@ def _los(a: np.ndarray, b: np.ndarray, zones: Sequence[Polygon]) -> np.ndarray:
     visible = np.ones(n, dtype=bool)
     if n == 0 or not zones:
         return visible
-    degenerate = np.all(a == b, axis=1)
+    degenerate = np.linalg.norm(a - b, axis=1) <= _POINT_LIKE
     proper = ~degenerate
     if np.any(proper):
         lines = shapely.linestrings(np.stack([a[proper], b[proper]], axis=1))
@@ -223,16 +225,46 @@ def _sym(q: cp.Expression) -> cp.Expression:
     return cp.bmat([[q[0], q[1]], [q[1], q[2]]])
 
 
-def _solve_with_fallback(problem: cp.Problem) -> bool:
-    """Solve with Clarabel, then SCS; True when a solution (optimal or optimal-inaccurate) was found."""
-    for solver in (cp.CLARABEL, cp.SCS):
-        try:
-            problem.solve(solver=solver)
-        except cp.error.SolverError:
-            continue
-        if problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-            return True
-    return False
+def _max_log_det(rows: np.ndarray, *, gap: float = 1e-12) -> np.ndarray:
+    """``argmax log det S(a) s.t. rows @ a <= 1`` with ``S(a) = [[a0, a1], [a1, a2]]``: a barrier method.
+
+    Newton's method on ``-t log det S(a) - sum_k log(1 - rows_k . a)`` with a feasible backtracking line search, ``t``
+    growing tenfold until the duality gap ``m / t`` is below ``gap``.  Three unknowns, so every step is exact linear
+    algebra; this is more accurate than a conic solver's exponential cone (about 1e-5 relative with defaults).
+
+    :param rows: constraint rows, shape (m, 3), such that the problem is bounded (points spanning the plane).
+    :returns: ``a``, shape (3,).
+    """
+    basis = np.array([[[1.0, 0.0], [0.0, 0.0]], [[0.0, 1.0], [1.0, 0.0]], [[0.0, 0.0], [0.0, 1.0]]])
+    a = np.array([1.0, 0.0, 1.0]) * 0.5 / float(np.max(rows[:, 0] + rows[:, 2]))  # strictly feasible
+    m = len(rows)
+
+    def objective(x: np.ndarray, t: float) -> float:
+        slack = 1.0 - rows @ x
+        det = x[0] * x[2] - x[1] ** 2
+        if np.any(slack <= 0) or det <= 0 or x[0] <= 0:
+            return math.inf
+        return -t * math.log(det) - float(np.sum(np.log(slack)))
+
+    t = 1.0
+    while True:
+        for _ in range(100):
+            S_inv = np.linalg.inv(np.array([[a[0], a[1]], [a[1], a[2]]]))
+            slack = 1.0 - rows @ a
+            grad = -t * np.einsum("ij,kji->k", S_inv, basis) + rows.T @ (1.0 / slack)
+            SB = np.einsum("ij,kjl->kil", S_inv, basis)
+            hess = t * np.einsum("kij,lji->kl", SB, SB) + (rows / slack[:, None] ** 2).T @ rows
+            step = -np.linalg.solve(hess, grad)
+            decrement = float(-grad @ step)
+            if decrement / 2 <= 1e-14:
+                break
+            size, f0 = 1.0, objective(a, t)
+            while objective(a + size * step, t) > f0 - 0.25 * size * decrement and size > 1e-12:
+                size *= 0.5
+            a = a + size * step
+        if m / t < gap:
+            return a
+        t *= 10.0
 
 
 def bounding_ellipse(zone: Polygon, r_min: float, *, quad_segs: int = 16) -> Ellipse:
@@ -246,14 +278,13 @@ def bounding_ellipse(zone: Polygon, r_min: float, *, quad_segs: int = 16) -> Ell
 
     That set is replaced by the polygon shapely's buffer makes of ``conv(Z)`` with radius ``r_min / cos(pi / (4
     quad_segs))``, whose edges are tangent to (so contain) the exact arcs; the ellipse is then the solution of
-    ``max log det A s.t. (x_k - c)^T A (x_k - c) <= 1`` over that polygon's vertices (an exponential-cone/SDP problem,
-    solved once per zone), rescaled so that no vertex is outside.  The result is conservative by at most
+    ``max log det A s.t. (x_k - c)^T A (x_k - c) <= 1`` over that polygon's vertices (solved once per zone by a
+    barrier method to a duality gap of 1e-12), rescaled so that no vertex is outside.  The result is conservative by at most
     ``r_min (1 / cos(pi / (4 quad_segs)) - 1)`` (0.2 % of ``r_min`` for the default).
 
     :param zone: the no-fly zone (Polygon, non-convex allowed).  Its centroid may lie outside it (a U shape).
     :param r_min: required clearance in metres (>= 0; 0 gives the minimum-area ellipse through the hull).
     :param quad_segs: buffer segments per quarter circle (>= 1).
-    :raises RuntimeError: if neither Clarabel nor SCS solves the (always feasible) problem.
     """
     (zone,) = _zones([zone])
     if not np.isfinite(r_min) or r_min < 0:
@@ -265,12 +296,8 @@ def bounding_ellipse(zone: Polygon, r_min: float, *, quad_segs: int = 16) -> Ell
         hull = hull.buffer(r_min / math.cos(math.pi / (4 * segs)), quad_segs=segs)
     verts = np.asarray(hull.exterior.coords)[:-1] - center
     scale = float(np.max(np.linalg.norm(verts, axis=1)))
-    rows = _quad_rows(verts / scale)  # solve in units of the farthest vertex for conditioning
-    a = cp.Variable(3)
-    problem = cp.Problem(cp.Maximize(cp.log_det(_sym(a))), [rows @ a <= 1.0])
-    if not _solve_with_fallback(problem) or a.value is None:
-        raise RuntimeError(f"bounding_ellipse: the solvers failed ({problem.status})")
-    shape = np.array([[a.value[0], a.value[1]], [a.value[1], a.value[2]]]) / scale**2
+    a = _max_log_det(_quad_rows(verts / scale))  # in units of the farthest vertex, for conditioning
+    shape = np.array([[a[0], a[1]], [a[1], a[2]]]) / scale**2
     worst = float(np.max(_quad_rows(verts) @ np.array([shape[0, 0], shape[0, 1], shape[1, 1]])))
     if worst > 1.0:
         shape = shape / worst
@@ -688,7 +715,7 @@ class Planner:
         """Whether each segment keeps at least ``clearance`` from every zone (implies line of sight); (n,) bool."""
         starts, ends = np.broadcast_arrays(np.atleast_2d(starts), np.atleast_2d(ends))
         out = np.zeros(len(starts), dtype=bool)
-        proper = np.any(starts != ends, axis=1)
+        proper = np.linalg.norm(starts - ends, axis=1) > _POINT_LIKE
         if np.any(proper):
             lines = shapely.linestrings(np.stack([starts[proper], ends[proper]], axis=1))
             out[proper] = ~shapely.dwithin(self._union, lines, self.clearance)
@@ -727,7 +754,7 @@ class Planner:
         """``(k, x_z)`` of Procedure 1's step 2 when ``line(p, e)`` is closer than ``clearance`` to zone k, else None."""
         if not self.zones:
             return None
-        seg = LineString([p, e]) if np.any(p != e) else Point(p)
+        seg = LineString([p, e]) if np.linalg.norm(p - e) > _POINT_LIKE else Point(p)
         dist = shapely.distance(self._zone_array, seg)
         k = int(np.argmin(dist))
         if dist[k] >= self.clearance:
