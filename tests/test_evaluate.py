@@ -11,7 +11,7 @@ from train.metrics import aggregate
 
 def test_cli_writes_json_csv_plot_and_prints_the_table(tmp_path, capsys):
     out = tmp_path / "r.json"
-    report = evaluate.main(["--pursuers", "greedy", "--evader", "hide", "--episodes", "2", "--max-steps", "120",
+    report = evaluate.cli(["--pursuers", "greedy", "--evader", "hide", "--episodes", "2", "--max-steps", "120",
                             "--json", str(out), "--csv", str(tmp_path / "r.csv"), "--plot", str(tmp_path / "f.png"),
                             "--no-progress"])
     text = capsys.readouterr().out
@@ -60,7 +60,7 @@ def test_same_arguments_same_report():
 )
 def test_bad_arguments_exit_with_a_message(argv, message, capsys):
     with pytest.raises(SystemExit):
-        evaluate.main([*argv, "--no-progress", "--plot", ""])
+        evaluate.cli([*argv, "--no-progress", "--plot", ""])
     assert message in capsys.readouterr().err
 
 

@@ -154,7 +154,8 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> dict[str, Any]:
+def cli(argv: list[str] | None = None) -> dict[str, Any]:
+    """Run the command line and return the report (``main`` is the console-script entry point)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     for name in ("json", "csv", "plot", "video"):
@@ -189,6 +190,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         plot_episode(traces[0], scenario, args.plot, title=f"{args.pursuers} vs {args.evader}, seed {args.seed}")
         print(f"\nFigure 4 of episode 0 written to {args.plot}")
     return report
+
+
+def main(argv: list[str] | None = None) -> None:
+    cli(argv)
 
 
 def _positive_int(text: str) -> int:
