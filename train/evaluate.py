@@ -148,7 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--max-steps", type=_positive_int, default=DEFAULT_MAX_STEPS, help="truncate episodes after this")
     parser.add_argument("--json", type=Path, default=None, help="write {aggregate, episodes, config} here")
     parser.add_argument("--csv", type=Path, default=None, help="write one row per episode here")
-    parser.add_argument("--plot", type=Path, default=Path("eval_fig4.png"), help="Figure 4 of the first episode ('' to skip)")
+    parser.add_argument("--plot", type=_optional_path, default=Path("eval_fig4.png"),
+                        help="Figure 4 of the first episode ('' to skip)")
     parser.add_argument("--video", type=Path, default=None, help="GIF/MP4 of the first episode")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return parser
@@ -160,7 +161,7 @@ def cli(argv: list[str] | None = None) -> dict[str, Any]:
     args = parser.parse_args(argv)
     for name in ("json", "csv", "plot", "video"):
         path = getattr(args, name)
-        if path is not None and str(path) and not path.resolve().parent.is_dir():
+        if path is not None and not path.resolve().parent.is_dir():
             parser.error(f"--{name}: directory {str(path.parent)!r} does not exist")
     if args.video is not None and args.video.suffix.lower() not in (".gif", ".mp4"):
         parser.error(f"--video must end in .gif or .mp4, got {str(args.video)!r}")
@@ -183,7 +184,7 @@ def cli(argv: list[str] | None = None) -> dict[str, Any]:
         args.json.write_text(json.dumps(report, indent=2))
     if args.csv is not None:
         write_csv(report, args.csv)
-    if args.plot is not None and str(args.plot):
+    if args.plot is not None:
         from .plots import plot_episode
 
         scenario = pursuit_env.load_scenario(args.scenario)
@@ -194,6 +195,10 @@ def cli(argv: list[str] | None = None) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> None:
     cli(argv)
+
+
+def _optional_path(text: str) -> Path | None:
+    return Path(text) if text else None
 
 
 def _positive_int(text: str) -> int:
