@@ -12,6 +12,7 @@ from gymnasium import spaces
 from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils import parallel_to_aec
 
+from .actions import check_action
 from .evaders import EvaderPolicy, make_evader_policy
 from .observations import evader_space
 from .scenario import Scenario
@@ -109,9 +110,10 @@ class PursuitEvasionEnv(ParallelEnv):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode
-        self.sim = Simulation(self.scenario, n_worlds=1)
-        self.pursuers = [f"pursuer_{i}" for i in range(self.scenario.n_pursuers)]
         self.evader_policy = make_evader_policy(evader_policy) if evader_policy is not None else None
+        policies = [self.evader_policy] if self.evader_policy is not None else None
+        self.sim = Simulation(self.scenario, n_worlds=1, evader_policies=policies)
+        self.pursuers = [f"pursuer_{i}" for i in range(self.scenario.n_pursuers)]
         self.possible_agents = self.pursuers + ([] if self.evader_policy is not None else [EVADER])
         self.agents: list[str] = []
         self._pursuer_space = self.sim.pursuer_layout.space()
@@ -159,9 +161,6 @@ class PursuitEvasionEnv(ParallelEnv):
         self.sim.reset(seeds=[seed])
         self._has_reset = True
         self.agents = self.possible_agents[:]
-        if self.evader_policy is not None and hasattr(self.evader_policy, "reset"):
-            child = np.random.default_rng(self.sim.rngs[0].integers(0, 2**63))
-            self.evader_policy.reset(self.scenario, child)
         self.trail = [self.sim.pursuer_state[0, :, :2].copy()]
         self._evader_trail = [self.sim.evader_position[0].copy()]
         self.last_outcome = None
@@ -179,16 +178,14 @@ class PursuitEvasionEnv(ParallelEnv):
         for i, agent in enumerate(self.pursuers):
             if agent not in actions:
                 raise ValueError(f"no action for live agent {agent!r}")
-            pursuer_actions[0, i] = _checked_action(agent, actions[agent], 3)
-        if self.evader_policy is not None:
-            evader_obs = self.sim.observe()[1][0]
-            evader_action = _checked_action(EVADER, self.evader_policy(evader_obs), 2, source="evader_policy")
-        else:
+            pursuer_actions[0, i] = check_action(agent, actions[agent], 3)
+        evader_actions = None
+        if self.evader_policy is None:
             if EVADER not in actions:
                 raise ValueError(f"no action for live agent {EVADER!r}")
-            evader_action = _checked_action(EVADER, actions[EVADER], 2)
+            evader_actions = check_action(EVADER, actions[EVADER], 2)[None]
 
-        outcome = self.sim.step(pursuer_actions, evader_action[None])
+        outcome = self.sim.step(pursuer_actions, evader_actions)
         self.last_outcome = outcome
         if self.render_mode is not None:
             self.trail.append(self.sim.pursuer_state[0, :, :2].copy())
@@ -261,18 +258,6 @@ class PursuitEvasionEnv(ParallelEnv):
             self._renderer.close()
             self._renderer = None
         self._closed = True
-
-
-def _checked_action(agent: str, action: Any, size: int, source: str = "action") -> np.ndarray:
-    try:
-        array = np.asarray(action, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{source} for agent {agent!r} must be a numeric array of shape ({size},), got {action!r}") from exc
-    if array.shape != (size,):
-        raise ValueError(f"{source} for agent {agent!r} must have shape ({size},), got {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"{source} for agent {agent!r} must be finite (no NaN or inf), got {array.tolist()}")
-    return array
 
 
 def parallel_env(

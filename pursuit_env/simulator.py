@@ -8,11 +8,14 @@ actions, never on how many worlds are stepped beside it.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from .dynamics import UncertaintySet, quadrotor_model
+from .actions import check_action
 from .geometry import ZoneMap, ray_directions
 from .observations import evader_layout, pursuer_layout, state_layout
 from .scenario import Scenario
@@ -49,11 +52,16 @@ class Simulation:
 
     :param scenario: the world.
     :param n_worlds: number of worlds stepped together (>= 1).
+    :param evader_policies: optional scripted evader per world (see ``pursuit_env.evaders``); each is reset with a
+        generator derived from its world's seed, and drives the evader when ``step`` gets no evader actions.
     """
 
-    def __init__(self, scenario: Scenario, n_worlds: int = 1) -> None:
+    def __init__(self, scenario: Scenario, n_worlds: int = 1, evader_policies: Sequence[Any] | None = None) -> None:
         if isinstance(n_worlds, bool) or not isinstance(n_worlds, (int, np.integer)) or n_worlds < 1:
             raise ValueError(f"n_worlds must be an integer >= 1, got {n_worlds!r}")
+        if evader_policies is not None and len(evader_policies) != n_worlds:
+            raise ValueError(f"evader_policies must hold one policy per world ({n_worlds}), got {len(evader_policies)}")
+        self.evader_policies = list(evader_policies) if evader_policies is not None else None
         s = self.scenario = scenario
         self.n_worlds = W = int(n_worlds)
         self.n_pursuers = n = s.n_pursuers
@@ -117,6 +125,18 @@ class Simulation:
         else:
             self.zeta[w] = self.uncertainty.sample_zeta(rng, (self.n_pursuers,), vertex=(mode == "worst"))
         self.A[w], self.B[w] = self.uncertainty.matrices(self.zeta[w])
+        if self.evader_policies is not None and hasattr(self.evader_policies[w], "reset"):
+            self.evader_policies[w].reset(self.scenario, np.random.default_rng(rng.integers(0, 2**63)))
+
+    def scripted_evader_actions(self) -> np.ndarray:
+        """Each world's scripted evader action for the current observation, shape (W, 2) (checked)."""
+        if self.evader_policies is None:
+            raise RuntimeError("this simulation has no evader_policies")
+        evader_obs = self.observe()[1]
+        return np.stack([
+            check_action("evader", policy(evader_obs[w]), 2, source="evader_policy")
+            for w, policy in enumerate(self.evader_policies)
+        ])
 
     def _draw_free(self, rng: np.random.Generator, region: tuple | None, evader: np.ndarray | None) -> np.ndarray:
         """A uniform point of ``region`` (default arena) at least ``spawn_clearance`` from every zone and, when
@@ -139,13 +159,16 @@ class Simulation:
         )
 
     # ------------------------------------------------------------------ step
-    def step(self, pursuer_actions: np.ndarray, evader_actions: np.ndarray) -> StepOutcome:
+    def step(self, pursuer_actions: np.ndarray, evader_actions: np.ndarray | None = None) -> StepOutcome:
         """Advance every world by one step.
 
         :param pursuer_actions: (W, n, 3) in [-1, 1] (clipped), scaled to ``[dU, phi, theta]`` limits.
-        :param evader_actions: (W, 2); the norm is clipped to 1 and scaled to ``evader_speed``.
+        :param evader_actions: (W, 2); the norm is clipped to 1 and scaled to ``evader_speed``.  ``None``: the
+            scripted ``evader_policies`` act.
         """
         s = self.scenario
+        if evader_actions is None:
+            evader_actions = self.scripted_evader_actions()
         if s.uncertainty == "time_varying":
             for w in range(self.n_worlds):
                 self.zeta[w] = self.uncertainty.sample_zeta(self.rngs[w], (self.n_pursuers,))
