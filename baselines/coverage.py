@@ -471,7 +471,9 @@ def lloyd_steps(
     centroid.  With ``empty="relocate"`` (default) the lowest-index such generator is moved, once per step, to the
     vertex of the most costly cell farthest from that cell's generator: a point of the region's closure where the new
     generator is strictly nearest, so its next cell is non-empty, and the cost of capture cannot increase (a
-    generator that owned nothing is removed, one is added).  With ``empty="keep"`` it stays where it is.
+    generator that owned nothing is removed, one is added); with a density that vanishes near that vertex the new cell
+    can have zero mass again and the generator is relocated again (within ``max_iter``).  With ``empty="keep"`` it
+    stays where it is.
 
     Coincident generators are first spread apart deterministically (by ``1e-3`` of the region's diameter, see
     :func:`_separate_coincident`); generators outside the region are fine.  The cost of capture never increases from
@@ -502,6 +504,8 @@ def lloyd_steps(
         cells = voronoi_cells(region, current)
         mass, first, second = _moments(cells, current, density, subdivisions)
         has_mass = mass > 0.0
+        if not np.any(has_mass):
+            raise ValueError("density must have a positive integral over region")
         centroids = current.copy()
         centroids[has_mass] += first[has_mass] / mass[has_mass, None]
         shift = float(np.max(np.linalg.norm(centroids - current, axis=1)[has_mass], initial=0.0))

@@ -13,10 +13,12 @@ The paper's Section II as pure functions of arrays and shapely polygons (no envi
 Defaults (the paper's scenario: a 5 m x 4 m arena, a zone about 1.5 m across, evader at 0.25 m/s, dt = 0.1 s):
 ``r_min = 0.15`` m, ``r_max = 1.0`` m, ``eps = 0.05``, boundary sample spacing 0.05 m, ``theta_p = 0.5``, at most
 10 outer iterations of Algorithm 1 and 30 back-off steps (step 21 halves the evader-pursuer distance, so 30 steps
-reach ``1e-9`` of it).
+reach ``1e-9`` of it); Procedure 1's clearance ``1.05 r_min sqrt(1 + eps)`` (0.161 m) and the margin of ``E_Z``
+``1.2 r_min sqrt(1 + eps)`` (0.184 m), see :class:`Planner` for why they exceed ``r_min``.
 
 Conventions: points are numpy arrays in metres, shape (2,) or (n, 2), columns (x, y); zones are shapely Polygons
-(non-convex allowed), in free space means outside every closed zone.
+(non-convex allowed), in free space means outside every closed zone.  Compiled SDPs and planners are cached at module
+level and mutated when re-solved (cvxpy Parameters): share them across threads only with a lock.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import cvxpy as cp
 import numpy as np
@@ -918,7 +921,7 @@ def plan(
     r_min: float = DEFAULT_R_MIN,
     r_max: float = DEFAULT_R_MAX,
     eps: float = DEFAULT_EPS,
-    **options: float,
+    **options: Any,
 ) -> PlanResult:
     """Algorithm 1 as a function: :meth:`Planner.plan` with a cached :class:`Planner` for these zones and options.
 

@@ -176,6 +176,8 @@ def test_density_must_be_valid():
         capture_cost(L_ZONE, np.array([[0.8, 0.0]]), density=lambda q: -np.ones(len(q)))
     with pytest.raises(ValueError, match="shape"):
         capture_cost(L_ZONE, np.array([[0.8, 0.0]]), density=lambda q: np.ones(3))
+    with pytest.raises(ValueError, match="positive integral"):
+        centroidal_voronoi(L_ZONE, np.array([[0.8, 0.0], [1.2, -1.0]]), density=lambda q: np.zeros(len(q)))
 
 
 # ---------------------------------------------------------------------------------------------------------------

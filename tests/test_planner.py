@@ -377,6 +377,12 @@ def test_closed_loop_pursuer_reaches_the_evader_without_entering_a_zone(start, e
     assert np.linalg.norm(p - e) < 1e-3
 
 
+def test_without_zones_the_planner_only_limits_the_reach():
+    result = Planner([]).plan(np.array([-2.0, 0.0]), np.array([2.0, 0.0]))
+    assert result.fallback is None and result.backoffs == 3  # 4 m -> 0.5 m after three halvings
+    np.testing.assert_allclose(result.Q, np.eye(2) / R_MAX**2, atol=1e-7)
+
+
 def test_functional_plan_matches_the_planner():
     p, e = np.array([0.2, -1.8]), np.array([1.4, 0.2])
     a = plan(p, e, ZONES)
