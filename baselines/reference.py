@@ -13,20 +13,7 @@ Each step, from the pursuers' observations only:
 3. The robust MPC (``baselines.rmpc.RobustMPC``, Theorem 1 + Proposition 2, with the input limits on) gives
    ``u = F x`` for ``x`` = the pursuer's state minus the hover point ``(e_i*, h_i, 0)``.
 
-Re-solving (``resolve=``): ``"every_step"`` solves the RMPC at every step, as the paper does.
-``"certified"`` keeps a pursuer's last solution while its certificate still holds for the new state and safety
-ellipse (``RobustMPC.certificate_holds``: ``x^T Q^-1 x <= 1`` and Proposition 2's output condition at every model
-of the box, microseconds of linear algebra) and re-solves only when it fails.  The guarantee is the same: the gain
-in use is always certified for the current state, ellipse and every model in the set.
-
-Fallbacks, counted per episode in ``fallback_count`` (and by kind in ``fallbacks``) and never NaN:
-
-1. ``previous_gain``: the RMPC failed; the pursuer's last feasible gain, if its certificate holds now;
-2. ``backoff``: else Algorithm 1's back-off: the dummy evader moves toward the pursuer
-   (``e* <- theta_p p + (1 - theta_p) e*``, as step 21), a new safety ellipse, a new solve; up to ``max_backoffs``;
-3. ``hover``: else brake to a stop where it is, with the nominal LQR gain on velocity and altitude (saturated),
-   which has no certificate but commands zero horizontal target offset.
-``planner``: Algorithm 1 itself used a fallback (``PlanResult.fallback``); counted too.
+Re-solving, fallbacks and their counts are those of ``baselines.tracking.SafeTracker``.
 """
 
 from __future__ import annotations
@@ -35,16 +22,11 @@ import time
 from typing import Any
 
 import numpy as np
-import scipy.linalg as sla
 import shapely
 
-from .common import TeamKnowledge, input_limits, inputs_to_action, pursuer_names, read_team
+from .common import TeamKnowledge, inputs_to_action, pursuer_names, read_team
 from .coverage import assign_targets, centroidal_voronoi, project_to_boundary, reachable_set
-from .planner import Planner, PlanResult
-from .rmpc import RMPCResult, RobustMPC, default_weights
-
-RESOLVE_MODES = ("every_step", "certified")
-FALLBACK_KINDS = ("planner", "previous_gain", "backoff", "hover")
+from .tracking import SafeTracker
 
 
 class ReferencePursuers:
@@ -76,79 +58,51 @@ class ReferencePursuers:
         lloyd_tol: float = 1e-3,
         rmpc_options: dict[str, Any] | None = None,
     ) -> None:
-        if resolve not in RESOLVE_MODES:
-            raise ValueError(f"resolve must be one of {RESOLVE_MODES}, got {resolve!r}")
-        if isinstance(max_backoffs, bool) or not isinstance(max_backoffs, int) or max_backoffs < 0:
-            raise ValueError(f"max_backoffs must be an integer >= 0, got {max_backoffs!r}")
         self.env = env
         self.scenario = s = env.unwrapped.scenario
         self.names = pursuer_names(env)
         self.zones = list(s.polygons)
-        self.altitudes = s.altitudes
-        self.resolve = resolve
-        self.max_backoffs = max_backoffs
         self.lloyd_iterations = lloyd_iterations
         self.lloyd_tol = lloyd_tol
-        self.planner = Planner(self.zones, r_min=r_min, r_max=r_max, eps=eps)
-        self.theta_p = self.planner.theta_p
-        uncertainty = env.unwrapped.pursuer_uncertainty
-        state_weight, input_weight = default_weights()
-        self.limits = input_limits(s)
-        self.rmpc = RobustMPC.from_uncertainty(
-            uncertainty, state_weight, input_weight, input_limits=self.limits, **(rmpc_options or {})
+        self.tracker = SafeTracker(
+            s, env.unwrapped.pursuer_uncertainty, resolve, r_min, r_max, eps, max_backoffs, rmpc_options
         )
-        P = sla.solve_discrete_are(uncertainty.A, uncertainty.B, state_weight, input_weight)
-        BtP = uncertainty.B.T @ P
-        self.lqr_gain = -np.linalg.solve(input_weight + BtP @ uncertainty.B, BtP @ uncertainty.A)
         self.reset()
 
     # ------------------------------------------------------------------ episode state
     def reset(self) -> None:
-        n = len(self.names)
-        self.previous: list[RMPCResult | None] = [None] * n
+        self.tracker.reset()
         self.generators: np.ndarray | None = None
-        self.fallbacks = dict.fromkeys(FALLBACK_KINDS, 0)
-        self.solves = 0
         self.diagnostics: dict[str, Any] = {}
 
     @property
+    def planner(self):
+        return self.tracker.planner
+
+    @property
+    def rmpc(self):
+        return self.tracker.rmpc
+
+    @property
+    def fallbacks(self) -> dict[str, int]:
+        return self.tracker.fallbacks
+
+    @property
     def fallback_count(self) -> int:
-        return int(sum(self.fallbacks.values()))
+        return self.tracker.fallback_count
+
+    @property
+    def solves(self) -> int:
+        return self.tracker.solves
 
     # ------------------------------------------------------------------ one step
     def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         team = read_team(self.env, observations)
-        t0 = time.perf_counter()
+        start = time.perf_counter()
         targets, coverage = self.targets(team)
-        t1 = time.perf_counter()
-        n = len(self.names)
-        u = np.zeros((n, 3))
-        plans: list[PlanResult] = []
-        gammas = np.full(n, np.nan)
-        solve_seconds = np.zeros(n)
-        plan_seconds = np.zeros(n)
-        solved = np.zeros(n, dtype=bool)
-        for i in range(n):
-            ts = time.perf_counter()
-            plan = self.planner.plan(team.states[i, :2], targets[i])
-            plan_seconds[i] = time.perf_counter() - ts
-            if plan.fallback is not None:
-                self.fallbacks["planner"] += 1
-            u[i], plan, result, solved[i], solve_seconds[i] = self._control(i, team.states[i], plan)
-            plans.append(plan)
-            gammas[i] = result.gamma if result is not None else np.nan
-        self.diagnostics = {
-            "targets": targets,
-            "dummy_evaders": np.array([p.target for p in plans]),
-            "ellipses": [p.Q for p in plans],
-            "gamma": gammas,
-            "solved": solved,
-            "coverage_seconds": t1 - t0,
-            "plan_seconds": plan_seconds,
-            "rmpc_seconds": solve_seconds,
-            "fallbacks": dict(self.fallbacks),
-            **coverage,
-        }
+        coverage_seconds = time.perf_counter() - start
+        u = self.tracker.track(team.states, targets)
+        self.diagnostics = {"targets": targets, "coverage_seconds": coverage_seconds, **self.tracker.diagnostics, **coverage}
         actions = inputs_to_action(u, self.scenario)
         return {a: actions[i] for i, a in enumerate(self.names)}
 
@@ -189,72 +143,9 @@ class ReferencePursuers:
         reach = 2 * self.scenario.evader_speed * self.scenario.dt + 3 * self.scenario.observation_noise + 1e-9
         return k if distances[k] <= reach else None
 
-    # ------------------------------------------------------------------ stages 2-3: ellipse and RMPC
-    def _control(
-        self, i: int, state: np.ndarray, plan: PlanResult
-    ) -> tuple[np.ndarray, PlanResult, RMPCResult | None, bool, float]:
-        """``(u, plan used, result, solved this step, solve seconds)`` for pursuer ``i``."""
-        x = self._deviation(i, state, plan.target)
-        previous = self.previous[i]
-        seconds = 0.0
-        if (
-            plan.Q is not None
-            and self.resolve == "certified"
-            and previous is not None
-            and self.rmpc.certificate_holds(x, plan.Q, previous)
-        ):
-            return previous.F @ x, plan, previous, False, seconds
-        result = None
-        if plan.Q is not None:
-            result = self.rmpc.solve(x, plan.Q)
-            self.solves += 1
-            seconds += result.solve_time
-            if result.feasible:
-                self.previous[i] = result
-                return result.F @ x, plan, result, True, seconds
-        if previous is not None and plan.Q is not None and self.rmpc.certificate_holds(x, plan.Q, previous):
-            self.fallbacks["previous_gain"] += 1
-            return previous.F @ x, plan, previous, False, seconds
-        p = state[:2]
-        target = plan.target
-        for _ in range(self.max_backoffs):
-            target = self.theta_p * p + (1.0 - self.theta_p) * target
-            Q = self.planner.safety_ellipsoid(target, p)
-            if Q is None:
-                continue
-            x = self._deviation(i, state, target)
-            result = self.rmpc.solve(x, Q)
-            self.solves += 1
-            seconds += result.solve_time
-            if result.feasible:
-                self.fallbacks["backoff"] += 1
-                self.previous[i] = result
-                return (
-                    result.F @ x,
-                    PlanResult(target, Q, plan.iterations, plan.backoffs, "rmpc_backoff"),
-                    result,
-                    True,
-                    seconds,
-                )
-        self.fallbacks["hover"] += 1
-        return self._hover(i, state), PlanResult(p.copy(), None, plan.iterations, plan.backoffs, "hover"), None, False, seconds
-
-    def _deviation(self, i: int, state: np.ndarray, target: np.ndarray) -> np.ndarray:
-        x = np.asarray(state, dtype=float).copy()
-        x[:2] -= target
-        x[2] -= self.altitudes[i]
-        return x
-
-    def _hover(self, i: int, state: np.ndarray) -> np.ndarray:
-        """Brake to a stop at the current position and hold the altitude (nominal LQR, saturated)."""
-        x = self._deviation(i, state, state[:2])
-        return np.clip(self.lqr_gain @ x, -self.limits, self.limits)
-
     # ------------------------------------------------------------------ overlay for the renderer
     def draw(self, ax: Any) -> None:
         """Draw the last step's cells, targets and safety ellipses on matplotlib axes ``ax``."""
-        from matplotlib.patches import Ellipse as EllipsePatch
-
         d = self.diagnostics
         if not d:
             return
@@ -265,16 +156,7 @@ class ReferencePursuers:
                     ax.plot(xy[:, 0], xy[:, 1], "-", color="tab:red", lw=0.6, alpha=0.7)
         if d.get("centroids") is not None:
             ax.plot(d["centroids"][:, 0], d["centroids"][:, 1], "+", color="tab:red", ms=6)
-        for centre, Q in zip(d["dummy_evaders"], d["ellipses"], strict=True):
-            ax.plot(*centre, "x", color="black", ms=5)
-            if Q is not None:
-                w, V = np.linalg.eigh(Q)
-                angle = np.degrees(np.arctan2(V[1, 0], V[0, 0]))
-                ax.add_patch(
-                    EllipsePatch(
-                        centre, 2 / np.sqrt(w[0]), 2 / np.sqrt(w[1]), angle=angle, fill=False, ec="black", lw=0.6, ls="--"
-                    )
-                )
+        self.tracker.draw(ax)
 
 
 class EntryHoverPursuers(ReferencePursuers):

@@ -1,0 +1,191 @@
+"""The safe inner loop: Algorithm 1 (dummy evader + safety ellipse) then the robust MPC, with counted fallbacks.
+
+``SafeTracker.track(states, targets)`` flies each pursuer toward its target point the paper's way; the reference
+strategy, its coverage variants and the learned "waypoint" pursuers all use it, so they inherit its safety.
+
+Re-solving (``resolve=``): ``"every_step"`` solves the RMPC at every step, as the paper does.
+``"certified"`` keeps a pursuer's last solution while its certificate still holds for the new state and safety
+ellipse (``RobustMPC.certificate_holds``: ``x^T Q^-1 x <= 1`` and Proposition 2's output condition at every model
+of the box, microseconds of linear algebra) and re-solves only when it fails.  The guarantee is the same: the gain
+in use is always certified for the current state, ellipse and every model in the set.
+
+Fallbacks, counted per episode in ``fallbacks`` (by kind) and never NaN:
+
+1. ``previous_gain``: the RMPC failed; the pursuer's last feasible gain, if its certificate holds now;
+2. ``backoff``: else Algorithm 1's back-off: the dummy evader moves toward the pursuer
+   (``e* <- theta_p p + (1 - theta_p) e*``, as step 21), a new safety ellipse, a new solve; up to ``max_backoffs``;
+3. ``hover``: else brake to a stop where it is, with the nominal LQR gain on velocity and altitude (saturated):
+   no certificate, but no commanded motion toward anything.
+``planner``: Algorithm 1 itself used a fallback (``PlanResult.fallback``); counted too.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+
+from pursuit_env.dynamics import UncertaintySet
+from pursuit_env.scenario import Scenario
+
+from .common import input_limits
+from .planner import Planner, PlanResult
+from .rmpc import RMPCResult, RobustMPC, default_weights
+
+RESOLVE_MODES = ("every_step", "certified")
+FALLBACK_KINDS = ("planner", "previous_gain", "backoff", "hover")
+
+
+class SafeTracker:
+    """Algorithm 1 + RMPC for the pursuers of one world.
+
+    :param scenario: the world (zones, altitudes, input limits).
+    :param uncertainty: the nominal model and its interval set (``env.unwrapped.pursuer_uncertainty``).
+    :param resolve: ``"every_step"`` (the paper) or ``"certified"`` (re-solve only when the certificate fails).
+    :param r_min: planner's lower semi-axis bound (m).
+    :param r_max: planner's upper semi-axis bound (m).
+    :param eps: planner's SDP margin.
+    :param max_backoffs: fallback back-off attempts per pursuer and step (>= 0).
+    :param rmpc_options: extra keyword arguments of ``RobustMPC`` (e.g. ``formulation``, ``solver``).
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        uncertainty: UncertaintySet,
+        resolve: str = "certified",
+        r_min: float = 0.15,
+        r_max: float = 1.0,
+        eps: float = 0.05,
+        max_backoffs: int = 2,
+        rmpc_options: dict[str, Any] | None = None,
+    ) -> None:
+        if resolve not in RESOLVE_MODES:
+            raise ValueError(f"resolve must be one of {RESOLVE_MODES}, got {resolve!r}")
+        if isinstance(max_backoffs, bool) or not isinstance(max_backoffs, int) or max_backoffs < 0:
+            raise ValueError(f"max_backoffs must be an integer >= 0, got {max_backoffs!r}")
+        self.scenario = scenario
+        self.altitudes = scenario.altitudes
+        self.resolve = resolve
+        self.max_backoffs = max_backoffs
+        self.planner = Planner(list(scenario.polygons), r_min=r_min, r_max=r_max, eps=eps)
+        self.limits = input_limits(scenario)
+        state_weight, input_weight = default_weights()
+        self.rmpc = RobustMPC.from_uncertainty(
+            uncertainty, state_weight, input_weight, input_limits=self.limits, **(rmpc_options or {})
+        )
+        P = sla.solve_discrete_are(uncertainty.A, uncertainty.B, state_weight, input_weight)
+        BtP = uncertainty.B.T @ P
+        self.lqr_gain = -np.linalg.solve(input_weight + BtP @ uncertainty.B, BtP @ uncertainty.A)
+        self.reset()
+
+    def reset(self) -> None:
+        self.previous: list[RMPCResult | None] = [None] * self.scenario.n_pursuers
+        self.fallbacks = dict.fromkeys(FALLBACK_KINDS, 0)
+        self.solves = 0
+        self.diagnostics: dict[str, Any] = {}
+
+    @property
+    def fallback_count(self) -> int:
+        return int(sum(self.fallbacks.values()))
+
+    def track(self, states: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """Inputs ``[dU, phi, theta]`` (n, 3) that fly pursuers with ``states`` (n, 6) toward ``targets`` (n, 2)."""
+        n = len(states)
+        u = np.zeros((n, 3))
+        plans: list[PlanResult] = []
+        gammas = np.full(n, np.nan)
+        plan_seconds = np.zeros(n)
+        rmpc_seconds = np.zeros(n)
+        solved = np.zeros(n, dtype=bool)
+        for i in range(n):
+            start = time.perf_counter()
+            plan = self.planner.plan(states[i, :2], targets[i])
+            plan_seconds[i] = time.perf_counter() - start
+            if plan.fallback is not None:
+                self.fallbacks["planner"] += 1
+            u[i], plan, result, solved[i], rmpc_seconds[i] = self._control(i, states[i], plan)
+            plans.append(plan)
+            gammas[i] = result.gamma if result is not None else np.nan
+        self.diagnostics = {
+            "dummy_evaders": np.array([p.target for p in plans]),
+            "ellipses": [p.Q for p in plans],
+            "gamma": gammas,
+            "solved": solved,
+            "plan_seconds": plan_seconds,
+            "rmpc_seconds": rmpc_seconds,
+            "fallbacks": dict(self.fallbacks),
+        }
+        return u
+
+    def _control(
+        self, i: int, state: np.ndarray, plan: PlanResult
+    ) -> tuple[np.ndarray, PlanResult, RMPCResult | None, bool, float]:
+        """``(u, plan used, result, solved this step, solve seconds)`` for pursuer ``i``."""
+        x = self._deviation(i, state, plan.target)
+        previous = self.previous[i]
+        certified = plan.Q is not None and previous is not None and self.rmpc.certificate_holds(x, plan.Q, previous)
+        if certified and self.resolve == "certified":
+            return previous.F @ x, plan, previous, False, 0.0
+        seconds = 0.0
+        if plan.Q is not None:
+            result = self.rmpc.solve(x, plan.Q)
+            self.solves += 1
+            seconds += result.solve_time
+            if result.feasible:
+                self.previous[i] = result
+                return result.F @ x, plan, result, True, seconds
+        if certified:
+            self.fallbacks["previous_gain"] += 1
+            return previous.F @ x, plan, previous, False, seconds
+        p = state[:2]
+        target = plan.target
+        for _ in range(self.max_backoffs):
+            target = self.planner.theta_p * p + (1.0 - self.planner.theta_p) * target
+            Q = self.planner.safety_ellipsoid(target, p)
+            if Q is None:
+                continue
+            x = self._deviation(i, state, target)
+            result = self.rmpc.solve(x, Q)
+            self.solves += 1
+            seconds += result.solve_time
+            if result.feasible:
+                self.fallbacks["backoff"] += 1
+                self.previous[i] = result
+                backed_off = PlanResult(target, Q, plan.iterations, plan.backoffs, "rmpc_backoff")
+                return result.F @ x, backed_off, result, True, seconds
+        self.fallbacks["hover"] += 1
+        hover = PlanResult(p.copy(), None, plan.iterations, plan.backoffs, "hover")
+        return self._hover(i, state), hover, None, False, seconds
+
+    def _deviation(self, i: int, state: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """The RMPC state: ``state`` minus the hover point ``(target, h_i, 0, 0, 0)``."""
+        x = np.asarray(state, dtype=float).copy()
+        x[:2] -= target
+        x[2] -= self.altitudes[i]
+        return x
+
+    def _hover(self, i: int, state: np.ndarray) -> np.ndarray:
+        """Brake to a stop at the current position and hold the altitude (nominal LQR, saturated)."""
+        x = self._deviation(i, state, state[:2])
+        return np.clip(self.lqr_gain @ x, -self.limits, self.limits)
+
+    def draw(self, ax: Any) -> None:
+        """Draw the last step's dummy evaders and safety ellipses on matplotlib axes ``ax``."""
+        from matplotlib.patches import Ellipse as EllipsePatch
+
+        d = self.diagnostics
+        if not d:
+            return
+        for centre, Q in zip(d["dummy_evaders"], d["ellipses"], strict=True):
+            ax.plot(*centre, "x", color="black", ms=5)
+            if Q is not None:
+                w, V = np.linalg.eigh(Q)
+                angle = np.degrees(np.arctan2(V[1, 0], V[0, 0]))
+                ax.add_patch(
+                    EllipsePatch(
+                        centre, 2 / np.sqrt(w[0]), 2 / np.sqrt(w[1]), angle=angle, fill=False, ec="black", lw=0.6, ls="--"
+                    )
+                )
