@@ -17,6 +17,7 @@ from baselines.planner import (
     DEFAULT_EPS,
     DEFAULT_R_MAX,
     DEFAULT_R_MIN,
+    Ellipse,
     Planner,
     SafetyEllipsoidSDP,
     bounding_ellipse,
@@ -301,6 +302,10 @@ def test_plan_over_seeded_placements(planner):
     fallbacks = 0
     for p, e in zip(pursuers, targets, strict=True):
         result = check_plan(planner, p, e)
+        if result.Q is not None:
+            # (2) only keeps the samples out; with 5 cm spacing the whole ellipse misses the zones here as well.
+            ellipse = shapely.Polygon(Ellipse(result.target, result.Q).boundary_points(720))
+            assert ellipse.intersection(UNION).area == 0.0, (p, e, result)
         if UNION.distance(Point(p)) >= planner.clearance:
             assert result.fallback is None, (p, e, result)
         fallbacks += result.fallback is not None
