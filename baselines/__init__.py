@@ -12,10 +12,12 @@ from collections.abc import Callable
 from typing import Any
 
 from .greedy import GreedyPursuers
+from .nominal_mpc import NominalMPCPursuers
 from .reference import EntryHoverPursuers, ReferencePursuers, UniformPerimeterPursuers
 
 PURSUER_POLICIES: dict[str, Callable[..., Any]] = {
     "reference": ReferencePursuers,
+    "nominal_mpc": NominalMPCPursuers,
     "greedy": GreedyPursuers,
     "entry_hover": EntryHoverPursuers,
     "uniform_perimeter": UniformPerimeterPursuers,
@@ -33,6 +35,7 @@ __all__ = [
     "PURSUER_POLICIES",
     "EntryHoverPursuers",
     "GreedyPursuers",
+    "NominalMPCPursuers",
     "ReferencePursuers",
     "UniformPerimeterPursuers",
     "make_pursuer_policy",

@@ -42,6 +42,8 @@ class ReferencePursuers:
     :param lloyd_iterations: cap on Lloyd iterations per step (>= 1).
     :param lloyd_tol: Lloyd convergence tolerance (m).
     :param rmpc_options: extra keyword arguments of ``RobustMPC`` (e.g. ``formulation``, ``solver``).
+    :param tracker: the low level (default: a ``SafeTracker`` from the arguments above); anything with
+        ``reset()``, ``track(states, targets) -> inputs``, ``diagnostics``, ``fallbacks`` and ``draw(ax)``.
     """
 
     name = "reference"
@@ -57,6 +59,7 @@ class ReferencePursuers:
         lloyd_iterations: int = 50,
         lloyd_tol: float = 1e-3,
         rmpc_options: dict[str, Any] | None = None,
+        tracker: Any = None,
     ) -> None:
         self.env = env
         self.scenario = s = env.unwrapped.scenario
@@ -64,9 +67,9 @@ class ReferencePursuers:
         self.zones = list(s.polygons)
         self.lloyd_iterations = lloyd_iterations
         self.lloyd_tol = lloyd_tol
-        self.tracker = SafeTracker(
-            s, env.unwrapped.pursuer_uncertainty, resolve, r_min, r_max, eps, max_backoffs, rmpc_options
-        )
+        if tracker is None:
+            tracker = SafeTracker(s, env.unwrapped.pursuer_uncertainty, resolve, r_min, r_max, eps, max_backoffs, rmpc_options)
+        self.tracker = tracker
         self.reset()
 
     # ------------------------------------------------------------------ episode state

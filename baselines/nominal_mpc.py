@@ -1,0 +1,139 @@
+"""``nominal_mpc``: the reference's targets and Algorithm 1, flown by a non-robust linear MPC on OSQP.
+
+The comparison that isolates what robustness buys: the same coverage stage and the same dummy evaders as the
+reference, but the low level is a finite-horizon quadratic MPC on the *nominal* model with box input limits and no
+safety-ellipse constraint.  It ignores the uncertainty set, so nothing certifies that a pursuer stays clear of the
+zones under the true model.
+
+The QP is condensed (inputs only), set up once per controller, and re-solved each step with a new linear term
+(OSQP warm-starts from the previous solution).  A QP that OSQP does not solve falls back to braking in place (the
+same hover as the reference's last fallback) and is counted in ``fallbacks["hover"]``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import osqp
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from pursuit_env.dynamics import UncertaintySet
+from pursuit_env.scenario import Scenario
+
+from .common import input_limits
+from .planner import Planner
+from .reference import ReferencePursuers
+from .rmpc import default_weights
+
+
+class NominalMPCTracker:
+    """Algorithm 1 for the dummy evader, then a condensed nominal MPC.
+
+    :param scenario: the world.
+    :param uncertainty: only its nominal ``A``, ``B`` are used.
+    :param horizon: prediction horizon N in steps (>= 1).
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        uncertainty: UncertaintySet,
+        horizon: int = 20,
+        r_min: float = 0.15,
+        r_max: float = 1.0,
+        eps: float = 0.05,
+    ) -> None:
+        if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
+            raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
+        self.scenario = scenario
+        self.altitudes = scenario.altitudes
+        self.planner = Planner(list(scenario.polygons), r_min=r_min, r_max=r_max, eps=eps)
+        self.limits = input_limits(scenario)
+        A, B = uncertainty.A, uncertainty.B
+        n_x, n_u = B.shape
+        Qw, Rw = default_weights()
+        P = sla.solve_discrete_are(A, B, Qw, Rw)
+        BtP = B.T @ P
+        self.lqr_gain = -np.linalg.solve(Rw + BtP @ B, BtP @ A)
+        powers = [np.linalg.matrix_power(A, k) for k in range(horizon + 1)]
+        self.Phi = np.vstack(powers[1:])  # (N n_x, n_x): x_1..x_N from x_0
+        Gamma = np.zeros((horizon * n_x, horizon * n_u))
+        for k in range(horizon):
+            for j in range(k + 1):
+                Gamma[k * n_x : (k + 1) * n_x, j * n_u : (j + 1) * n_u] = powers[k - j] @ B
+        Qbar = sla.block_diag(*([Qw] * (horizon - 1) + [P]))
+        Rbar = sla.block_diag(*([Rw] * horizon))
+        H = Gamma.T @ Qbar @ Gamma + Rbar
+        self._linear = Gamma.T @ Qbar @ self.Phi  # q = linear @ x0
+        lim = np.tile(self.limits, horizon)
+        self.n_u = n_u
+        self.solvers = []
+        for _ in range(scenario.n_pursuers):
+            solver = osqp.OSQP()
+            solver.setup(
+                P=sp.csc_matrix(np.triu(H)),
+                q=np.zeros(len(H)),
+                A=sp.identity(len(H), format="csc"),
+                l=-lim,
+                u=lim,
+                verbose=False,
+                eps_abs=1e-6,
+                eps_rel=1e-6,
+                polishing=True,
+            )
+            self.solvers.append(solver)
+        self.reset()
+
+    def reset(self) -> None:
+        self.fallbacks = {"planner": 0, "hover": 0}
+        self.solves = 0
+        self.diagnostics: dict[str, Any] = {}
+
+    @property
+    def fallback_count(self) -> int:
+        return int(sum(self.fallbacks.values()))
+
+    def track(self, states: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """Inputs (n, 3) that fly pursuers with ``states`` (n, 6) toward ``targets`` (n, 2)."""
+        u = np.zeros((len(states), self.n_u))
+        dummies = []
+        for i, state in enumerate(states):
+            plan = self.planner.plan(state[:2], targets[i])
+            if plan.fallback is not None:
+                self.fallbacks["planner"] += 1
+            dummies.append(plan.target)
+            x = np.asarray(state, dtype=float).copy()
+            x[:2] -= plan.target
+            x[2] -= self.altitudes[i]
+            solver = self.solvers[i]
+            solver.update(q=self._linear @ x)
+            result = solver.solve()
+            self.solves += 1
+            if result.info.status == "solved" and np.all(np.isfinite(result.x)):
+                u[i] = np.clip(result.x[: self.n_u], -self.limits, self.limits)
+            else:
+                self.fallbacks["hover"] += 1
+                x[:2] = 0.0
+                u[i] = np.clip(self.lqr_gain @ x, -self.limits, self.limits)
+        self.diagnostics = {
+            "dummy_evaders": np.array(dummies),
+            "ellipses": [None] * len(states),
+            "fallbacks": dict(self.fallbacks),
+        }
+        return u
+
+    def draw(self, ax: Any) -> None:
+        for centre in self.diagnostics.get("dummy_evaders", []):
+            ax.plot(*centre, "x", color="black", ms=5)
+
+
+class NominalMPCPursuers(ReferencePursuers):
+    """The reference's coverage targets and Algorithm 1, with a nominal (non-robust) OSQP MPC as the low level."""
+
+    name = "nominal_mpc"
+
+    def __init__(self, env: Any, horizon: int = 20, lloyd_iterations: int = 50, lloyd_tol: float = 1e-3) -> None:
+        tracker = NominalMPCTracker(env.unwrapped.scenario, env.unwrapped.pursuer_uncertainty, horizon=horizon)
+        super().__init__(env, lloyd_iterations=lloyd_iterations, lloyd_tol=lloyd_tol, tracker=tracker)
