@@ -81,7 +81,7 @@ class NominalMPCTracker:
                 verbose=False,
                 eps_abs=1e-6,
                 eps_rel=1e-6,
-                polishing=True,
+                polishing=False,
             )
             self.solvers.append(solver)
         self.reset()
