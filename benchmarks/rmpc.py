@@ -1,0 +1,233 @@
+"""Robust MPC formulations compared: time per solve and gamma, fast (scalar multipliers) vs paper (Z_l) vs vertex.
+
+    python benchmarks/rmpc.py [--quick] [--repeats N] [--no-limits] [--no-ellipse] [--solver CLARABEL]
+
+The problem is the reference agent's: the quadrotor of eq. (6) at T_s = 0.1 s, ``default_weights()``, the
+scenario's input limits (|dU|, roll, pitch <= 0.3) and a safety ellipse with semi-axes 1.0 m and 0.5 m rotated by
+30 deg (Proposition 2 on).  States start inside the ellipse (30-70 % of the way to its boundary) moving at
+0.2-1.0 m/s, so the output constraint is active in most of them.
+
+Uncertain entries of ``[A | B]`` for each n_delta (bounds as in the env: 5 % on A's T_s entries, 10 % on B):
+
+* 2: the horizontal input gains ``B[3, 2] = -g T_s`` (pitch -> vx) and ``B[4, 1] = g T_s`` (roll -> vy);
+* 4: + the horizontal position/velocity couplings ``A[0, 3]``, ``A[1, 4]`` (these reach y = C x, so
+  Proposition 2 gets multipliers too);
+* 6: + ``A[2, 5]`` and the thrust gain ``B[5, 0]``: the env's default set ``UncertaintySet.relative(A, B, 0.05, 0.1)``;
+* 8: + cross-couplings ``B[3, 1]`` (roll -> vx) and ``B[4, 2]`` (pitch -> vy), nominally 0, bound ``0.05 g T_s``
+  (a yaw misalignment of about 3 deg).
+
+Table 1 (the agent's problem; ``--no-limits`` / ``--no-ellipse`` drop parts of it) gives, per n_delta and
+formulation, the PSD cones, the median time per solve (the controller's ``solve_time``: parameter update, cvxpy and
+the solver, on the compiled problem) over the states and its ratio to the paper form, the first solve (which
+includes cvxpy's compilation), the solver's iterations on the last solve, gamma for the first state, and the largest
+relative gamma difference to the paper form over the states.  Table 2: the speed-up of fast vs paper on the default
+n_delta = 6 set (median of 7 paper and 40 fast solves; 3 and 10 with ``--quick``), for Theorem 1 alone and for the
+agent's problem, with our Clarabel settings (``CLARABEL_DEFAULTS``) and with Clarabel's own defaults.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import cvxpy as cp
+import numpy as np
+
+from baselines.rmpc import CLARABEL_DEFAULTS, RobustMPC, default_weights
+from pursuit_env.dynamics import UncertaintySet, quadrotor_model
+
+DT = 0.1
+G = 9.81
+LIMITS = np.array([0.3, 0.3, 0.3])
+ANGLE = np.pi / 6
+SEMI_AXES = (1.0, 0.5)
+#: Uncertain entries (row, column of [A | B]) added for each n_delta, with their bounds.
+ENTRY_SETS: dict[int, list[tuple[int, int]]] = {
+    2: [(3, 6 + 2), (4, 6 + 1)],
+    4: [(3, 6 + 2), (4, 6 + 1), (0, 3), (1, 4)],
+    6: [(3, 6 + 2), (4, 6 + 1), (0, 3), (1, 4), (2, 5), (5, 6 + 0)],
+    8: [(3, 6 + 2), (4, 6 + 1), (0, 3), (1, 4), (2, 5), (5, 6 + 0), (3, 6 + 1), (4, 6 + 2)],
+}
+
+
+def delta_matrix(n_delta: int) -> np.ndarray:
+    """Delta of eq. (8) for the chosen n_delta (see the module docstring)."""
+    A, B = quadrotor_model(DT, G)
+    relative = UncertaintySet.relative(A, B, 0.05, 0.10).delta
+    delta = np.zeros_like(relative)
+    for i, j in ENTRY_SETS[n_delta]:
+        delta[i, j] = relative[i, j] if relative[i, j] > 0 else 0.05 * G * DT
+    assert np.count_nonzero(delta) == n_delta
+    return delta
+
+
+def ellipse() -> np.ndarray:
+    R = np.array([[np.cos(ANGLE), -np.sin(ANGLE)], [np.sin(ANGLE), np.cos(ANGLE)]])
+    return R @ np.diag([1 / SEMI_AXES[0] ** 2, 1 / SEMI_AXES[1] ** 2]) @ R.T
+
+
+def states(n: int, seed: int = 0) -> np.ndarray:
+    """``n`` hover-deviation states inside the ellipse, moving."""
+    rng = np.random.default_rng(seed)
+    E = ellipse()
+    out = []
+    for _ in range(n):
+        d = rng.normal(size=2)
+        d /= np.sqrt(d @ E @ d)
+        v = rng.normal(size=2)
+        v *= rng.uniform(0.2, 1.0) / np.linalg.norm(v)
+        out.append(np.r_[rng.uniform(0.3, 0.7) * d, rng.uniform(-0.2, 0.2), v, rng.uniform(-0.2, 0.2)])
+    return np.array(out)
+
+
+def controller(n_delta: int, formulation: str, args: argparse.Namespace, solver_options: dict | None = None) -> RobustMPC:
+    A, B = quadrotor_model(DT, G)
+    Qw, Rw = default_weights()
+    return RobustMPC(
+        A,
+        B,
+        delta_matrix(n_delta),
+        Qw,
+        Rw,
+        input_limits=None if args.no_limits else LIMITS,
+        formulation=formulation,
+        solver=args.solver,
+        solver_options=solver_options,
+    )
+
+
+def psd_sizes(ctl: RobustMPC, with_output: bool) -> str:
+    constraints = ctl.problem(with_output).constraints
+    sizes = sorted((c.shape[0] for c in constraints if isinstance(c, cp.constraints.PSD)), reverse=True)
+    counts: dict[int, int] = {}
+    for s in sizes:
+        counts[s] = counts.get(s, 0) + 1
+    return " + ".join(f"{k}x{s}" if k > 1 else f"{s}" for s, k in counts.items())
+
+
+def run_cell(ctl: RobustMPC, xs: np.ndarray, E: np.ndarray | None) -> dict[str, object]:
+    t = time.perf_counter()
+    first = ctl.solve(xs[0], E)
+    first_seconds = time.perf_counter() - t
+    results = [first] + [ctl.solve(x, E) for x in xs[1:]]
+    timed = results[1:] if len(results) > 1 else results
+    problem = ctl.problem(E is not None)
+    return {
+        "first": first_seconds,
+        "median": statistics.median(r.solve_time for r in timed),
+        "gammas": [r.gamma for r in results],
+        "statuses": {r.status for r in results},
+        "iters": problem.solver_stats.num_iters if problem.solver_stats else 0,
+        "cones": psd_sizes(ctl, E is not None),
+        "n_vars": sum(v.size for v in problem.variables()),
+    }
+
+
+def table_formulations(args: argparse.Namespace, E: np.ndarray | None) -> None:
+    repeats = {"fast": args.repeats + 2, "paper": args.repeats, "vertex": max(1, args.repeats - 1)}
+    print(
+        "| n_delta | formulation | PSD cones (sizes) | scalar variables | first solve (s) | time per solve (ms) | "
+        "paper / this time | solver iterations (last) | gamma (state 0) | max rel. gamma diff vs paper | statuses |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for n_delta in (2, 4, 6, 8):
+        cells = {}
+        for formulation in ("paper", "fast", "vertex"):
+            n = repeats[formulation]
+            if formulation == "vertex" and n_delta == 8:
+                n = 1 if args.quick else 2  # 256 + 4 LMIs: ~15 s to compile, ~9 s per solve
+            cells[formulation] = run_cell(controller(n_delta, formulation, args), states(n + 1, seed=n_delta), E)
+        ref = cells["paper"]["gammas"]
+        for formulation in ("fast", "paper", "vertex"):
+            c = cells[formulation]
+            k = min(len(ref), len(c["gammas"]))
+            pairs = [(g, r) for g, r in zip(c["gammas"][:k], ref[:k], strict=True) if np.isfinite(g) and np.isfinite(r)]
+            diff = max((abs(g / r - 1) for g, r in pairs), default=float("nan"))
+            ratio = cells["paper"]["median"] / c["median"]
+            statuses = ", ".join(sorted(c["statuses"]))
+            print(
+                f"| {n_delta} | {formulation} | {c['cones']} | {c['n_vars']} | {c['first']:.2f} | {1e3 * c['median']:.1f} | "
+                f"{ratio:.1f}x | {c['iters']} | {c['gammas'][0]:.6f} | {diff:.1e} | {statuses} |",
+                flush=True,
+            )
+
+
+def _median_times(ctl: RobustMPC, xs: np.ndarray, E: np.ndarray | None) -> tuple[float, float, list[float]]:
+    """(median wall time per solve, median solver-only time, gammas) over ``xs[1:]`` (``xs[0]`` compiles)."""
+    ctl.solve(xs[0], E)
+    results = [ctl.solve(x, E) for x in xs[1:]]
+    wall = statistics.median(r.solve_time for r in results)
+    solver = statistics.median(r.solver_time for r in results)
+    return wall, solver, [r.gamma for r in results]
+
+
+def table_speedup(args: argparse.Namespace) -> None:
+    n_paper = 3 if args.quick else 7
+    n_fast = 10 if args.quick else 40
+    xs = states(max(n_paper, n_fast) + 1, seed=100)
+    settings: dict[str, dict[str, object] | None] = {"ours": None}
+    if args.solver.upper() == "CLARABEL":
+        settings["Clarabel defaults"] = _clarabel_defaults()
+    problems = [("Theorem 1 only", False, None), ("Theorem 1 + Prop. 2 + input limits (the agent's)", True, ellipse())]
+    print(
+        "| problem | settings | paper: ms per solve (solver only) | fast: ms per solve (solver only) | "
+        "speed-up (solver only) | max rel. gamma diff |"
+    )
+    print("|---|---|---|---|---|---|")
+    for label, limits, E in problems:
+        walls = {}
+        for name, options in settings.items():
+            args_p = argparse.Namespace(**{**vars(args), "no_limits": not limits})
+            wp, sp, gp = _median_times(controller(6, "paper", args_p, options), xs[: n_paper + 1], E)
+            wf, sf, gf = _median_times(controller(6, "fast", args_p, options), xs[: n_fast + 1], E)
+            walls[name] = (wp, wf)
+            finite = [(a, b) for a, b in zip(gf[:n_paper], gp, strict=True) if np.isfinite(a) and np.isfinite(b)]
+            diff = max((abs(a / b - 1) for a, b in finite), default=float("nan"))
+            print(
+                f"| {label} | {name} | {1e3 * wp:.0f} ({1e3 * sp:.0f}) | {1e3 * wf:.1f} ({1e3 * sf:.1f}) | "
+                f"**{wp / wf:.0f}x** ({sp / sf:.0f}x) | {diff:.1e} |",
+                flush=True,
+            )
+        if len(walls) == 2:
+            print(
+                f"| {label} | fast with ours vs paper with Clarabel defaults | | | "
+                f"**{walls['Clarabel defaults'][0] / walls['ours'][1]:.0f}x** | |",
+                flush=True,
+            )
+
+
+def _clarabel_defaults() -> dict[str, object]:
+    """Undo :data:`CLARABEL_DEFAULTS`: Clarabel's own settings."""
+    import clarabel
+
+    d = clarabel.DefaultSettings()
+    return {k: getattr(d, k) for k in CLARABEL_DEFAULTS}
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="fewer states per cell (about 1 minute instead of 3)")
+    parser.add_argument("--repeats", type=int, default=None, help="timed solves per cell (default 3, quick 1)")
+    parser.add_argument("--no-limits", action="store_true", help="without the input-limit LMI")
+    parser.add_argument("--no-ellipse", action="store_true", help="without Proposition 2's output constraint")
+    parser.add_argument("--solver", default="CLARABEL")
+    args = parser.parse_args(argv)
+    if args.repeats is None:
+        args.repeats = 1 if args.quick else 3
+    if args.repeats < 1:
+        parser.error("--repeats must be >= 1")
+    E = None if args.no_ellipse else ellipse()
+    t0 = time.perf_counter()
+    print(
+        f"RMPC formulations, solver {args.solver}, input limits {'off' if args.no_limits else 'on'}, "
+        f"output constraint {'off' if args.no_ellipse else 'on'}\n"
+    )
+    table_formulations(args, E)
+    print("\nSpeed-up of fast vs paper on the default n_delta = 6 problem (median time per solve, wall and solver only)\n")
+    table_speedup(args)
+    print(f"\n(total {time.perf_counter() - t0:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
