@@ -42,24 +42,38 @@ output-constraint on/off (two lazily built cvxpy problems; the state, ``Q_eps^-1
 Parameters), so each step only re-solves.
 
 Failures: an infeasible, failed or unverifiable solve returns ``feasible=False``, ``F=None``, ``gamma=inf`` and a
-status string; it never returns NaN.  The caller (the pursuit agent) must then fall back -- previous gain, Algorithm
-1's back-off of the dummy evader, then hover -- and count the fallback; :meth:`RobustMPC.certificate_holds` tells
-cheaply whether a previous gain still carries the guarantees for the current state and safety ellipsoid.
+status string; it never returns NaN.  ``"optimal"`` solutions are accepted as returned (Clarabel's tolerances are
+1e-8, so the LMIs hold to about that relative accuracy) once ``Q`` is positive definite and ``F``, ``gamma`` are
+finite; ``"optimal_inaccurate"`` ones only if every constraint of the problem, evaluated at the returned point,
+is violated by at most ``verify_tol`` (default 1e-6) relative to the size of its expression -- otherwise the status
+is ``"optimal_inaccurate_rejected"``.  Solver exceptions (``cvxpy.SolverError``, e.g. Clarabel stopping on
+insufficient progress, which is how it often ends on infeasible instances) give ``"solver_error"``.  The caller
+(the pursuit agent) must then fall back -- previous gain, Algorithm 1's back-off of the dummy evader, then hover --
+and count the fallback; :meth:`RobustMPC.certificate_holds` tells cheaply whether a previous gain still carries the
+guarantees for the current state and safety ellipsoid.  :attr:`RobustMPC.stats` counts the outcomes.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import cvxpy as cp
 import numpy as np
 import scipy.linalg as sla
 
+if TYPE_CHECKING:
+    from pursuit_env.dynamics import UncertaintySet
+
 FORMULATIONS = ("fast", "paper", "vertex")
+#: Largest number of uncertain entries the vertex formulation accepts (2**12 = 4096 LMIs).
+MAX_VERTEX_N_DELTA = 12
 
 #: Statuses accepted without further checks (beyond finiteness and ``Q > 0``).
 _OPTIMAL = (cp.OPTIMAL,)
@@ -182,7 +196,7 @@ def _check_matrix(name: str, value: object, shape: tuple[int, ...]) -> np.ndarra
 
 def _check_symmetric(name: str, arr: np.ndarray, definite: bool) -> np.ndarray:
     scale = max(1.0, float(np.max(np.abs(arr))))
-    if not np.allclose(arr, arr.T, rtol=0.0, atol=1e-9 * scale):
+    if not np.allclose(arr, arr.T, rtol=0.0, atol=1e-8 * scale):
         raise ValueError(f"{name} must be symmetric")
     arr = 0.5 * (arr + arr.T)
     min_eig = float(np.linalg.eigvalsh(arr)[0])
@@ -232,7 +246,7 @@ class RobustMPC:
         *,
         formulation: str = "fast",
         solver: str = "CLARABEL",
-        solver_options: dict | None = None,
+        solver_options: dict[str, Any] | None = None,
         output_matrix: np.ndarray | None = None,
         verify_tol: float = 1e-6,
     ) -> None:
@@ -256,7 +270,7 @@ class RobustMPC:
             if lim.shape != (n_u,):
                 raise ValueError(f"input_limits must have shape (n_u,) = ({n_u},), got {lim.shape}")
             if np.any(np.isnan(lim)) or np.any(lim <= 0):
-                raise ValueError("input_limits must be > 0 (inf allowed for an unbounded input)")
+                raise ValueError(f"input_limits must be > 0 element-wise (inf: that input unbounded), got {lim.tolist()}")
             input_limits = lim
         if output_matrix is None:
             if n_x < 2:
@@ -268,6 +282,11 @@ class RobustMPC:
         C = _check_matrix("output_matrix", C, C.shape)
         if formulation not in FORMULATIONS:
             raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
+        n_delta = int(np.count_nonzero(delta))
+        if formulation == "vertex" and n_delta > MAX_VERTEX_N_DELTA:
+            raise ValueError(
+                f"formulation='vertex' enumerates 2**n_delta vertices; n_delta={n_delta} exceeds {MAX_VERTEX_N_DELTA}"
+            )
         if not (np.isfinite(verify_tol) and verify_tol > 0):
             raise ValueError(f"verify_tol must be a finite number > 0, got {verify_tol!r}")
 
@@ -292,10 +311,11 @@ class RobustMPC:
 
     @classmethod
     def from_uncertainty(
-        cls, uncertainty: object, state_weight: np.ndarray, input_weight: np.ndarray, **kwargs: object
+        cls, uncertainty: UncertaintySet, state_weight: np.ndarray, input_weight: np.ndarray, **kwargs: Any
     ) -> RobustMPC:
-        """Build from a ``pursuit_env.dynamics.UncertaintySet`` (uses its ``A``, ``B`` and ``delta``)."""
-        return cls(uncertainty.A, uncertainty.B, uncertainty.delta, state_weight, input_weight, **kwargs)  # type: ignore[attr-defined]
+        """Build from a ``pursuit_env.dynamics.UncertaintySet`` (its ``A``, ``B`` and ``delta``); ``kwargs`` as
+        for the constructor (``input_limits``, ``formulation``, ...)."""
+        return cls(uncertainty.A, uncertainty.B, uncertainty.delta, state_weight, input_weight, **kwargs)
 
     @property
     def n_delta(self) -> int:
@@ -383,9 +403,9 @@ class RobustMPC:
 
     def _robust_constraints(self, lmi: _RobustLMI, Z: cp.Expression) -> list[cp.Constraint]:
         """``lmi`` imposed for the whole box in the chosen formulation."""
-        M0 = lmi.base + self._place(lmi, lmi.Cm @ self._D @ Z)
         if self.formulation == "vertex":
             return self._vertex_constraints(lmi, Z)
+        M0 = lmi.base + self._place(lmi, lmi.Cm @ self._D @ Z)
         if self.formulation == "paper":
             constraints = [M0 >> 0]
             Zsum = 0
@@ -432,7 +452,10 @@ class RobustMPC:
 
     def _solve_problem(self, problem: cp.Problem) -> str:
         """The one place that calls the solver (patch it to inject failures); returns the cvxpy status."""
-        problem.solve(solver=self.solver, **self.solver_options)
+        with warnings.catch_warnings():
+            # cvxpy warns on every inaccurate solution; we report it in the status and verify it instead.
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
+            problem.solve(solver=self.solver, **self.solver_options)
         return str(problem.status)
 
     def solve(self, x: np.ndarray, ellipsoid: np.ndarray | None = None) -> RMPCResult:
@@ -472,10 +495,8 @@ class RobustMPC:
         stats = getattr(comp.problem, "_solver_stats", None)
         if stats is not None and stats.solve_time is not None:
             solver_time = float(stats.solve_time)
-        result = self._make_result(comp, status, message, s, x, at_target)
-        elapsed = time.perf_counter() - t0
-        return RMPCResult(result.F, result.gamma, result.feasible, result.status, elapsed, result.Q, result.G,
-                          solver_time, result.message)
+        result = self._make_result(comp, status, message, s, at_target)
+        return dataclasses.replace(result, solve_time=time.perf_counter() - t0, solver_time=solver_time)
 
     def control(self, x: np.ndarray, ellipsoid: np.ndarray | None = None) -> tuple[np.ndarray | None, RMPCResult]:
         """``(u, result)`` with ``u = F x`` (shape (n_u,)) when feasible, ``u = None`` otherwise (caller falls back)."""
@@ -488,7 +509,8 @@ class RobustMPC:
         setattr(self.stats, counter, getattr(self.stats, counter) + 1)
         return RMPCResult(None, math.inf, False, status, 0.0, message=message)
 
-    def _make_result(self, comp: _Compiled, status: str, message: str, s: float, x: np.ndarray, at_target: bool) -> RMPCResult:
+    def _make_result(self, comp: _Compiled, status: str, message: str, s: float, at_target: bool) -> RMPCResult:
+        """Accept or reject the solver's answer (see :class:`RMPCResult` for the statuses) and undo the scaling."""
         if status == "solver_error":
             return self._fail(status, message, "solver_errors")
         if status not in _OPTIMAL + _INACCURATE:

@@ -22,7 +22,9 @@ the solver, on the compiled problem) over the states and its ratio to the paper 
 includes cvxpy's compilation), the solver's iterations on the last solve, gamma for the first state, and the largest
 relative gamma difference to the paper form over the states.  Table 2: the speed-up of fast vs paper on the default
 n_delta = 6 set (median of 7 paper and 40 fast solves; 3 and 10 with ``--quick``), for Theorem 1 alone and for the
-agent's problem, with our Clarabel settings (``CLARABEL_DEFAULTS``) and with Clarabel's own defaults.
+agent's problem, with our Clarabel settings (``CLARABEL_DEFAULTS``) and with Clarabel's own defaults, and the
+time of the nominal problem (delta = 0, no uncertainty at all), which bounds what any exact reformulation of the
+uncertain terms could gain.
 """
 
 from __future__ import annotations
@@ -56,7 +58,7 @@ def delta_matrix(n_delta: int) -> np.ndarray:
     A, B = quadrotor_model(DT, G)
     relative = UncertaintySet.relative(A, B, 0.05, 0.10).delta
     delta = np.zeros_like(relative)
-    for i, j in ENTRY_SETS[n_delta]:
+    for i, j in ENTRY_SETS.get(n_delta, []):
         delta[i, j] = relative[i, j] if relative[i, j] > 0 else 0.05 * G * DT
     assert np.count_nonzero(delta) == n_delta
     return delta
@@ -195,6 +197,13 @@ def table_speedup(args: argparse.Namespace) -> None:
                 f"**{walls['Clarabel defaults'][0] / walls['ours'][1]:.0f}x** | |",
                 flush=True,
             )
+        args_0 = argparse.Namespace(**{**vars(args), "no_limits": not limits})
+        w0, s0, _ = _median_times(controller(0, "fast", args_0), xs[: n_fast + 1], E)
+        print(
+            f"| {label} | floor: the nominal problem (delta = 0), ours | | {1e3 * w0:.1f} ({1e3 * s0:.1f}) | "
+            f"{walls['ours'][0] / w0:.0f}x at most | |",
+            flush=True,
+        )
 
 
 def _clarabel_defaults() -> dict[str, object]:

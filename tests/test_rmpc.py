@@ -91,6 +91,13 @@ def test_nominal_gamma_is_the_riccati_cost_and_the_moves_are_lqr(nominal):
             assert np.linalg.norm(r.F @ z + K_LQR @ z) <= 1e-3 * np.linalg.norm(K_LQR @ z)
 
 
+@pytest.mark.parametrize("formulation", ["paper", "vertex"])
+def test_without_uncertainty_every_formulation_is_the_lqr(formulation):
+    c = RobustMPC(A, B, np.zeros((6, 9)), QW, RW, formulation=formulation)
+    x = _random_states(9, 1)[0]
+    assert c.solve(x).gamma == pytest.approx(x @ P_ARE @ x, rel=1e-5)
+
+
 def test_nominal_solution_is_homogeneous_in_x(nominal):
     """gamma(s x) = s^2 gamma(x) and F(s x) = F(x): what the internal normalisation relies on, down to tiny x."""
     x = _random_states(1, 1)[0]
@@ -343,6 +350,8 @@ def test_bad_arguments_raise_clear_errors():
         RobustMPC(A, B, delta, QW, RW, input_limits=[0.3, 0.3])
     with pytest.raises(ValueError, match="formulation must be one of"):
         RobustMPC(A, B, delta, QW, RW, formulation="lifted")
+    with pytest.raises(ValueError, match=r"enumerates 2\*\*n_delta vertices; n_delta=13 exceeds 12"):
+        RobustMPC(A, B, np.where(np.arange(54).reshape(6, 9) < 13, 0.01, 0.0), QW, RW, formulation="vertex")
     with pytest.raises(ValueError, match="verify_tol"):
         RobustMPC(A, B, delta, QW, RW, verify_tol=0.0)
     c = RobustMPC(A, B, delta, QW, RW)
