@@ -12,6 +12,18 @@ from .scenario import Scenario
 from .scenarios import load_scenario, scenario_names
 from .simulator import Simulation
 
+
+def _register() -> None:
+    """Gymnasium ids of the single-side views in ``train.views`` (they need the ``train`` extra)."""
+    import gymnasium
+
+    for env_id, entry in (("PursuitEvader-v0", "train.views:EvaderEnv"), ("PursuitPursuers-v0", "train.views:PursuersEnv")):
+        if env_id not in gymnasium.registry:
+            gymnasium.register(env_id, entry_point=entry)
+
+
+_register()
+
 __all__ = [
     "EVADER",
     "EVADER_POLICIES",

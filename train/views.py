@@ -1,0 +1,395 @@
+"""Single-side views of the pursuit world for Stable-Baselines3.
+
+Gymnasium envs (registered as ``PursuitEvader-v0`` and ``PursuitPursuers-v0``; ``gymnasium.make(id, **kwargs)``):
+
+- ``EvaderEnv``: the evader learns; the pursuers are driven by ``opponent`` (a pursuer policy name such as
+  ``"reference"`` or ``"greedy"``, or a saved model).  Reward: the evader's (the negative of the team reward).
+- ``PursuersEnv``: one joint agent for all pursuers (observations concatenated in agent order, actions likewise);
+  the evader is driven by ``evader`` (a scripted name or a saved model).  Reward: the team reward.
+
+SB3 vectorized envs over the batched simulation core (``pursuit_env.simulator.Simulation`` with ``n_envs``
+worlds; no second copy of the physics), with per-world auto-reset as SB3 expects (``terminal_observation`` in the
+info of the slot that finished):
+
+- ``SharedPursuersVecEnv``: parameter sharing, one slot per pursuer per world (``n_envs * n_pursuers`` slots), so
+  PPO trains one network for every pursuer.  Slot ``w * n + i`` is pursuer ``i`` of world ``w``.
+- ``EvaderVecEnv``: one slot per world, an opponent controller per world.
+
+Both accept ``action_mode`` (pursuers only): ``"direct"`` (the env's ``[dU, roll, pitch]`` actions) or
+``"waypoint"``: the action ``a`` in [-1, 1]^2 picks the target point ``arena_low + (a + 1) / 2 * arena_size`` and the
+reference's safe inner loop (Algorithm 1 + robust MPC, ``baselines.tracking.SafeTracker``) flies there, so a
+learned high level inherits the reference's safety.
+
+Seeding: ``env.reset(seed=s)`` as Gymnasium; ``VecEnv.seed(s)`` gives world ``w`` the seed ``s + w`` at the next
+reset, after which worlds continue their own streams through auto-resets; world ``w`` is then bit-identical to
+``parallel_env(...).reset(seed=s + w)`` followed by ``reset()`` calls (tested).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env import VecEnv
+
+from pursuit_env.actions import check_action, check_batch
+from pursuit_env.env import EVADER, PursuitEvasionEnv
+from pursuit_env.evaders import make_evader_policy
+from pursuit_env.simulator import Simulation
+
+ACTION_MODES = ("direct", "waypoint")
+
+
+class WaypointActions:
+    """Turns waypoint actions (n, 2) in [-1, 1] into env actions (n, 3) through Algorithm 1 + RMPC."""
+
+    def __init__(self, description: PursuitEvasionEnv) -> None:
+        from baselines.common import inputs_to_action
+        from baselines.tracking import SafeTracker
+
+        self._to_action = inputs_to_action
+        self.scenario = description.scenario
+        self.tracker = SafeTracker(self.scenario, description.pursuer_uncertainty)
+        self.low = np.array(self.scenario.arena[:2])
+        self.size = np.array(self.scenario.arena[2:]) - self.low
+
+    def targets(self, actions: np.ndarray) -> np.ndarray:
+        return self.low + (np.clip(actions, -1.0, 1.0) + 1.0) / 2.0 * self.size
+
+    def __call__(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        return self._to_action(self.tracker.track(states, self.targets(actions)), self.scenario)
+
+    def reset(self) -> None:
+        self.tracker.reset()
+
+
+def _check_mode(action_mode: str) -> None:
+    if action_mode not in ACTION_MODES:
+        raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
+
+
+def _pursuer_action_space(action_mode: str, count: int = 1) -> spaces.Box:
+    size = 3 if action_mode == "direct" else 2
+    return spaces.Box(-1.0, 1.0, (size * count,) if count > 1 else (size,), np.float32)
+
+
+# ---------------------------------------------------------------------------------------------- gymnasium envs
+class EvaderEnv(gym.Env):
+    """The evader's side of the game as a Gymnasium env (see the module docstring).
+
+    :param scenario: a scenario name, TOML path or ``Scenario``.
+    :param opponent: pursuer policy name (``baselines.PURSUER_POLICIES``) or saved SB3 model (.zip).
+    :param render_mode: ``None`` or ``"rgb_array"``.
+    :param scenario_overrides: ``Scenario`` fields to override.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}  # noqa: RUF012 - Gymnasium's convention
+
+    def __init__(
+        self, scenario: Any = "paper", opponent: Any = "reference", render_mode: str | None = None, **scenario_overrides: Any
+    ) -> None:
+        self.game = PursuitEvasionEnv(scenario, render_mode=render_mode, **scenario_overrides)
+        self.render_mode = render_mode
+        self.opponent_spec = opponent
+        self.opponent = _make_pursuers(opponent, self.game)
+        self.observation_space = self.game.observation_space(EVADER)
+        self.action_space = self.game.action_space(EVADER)
+        self._observations: dict[str, np.ndarray] = {}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        self._observations, infos = self.game.reset(seed=seed, options=options)
+        self.opponent.reset()
+        return self._observations[EVADER], infos[EVADER]
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        pursuers = self.opponent({a: self._observations[a] for a in self.game.pursuers})
+        self._observations, rewards, terms, truncs, infos = self.game.step({**pursuers, EVADER: action})
+        return self._observations[EVADER], float(rewards[EVADER]), bool(terms[EVADER]), bool(truncs[EVADER]), infos[EVADER]
+
+    def render(self) -> np.ndarray | None:
+        return self.game.render()
+
+    def close(self) -> None:
+        self.game.close()
+
+
+class PursuersEnv(gym.Env):
+    """All pursuers as one joint Gymnasium agent (see the module docstring).
+
+    :param scenario: a scenario name, TOML path or ``Scenario``.
+    :param evader: scripted evader name or saved SB3 model (.zip).
+    :param action_mode: ``"direct"`` or ``"waypoint"``.
+    :param render_mode: ``None`` or ``"rgb_array"``.
+    :param scenario_overrides: ``Scenario`` fields to override.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}  # noqa: RUF012
+
+    def __init__(
+        self,
+        scenario: Any = "paper",
+        evader: Any = "flee",
+        action_mode: str = "direct",
+        render_mode: str | None = None,
+        **scenario_overrides: Any,
+    ) -> None:
+        _check_mode(action_mode)
+        self.evader_spec = evader
+        self.game = PursuitEvasionEnv(
+            scenario, render_mode=render_mode, evader_policy=_make_evader(evader), **scenario_overrides
+        )
+        self.render_mode = render_mode
+        self.action_mode = action_mode
+        self.names = self.game.pursuers
+        n = len(self.names)
+        single = self.game.observation_space(self.names[0])
+        self.observation_space = spaces.Box(np.tile(single.low, n), np.tile(single.high, n), dtype=np.float32)
+        self.action_space = _pursuer_action_space(action_mode, n)
+        self.waypoints = WaypointActions(self.game) if action_mode == "waypoint" else None
+        self._per_agent = 3 if action_mode == "direct" else 2
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        observations, infos = self.game.reset(seed=seed, options=options)
+        if self.waypoints is not None:
+            self.waypoints.reset()
+        return self._joint(observations), infos[self.names[0]]
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        n = len(self.names)
+        joint = check_action("pursuers", action, n * self._per_agent).reshape(n, self._per_agent)
+        if self.waypoints is not None:
+            joint = self.waypoints(self.game.sim.pursuer_state[0], joint)
+        observations, rewards, terms, truncs, infos = self.game.step({a: joint[i] for i, a in enumerate(self.names)})
+        first = self.names[0]
+        return self._joint(observations), float(rewards[first]), bool(terms[first]), bool(truncs[first]), infos[first]
+
+    def _joint(self, observations: dict[str, np.ndarray]) -> np.ndarray:
+        return np.concatenate([observations[a] for a in self.names]).astype(np.float32)
+
+    def render(self) -> np.ndarray | None:
+        return self.game.render()
+
+    def close(self) -> None:
+        self.game.close()
+
+
+# ---------------------------------------------------------------------------------------------- SB3 VecEnvs
+class _BatchedVecEnv(VecEnv):
+    """What both batched VecEnvs share: ``n_envs`` worlds of one ``Simulation``, seeds, per-world auto-reset with
+    ``terminal_observation`` / ``TimeLimit.truncated`` / ``episode`` infos.  Subclasses say how slots map to worlds
+    (``slots_per_world``), what a slot observes, and how slot actions become world actions."""
+
+    slots_per_world = 1
+
+    def __init__(
+        self, scenario: Any, n_envs: int, evader: Any, observation_space: Any, action_space: Any, **overrides: Any
+    ) -> None:
+        if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
+            raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
+        self.n_worlds = n_envs
+        self.render_mode = None
+        policies = [_make_evader(evader) for _ in range(n_envs)] if evader is not None else None
+        self.sim = Simulation(self.description.scenario, n_worlds=n_envs, evader_policies=policies)
+        self.episode_return = np.zeros(n_envs)
+        self.episode_length = np.zeros(n_envs, dtype=int)
+        self._actions: np.ndarray | None = None
+        super().__init__(n_envs * self.slots_per_world, observation_space, action_space)
+
+    # -- to implement
+    def _observe(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _world_actions(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """``(pursuer_actions (W, n, 3), evader_actions (W, 2) or None)`` from the slots' actions."""
+        raise NotImplementedError
+
+    def _slot_rewards(self, team_reward: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _reset_controllers(self, worlds: np.ndarray) -> None:
+        """Reset per-world controller state (opponents, waypoint trackers) of ``worlds``."""
+
+    # -- VecEnv API
+    def seed(self, seed: int | None = None) -> list[int | None]:
+        """World ``w`` gets ``seed + w`` at the next reset (every slot of a world lists its world's seed)."""
+        if seed is None:
+            seed = int(np.random.randint(0, 2**31 - 1))  # SB3's own convention for seed(None)
+        self._seeds = [seed + w for w in range(self.n_worlds) for _ in range(self.slots_per_world)]
+        return self._seeds
+
+    def reset(self) -> np.ndarray:
+        seeds = [self._seeds[w * self.slots_per_world] for w in range(self.n_worlds)]
+        self.sim.reset(seeds=seeds)
+        self.episode_return[:] = 0.0
+        self.episode_length[:] = 0
+        self._reset_controllers(np.arange(self.n_worlds))
+        self._reset_seeds()
+        return self._observe()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = check_batch("actions", actions, (self.num_envs, *self.action_space.shape))
+
+    def step_wait(self):
+        pursuer_actions, evader_actions = self._world_actions(self._actions)
+        outcome = self.sim.step(pursuer_actions, evader_actions)
+        rewards = self._slot_rewards(outcome.reward)
+        self.episode_return += rewards.reshape(self.n_worlds, -1)[:, 0]
+        self.episode_length += 1
+        done = outcome.terminated | outcome.truncated
+        obs = self._observe()
+        k = self.slots_per_world
+        infos: list[dict[str, Any]] = []
+        for w in range(self.n_worlds):
+            base = {
+                "captured": bool(outcome.captured[w]),
+                "evader_visible": bool(outcome.evader_visible[w]),
+                "violation": bool(outcome.inside[w].any()),
+                "pursuers_in_zones": int(outcome.inside[w].sum()),
+            }
+            for slot in range(w * k, (w + 1) * k):
+                info = {**base, "cost": self._slot_cost(outcome, w, slot - w * k)}
+                if done[w]:
+                    info["terminal_observation"] = obs[slot].copy()
+                    info["TimeLimit.truncated"] = bool(outcome.truncated[w])
+                    info["episode"] = {"r": float(self.episode_return[w]), "l": int(self.episode_length[w])}
+                infos.append(info)
+        finished = np.flatnonzero(done)
+        if len(finished):
+            self.sim.reset(worlds=finished)
+            self.episode_return[finished] = 0.0
+            self.episode_length[finished] = 0
+            self._reset_controllers(finished)
+            obs = self._observe()
+        return obs, rewards, np.repeat(done, k), infos
+
+    def _slot_cost(self, outcome: Any, w: int, index: int) -> float:
+        return 0.0
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        return [getattr(self, attr_name)] * len(list(self._get_indices(indices)))
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any) -> list[Any]:
+        raise AttributeError(f"{type(self).__name__} has no per-slot envs; method {method_name!r} cannot be called")
+
+    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+        return [False] * len(list(self._get_indices(indices)))
+
+
+class SharedPursuersVecEnv(_BatchedVecEnv):
+    """Parameter-shared pursuers: ``n_envs`` worlds x ``n_pursuers`` slots; slot ``w * n + i`` is pursuer ``i`` of
+    world ``w``.  Every slot of a world gets the team reward.
+
+    :param scenario: a scenario name, TOML path or ``Scenario``.
+    :param n_envs: number of worlds (>= 1).
+    :param evader: scripted evader name or saved SB3 model (.zip); a callable is shared by all worlds.
+    :param action_mode: ``"direct"`` or ``"waypoint"``.
+    :param overrides: ``Scenario`` fields to override.
+    """
+
+    def __init__(
+        self, scenario: Any = "paper", n_envs: int = 1, evader: Any = "flee", action_mode: str = "direct", **overrides: Any
+    ) -> None:
+        _check_mode(action_mode)
+        self.description = PursuitEvasionEnv(scenario, **overrides)  # static facts for controllers; never stepped
+        self.slots_per_world = self.description.scenario.n_pursuers
+        self.action_mode = action_mode
+        self.waypoints = [WaypointActions(self.description) for _ in range(n_envs)] if action_mode == "waypoint" else None
+        super().__init__(
+            scenario,
+            n_envs,
+            evader,
+            self.description.observation_space("pursuer_0"),
+            _pursuer_action_space(action_mode),
+            **overrides,
+        )
+
+    def _observe(self) -> np.ndarray:
+        return self.sim.observe()[0].reshape(self.num_envs, -1).copy()
+
+    def _world_actions(self, actions: np.ndarray) -> tuple[np.ndarray, None]:
+        per_world = actions.reshape(self.n_worlds, self.slots_per_world, -1)
+        if self.waypoints is not None:
+            per_world = np.stack([self.waypoints[w](self.sim.pursuer_state[w], per_world[w]) for w in range(self.n_worlds)])
+        return per_world, None
+
+    def _slot_rewards(self, team_reward: np.ndarray) -> np.ndarray:
+        return np.repeat(team_reward, self.slots_per_world).astype(np.float32)
+
+    def _slot_cost(self, outcome: Any, w: int, index: int) -> float:
+        return float(outcome.inside[w, index])
+
+    def _reset_controllers(self, worlds: np.ndarray) -> None:
+        if self.waypoints is not None:
+            for w in worlds:
+                self.waypoints[w].reset()
+
+
+class EvaderVecEnv(_BatchedVecEnv):
+    """The evader's side over ``n_envs`` batched worlds, with an opponent pursuer controller per world.
+
+    :param scenario: a scenario name, TOML path or ``Scenario``.
+    :param n_envs: number of worlds (>= 1).
+    :param opponent: pursuer policy name or saved SB3 model (.zip).
+    :param overrides: ``Scenario`` fields to override.
+    """
+
+    def __init__(self, scenario: Any = "paper", n_envs: int = 1, opponent: Any = "reference", **overrides: Any) -> None:
+        self.description = PursuitEvasionEnv(scenario, **overrides)
+        self.names = self.description.pursuers
+        self.opponents = [_make_pursuers(opponent, self.description) for _ in range(n_envs)]
+        super().__init__(
+            scenario,
+            n_envs,
+            None,
+            self.description.observation_space(EVADER),
+            self.description.action_space(EVADER),
+            **overrides,
+        )
+
+    def _observe(self) -> np.ndarray:
+        return self.sim.observe()[1].copy()
+
+    def _world_actions(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        observations = self.sim.observe()[0]
+        pursuer_actions = np.zeros((self.n_worlds, len(self.names), 3))
+        for w, opponent in enumerate(self.opponents):
+            chosen = opponent({a: observations[w, i] for i, a in enumerate(self.names)})
+            pursuer_actions[w] = [check_action(a, chosen[a], 3, source="opponent") for a in self.names]
+        return pursuer_actions, actions
+
+    def _slot_rewards(self, team_reward: np.ndarray) -> np.ndarray:
+        return (-team_reward).astype(np.float32)
+
+    def _reset_controllers(self, worlds: np.ndarray) -> None:
+        for w in worlds:
+            self.opponents[w].reset()
+
+
+# ---------------------------------------------------------------------------------------------- policy specs
+def _make_pursuers(spec: Any, game: PursuitEvasionEnv) -> Any:
+    from .policies import make_pursuers
+
+    return make_pursuers(spec, game)
+
+
+def _make_evader(spec: Any) -> Any:
+    """A fresh evader policy per call for names and saved models (scripted policies keep state, one per world);
+    a callable is returned as is."""
+    from .policies import ModelEvader, load_model
+
+    if isinstance(spec, (str, Path)) and str(spec).endswith(".zip"):
+        return ModelEvader(load_model(spec))
+    if isinstance(spec, str) or callable(spec):
+        return make_evader_policy(spec)
+    raise ValueError(f"evader must be a scripted evader name, a saved model (.zip) or a callable, got {spec!r}")
