@@ -81,12 +81,14 @@ _OPTIMAL = (cp.OPTIMAL,)
 _INACCURATE = (cp.OPTIMAL_INACCURATE,)
 #: Exceptions a solver call may raise that mean "no usable solution" (anything else is a bug and propagates).
 _SOLVER_FAILURES = (cp.SolverError, ArithmeticError, np.linalg.LinAlgError)
-#: Clarabel settings used unless overridden through ``solver_options`` (measured on the quadrotor problem, 2 cores):
-#: one thread (faer's threading costs more than it gains on cones this small, and the machine is shared), no
-#: equilibration and no iterative refinement (our own normalisation keeps the data O(1); together these take the
-#: fast form from ~20/35 ms to ~16/17 ms per solve without/with the output constraint, and the paper form from
-#: ~1.25 s to ~0.9 s, with gamma unchanged to ~1e-6 relative on a battery of random states, ellipsoids and boxes).
-CLARABEL_DEFAULTS: dict[str, object] = {
+#: Clarabel settings of the fast formulation unless overridden through ``solver_options`` (measured on the quadrotor
+#: problem, 2 shared cores): one thread (faer's threading costs more than it gains on cones this small), no
+#: equilibration and no iterative refinement (our own normalisation keeps the data O(1)).  Together they take a fast
+#: solve from ~20 / ~45 ms to ~18 / ~25 ms (Theorem 1 only / with Proposition 2 and input limits), gamma unchanged to
+#: ~1e-6 relative on a battery of random states, ellipsoids, boxes and sample times.  The paper and vertex forms keep
+#: Clarabel's own settings: with these, the literal form's large degenerate problems end "optimal_inaccurate" more
+#: often and sometimes fail verification (it gets ~1.8x faster, see ``benchmarks/rmpc.py``).
+FAST_CLARABEL_SETTINGS: dict[str, object] = {
     "max_threads": 1,
     "equilibrate_enable": False,
     "iterative_refinement_enable": False,
@@ -229,7 +231,8 @@ class RobustMPC:
     :param formulation: ``"fast"`` (default), ``"paper"`` or ``"vertex"`` -- see the module docstring.
     :param solver: a cvxpy conic solver with SDP support (default ``"CLARABEL"``; ``"SCS"`` works but is slow).
     :param solver_options: keyword arguments passed to ``Problem.solve``; for Clarabel they update
-        :data:`CLARABEL_DEFAULTS` (pass e.g. ``{"equilibrate_enable": True}`` to undo one).
+        :data:`FAST_CLARABEL_SETTINGS` for the fast formulation (pass e.g. ``{"equilibrate_enable": True}`` to undo
+        one, or the same settings to use them with the other formulations).
     :param output_matrix: ``C`` of (7), shape (n_y, n_x); default ``[I_2 | 0]`` (horizontal position), as in
         Proposition 2.  The ellipsoid passed to :meth:`solve` is then n_y x n_y.
     :param verify_tol: relative tolerance used to verify ``"optimal_inaccurate"`` solutions (> 0).
@@ -295,7 +298,7 @@ class RobustMPC:
         self.input_limits: np.ndarray | None = input_limits
         self.formulation = formulation
         self.solver = solver
-        defaults = CLARABEL_DEFAULTS if str(solver).upper() == "CLARABEL" else {}
+        defaults = FAST_CLARABEL_SETTINGS if str(solver).upper() == "CLARABEL" and formulation == "fast" else {}
         self.solver_options = {**defaults, **(solver_options or {})}
         self.verify_tol = float(verify_tol)
         self.n_x, self.n_u, self.n_y = n_x, n_u, C.shape[0]

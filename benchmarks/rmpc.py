@@ -22,7 +22,9 @@ the solver, on the compiled problem) over the states and its ratio to the paper 
 includes cvxpy's compilation), the solver's iterations on the last solve, gamma for the first state, and the largest
 relative gamma difference to the paper form over the states.  Table 2: the speed-up of fast vs paper on the default
 n_delta = 6 set (median of 7 paper and 40 fast solves; 3 and 10 with ``--quick``), for Theorem 1 alone and for the
-agent's problem, with our Clarabel settings (``CLARABEL_DEFAULTS``) and with Clarabel's own defaults, and the
+agent's problem, with both formulations on our fast-form Clarabel settings (``FAST_CLARABEL_SETTINGS``) and both
+on Clarabel's own defaults (Table 1 runs each formulation on its default: ours for fast, Clarabel's for the others),
+and the
 time of the nominal problem (delta = 0, no uncertainty at all), which bounds what any exact reformulation of the
 uncertain terms could gain.
 """
@@ -36,7 +38,7 @@ import time
 import cvxpy as cp
 import numpy as np
 
-from baselines.rmpc import CLARABEL_DEFAULTS, RobustMPC, default_weights
+from baselines.rmpc import FAST_CLARABEL_SETTINGS, RobustMPC, default_weights
 from pursuit_env.dynamics import UncertaintySet, quadrotor_model
 
 DT = 0.1
@@ -168,7 +170,7 @@ def table_speedup(args: argparse.Namespace) -> None:
     n_paper = 3 if args.quick else 7
     n_fast = 10 if args.quick else 40
     xs = states(max(n_paper, n_fast) + 1, seed=100)
-    settings: dict[str, dict[str, object] | None] = {"ours": None}
+    settings: dict[str, dict[str, object] | None] = {"ours": dict(FAST_CLARABEL_SETTINGS)}
     if args.solver.upper() == "CLARABEL":
         settings["Clarabel defaults"] = _clarabel_defaults()
     problems = [("Theorem 1 only", False, None), ("Theorem 1 + Prop. 2 + input limits (the agent's)", True, ellipse())]
@@ -199,19 +201,20 @@ def table_speedup(args: argparse.Namespace) -> None:
             )
         args_0 = argparse.Namespace(**{**vars(args), "no_limits": not limits})
         w0, s0, _ = _median_times(controller(0, "fast", args_0), xs[: n_fast + 1], E)
+        bound = " / ".join(f"{walls[name][0] / w0:.0f}x" for name in settings)
         print(
             f"| {label} | floor: the nominal problem (delta = 0), ours | | {1e3 * w0:.1f} ({1e3 * s0:.1f}) | "
-            f"{walls['ours'][0] / w0:.0f}x at most | |",
+            f"at most {bound} (vs paper with {' / '.join(settings)}) | |",
             flush=True,
         )
 
 
 def _clarabel_defaults() -> dict[str, object]:
-    """Undo :data:`CLARABEL_DEFAULTS`: Clarabel's own settings."""
+    """Clarabel's own values of the settings in :data:`FAST_CLARABEL_SETTINGS`."""
     import clarabel
 
     d = clarabel.DefaultSettings()
-    return {k: getattr(d, k) for k in CLARABEL_DEFAULTS}
+    return {k: getattr(d, k) for k in FAST_CLARABEL_SETTINGS}
 
 
 def main(argv: list[str] | None = None) -> None:
