@@ -66,7 +66,6 @@ from typing import TYPE_CHECKING, Any
 
 import cvxpy as cp
 import numpy as np
-import scipy.linalg as sla
 
 if TYPE_CHECKING:
     from pursuit_env.dynamics import UncertaintySet
@@ -311,6 +310,16 @@ class RobustMPC:
         self._limited = np.flatnonzero(np.isfinite(input_limits)) if input_limits is not None else np.zeros(0, int)
         self._compiled: dict[bool, _Compiled] = {}
         self.stats = SolveStats()
+        # certificate_holds: the uncertain entries that reach y = C x, and the signs of their vertices
+        out = [(i, j) for (i, j) in self.entries if np.any(C[:, i] != 0)]
+        self._cert_terms = (
+            np.array([i for i, _ in out], dtype=int),
+            np.array([j for _, j in out], dtype=int),
+            np.array([delta[i, j] for i, j in out], dtype=float),
+        )
+        self._cert_signs = (
+            np.array(list(itertools.product((-1.0, 1.0), repeat=len(out)))) if 2 ** len(out) <= _MAX_CERT_VERTICES else None
+        )
 
     @classmethod
     def from_uncertainty(
@@ -582,24 +591,27 @@ class RobustMPC:
             L = np.linalg.cholesky(result.Q)
         except np.linalg.LinAlgError:
             return False
-        v = sla.solve_triangular(L, x, lower=True)
+        v = np.linalg.solve(L, x)
         if float(v @ v) > 1.0 + tol:
             return False
         if ellipsoid is None:
             return True
-        E = self._check_ellipsoid(ellipsoid)
-        Le = np.linalg.cholesky(E)
-        H = np.vstack([np.eye(self.n_x), result.F]) @ L  # x = L v, ||v|| <= 1  ->  [x; u] = H v
-        T0 = Le.T @ self.C @ self._D @ H  # Q_eps^1/2-weighted output map, shape (n_y, n_x)
-        dT = [d * np.outer(Le.T @ self.C[:, i], H[j]) for (i, j), d in self._output_terms()]
-        if not dT:
+        E = _check_matrix("ellipsoid", ellipsoid, (self.n_y, self.n_y))
+        try:
+            Le = np.linalg.cholesky(0.5 * (E + E.T))
+        except np.linalg.LinAlgError:
+            Le = None
+        if Le is None or not np.allclose(E, E.T, rtol=0.0, atol=1e-8 * max(1.0, float(np.abs(E).max()))):
+            self._check_ellipsoid(E)  # raises the ValueError that solve() would
+        H = np.vstack([np.eye(self.n_x), result.F]) @ L  # x = L v with ||v|| <= 1  ->  [x; u] = H v
+        LeC = Le.T @ self.C
+        T0 = LeC @ self._D @ H  # Q_eps^1/2-weighted output map at the nominal model, shape (n_y, n_x)
+        rows, cols, bounds = self._cert_terms
+        if rows.size == 0:
             return float(np.linalg.norm(T0, 2)) <= 1.0 + tol
-        if 2 ** len(dT) > _MAX_CERT_VERTICES:
-            return float(np.linalg.norm(T0, 2)) + sum(float(np.linalg.norm(t, 2)) for t in dT) <= 1.0 + tol
-        signs = np.array(list(itertools.product((-1.0, 1.0), repeat=len(dT))))
-        T = T0 + np.einsum("vl,lab->vab", signs, np.array(dT))
+        dT = bounds[:, None, None] * LeC[:, rows].T[:, :, None] * H[cols][:, None, :]  # (m, n_y, n_x)
+        if self._cert_signs is None:  # too many vertices: ||T0|| + sum_l ||dT_l|| bounds every model
+            return float(np.linalg.norm(T0, 2) + np.linalg.norm(dT, 2, axis=(1, 2)).sum()) <= 1.0 + tol
+        T = T0 + np.tensordot(self._cert_signs, dT, axes=1)  # every vertex, (2^m, n_y, n_x)
         worst = np.linalg.eigvalsh(T @ np.swapaxes(T, 1, 2))[:, -1].max()
         return float(worst) <= 1.0 + tol
-
-    def _output_terms(self) -> list[tuple[tuple[int, int], float]]:
-        return [((i, j), float(self.delta[i, j])) for (i, j) in self.entries if np.any(self.C[:, i] != 0)]

@@ -227,6 +227,18 @@ def test_output_constraint_holds_for_every_vertex_and_the_certificate_agrees(fas
     assert not fast.certificate_holds(x, ELLIPSE, RMPCResult(None, np.inf, False, "infeasible", 0.0))
 
 
+def test_certificate_triangle_bound_is_conservative(fast, monkeypatch):
+    """With too many output vertices the check falls back to ||T0|| + sum ||dT_l||: never True where exact is False."""
+    x = _start(0.5, 1.0)
+    r = fast.solve(x, ELLIPSE)
+    ellipses = [ELLIPSE * s for s in (0.6, 0.8, 0.9, 0.97, 1.0, 1.1)]
+    exact = [fast.certificate_holds(x, E, r) for E in ellipses]
+    monkeypatch.setattr(fast, "_cert_signs", None)
+    bound = [fast.certificate_holds(x, E, r) for E in ellipses]
+    assert all(e for e, b in zip(exact, bound, strict=True) if b)
+    assert bound[0] and not exact[-1]  # a roomy ellipse passes both, a tighter one neither
+
+
 @pytest.mark.parametrize(("fraction", "speed"), [(0.5, 1.5), (0.7, 1.0), (0.3, 2.0)])
 def test_receding_horizon_under_random_vertex_models_never_leaves_the_safety_ellipse(fast, fraction, speed):
     rng = np.random.default_rng(int(100 * fraction + 10 * speed))
