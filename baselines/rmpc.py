@@ -86,7 +86,7 @@ _SOLVER_FAILURES = (cp.SolverError, ArithmeticError, np.linalg.LinAlgError)
 #: solve from ~20 / ~45 ms to ~18 / ~25 ms (Theorem 1 only / with Proposition 2 and input limits), gamma unchanged to
 #: ~1e-6 relative on a battery of random states, ellipsoids, boxes and sample times.  The paper and vertex forms keep
 #: Clarabel's own settings: with these, the literal form's large degenerate problems end "optimal_inaccurate" more
-#: often and sometimes fail verification (it gets ~1.8x faster, see ``benchmarks/rmpc.py``).
+#: often and sometimes fail verification (it gets ~1.6-1.8x faster, see ``benchmarks/rmpc.py``).
 FAST_CLARABEL_SETTINGS: dict[str, object] = {
     "max_threads": 1,
     "equilibrate_enable": False,
@@ -577,7 +577,7 @@ class RobustMPC:
         ``C (A + B F) x in {y^T Q_eps y <= 1}`` for all ``x`` in ``E`` and every model of the box, exactly at the
         vertices of the entries with ``C e_i != 0`` (at most 4096 of them; with more, a conservative
         triangle-inequality bound).  The Lyapunov and input-limit parts of the certificate do not depend on ``x``
-        or the ellipsoid, so they carry over.  numpy only (tens of microseconds).
+        or the ellipsoid, so they carry over.  numpy only (about 0.1 ms, against ~20-30 ms for a solve).
 
         :param x: state, shape (n_x,).
         :param ellipsoid: ``Q_eps``, shape (n_y, n_y), or ``None`` to skip the output condition.
