@@ -148,8 +148,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--max-steps", type=_positive_int, default=DEFAULT_MAX_STEPS, help="truncate episodes after this")
     parser.add_argument("--json", type=Path, default=None, help="write {aggregate, episodes, config} here")
     parser.add_argument("--csv", type=Path, default=None, help="write one row per episode here")
-    parser.add_argument("--plot", type=_optional_path, default=Path("eval_fig4.png"),
-                        help="Figure 4 of the first episode ('' to skip)")
+    parser.add_argument(
+        "--plot", type=_optional_path, default=Path("eval_fig4.png"), help="Figure 4 of the first episode ('' to skip)"
+    )
     parser.add_argument("--video", type=Path, default=None, help="GIF/MP4 of the first episode")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return parser

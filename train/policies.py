@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -50,23 +51,48 @@ class ModelEvader:
 
 
 class ModelPursuers:
-    """Pursuers from a saved SB3 model trained with parameter sharing: one network, each pursuer's observation."""
+    """Pursuers from a saved SB3 model trained with parameter sharing: one network, each pursuer's observation.
+
+    :param model: the loaded model.
+    :param env: the env the pursuers fly in.
+    :param action_mode: how the model was trained (``model.json`` beside the .zip says): ``"direct"`` actions, or
+        ``"waypoint"`` targets flown by the safe inner loop (its fallbacks are counted here).
+    """
 
     name = "model"
 
-    def __init__(self, model: Any, env: Any) -> None:
+    def __init__(self, model: Any, env: Any, action_mode: str = "direct") -> None:
+        from .views import ACTION_MODES, WaypointActions
+
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
         self.model = model
+        self.env = env
         self.names = list(env.unwrapped.pursuers)
-        self.fallback_count = 0
+        self.waypoints = WaypointActions(env.unwrapped) if action_mode == "waypoint" else None
         self.diagnostics: dict[str, Any] = {}
 
+    @property
+    def fallback_count(self) -> int:
+        return self.waypoints.tracker.fallback_count if self.waypoints is not None else 0
+
     def reset(self) -> None:
-        self.fallback_count = 0
+        if self.waypoints is not None:
+            self.waypoints.reset()
 
     def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         batch = np.stack([observations[a] for a in self.names]).astype(np.float32)
         actions, _ = self.model.predict(batch, deterministic=True)
+        if self.waypoints is not None:
+            states = self.env.unwrapped.observation_layout(self.names[0]).split(batch.astype(float))["own_state"]
+            actions = self.waypoints(states, actions)
         return {a: np.asarray(actions[i], dtype=np.float32) for i, a in enumerate(self.names)}
+
+
+def model_config(path: str | Path) -> dict[str, Any]:
+    """The ``.json`` that ``pursuit-train`` writes beside a model (empty if there is none)."""
+    sidecar = Path(path).with_suffix(".json")
+    return json.loads(sidecar.read_text()) if sidecar.is_file() else {}
 
 
 def _is_model_path(spec: Any) -> bool:
@@ -85,7 +111,7 @@ def make_evader(spec: str | Path | Any, scenario: Any = None) -> Any:
 def make_pursuers(spec: str | Path | Any, env: Any) -> Any:
     """A pursuer controller for ``env`` from a name in ``baselines.PURSUER_POLICIES`` or a saved model path."""
     if _is_model_path(spec):
-        return ModelPursuers(load_model(spec), env)
+        return ModelPursuers(load_model(spec), env, model_config(spec).get("action_mode", "direct"))
     if isinstance(spec, str):
         return baselines.make_pursuer_policy(spec, env)
     if callable(spec):
