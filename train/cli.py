@@ -27,7 +27,7 @@ from typing import Any
 import pursuit_env
 
 from .evaluate import _non_negative_int, _positive_int, evaluate
-from .policies import describe_policies
+from .policies import check_spec, describe_policies
 
 ALGORITHMS = ("ppo", "sac")
 SIDES = ("evader", "pursuers")
@@ -133,6 +133,7 @@ def train(
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
     opponent = opponent or ("reference" if side == "evader" else "flee")
+    check_spec("pursuers" if side == "evader" else "evader", opponent)
     overrides = dict(overrides or {})
     pursuit_env.load_scenario(scenario).replace(**overrides)  # fail early on a bad scenario or override
     out = Path(out)

@@ -99,6 +99,21 @@ def _is_model_path(spec: Any) -> bool:
     return isinstance(spec, (str, Path)) and str(spec).endswith(".zip")
 
 
+def check_spec(side: str, spec: Any) -> None:
+    """Raise ValueError unless ``spec`` names a known policy for ``side`` ("pursuers" or "evader") or an existing
+    saved model; callables pass."""
+    if callable(spec) and not isinstance(spec, (str, Path)):
+        return
+    if _is_model_path(spec):
+        if not Path(spec).is_file():
+            raise ValueError(f"saved model {str(spec)!r} does not exist")
+        return
+    names = sorted(baselines.PURSUER_POLICIES) if side == "pursuers" else sorted(EVADER_POLICIES)
+    if spec not in names:
+        what = "pursuer policy" if side == "pursuers" else "evader"
+        raise ValueError(f"{what} must be one of {names} or a saved SB3 model (.zip), got {spec!r}")
+
+
 def make_evader(spec: str | Path | Any, scenario: Any = None) -> Any:
     """A scripted evader name, a saved model path, or a callable (returned as is)."""
     if _is_model_path(spec):
