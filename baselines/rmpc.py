@@ -321,6 +321,12 @@ class RobustMPC:
             np.array(list(itertools.product((-1.0, 1.0), repeat=len(out)))) if 2 ** len(out) <= _MAX_CERT_VERTICES else None
         )
 
+    def __getstate__(self) -> dict:
+        """Pickle without the compiled problems (they hold solver objects); they are rebuilt on the next solve."""
+        state = self.__dict__.copy()
+        state["_compiled"] = {}
+        return state
+
     @classmethod
     def from_uncertainty(
         cls, uncertainty: UncertaintySet, state_weight: np.ndarray, input_weight: np.ndarray, **kwargs: Any

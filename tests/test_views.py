@@ -124,3 +124,21 @@ def test_vec_env_rejects_bad_actions():
         vec.step(bad)
     with pytest.raises(ValueError, match="n_envs"):
         SharedPursuersVecEnv(n_envs=0)
+
+
+def test_views_pickle_mid_episode_and_continue_identically():
+    import pickle
+
+    env = EvaderEnv("paper", opponent="reference", max_steps=80)
+    env.reset(seed=3)
+    for _ in range(5):
+        env.step(np.full(2, 0.5, np.float32))
+    clone = pickle.loads(pickle.dumps(env))
+    for _ in range(15):
+        a, b = env.step(np.full(2, -0.3, np.float32)), clone.step(np.full(2, -0.3, np.float32))
+        assert a[0].tobytes() == b[0].tobytes() and a[1] == b[1]
+    vec = SharedPursuersVecEnv(n_envs=2, evader="hide", action_mode="waypoint", max_steps=20)
+    vec.reset()
+    vec.step(np.zeros((6, 2)))
+    copy = pickle.loads(pickle.dumps(vec))
+    np.testing.assert_array_equal(vec.step(np.full((6, 2), 0.2))[0], copy.step(np.full((6, 2), 0.2))[0])
