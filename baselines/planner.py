@@ -731,6 +731,16 @@ class Planner:
         """The samples ``v_kappa`` within ``r_max sqrt(1 + eps)`` of ``center``, shape (n, 2)."""
         return _samples_near(self.zones, self._samples, _point("center", center), self.sample_radius)
 
+    def ellipse_valid(self, Q: np.ndarray, evader: np.ndarray, pursuer: np.ndarray) -> bool:
+        """Whether ``Q`` centred at ``evader`` satisfies the constraints of (2) for this planner's boundary samples
+        and ``pursuer`` (the check :class:`SafetyEllipsoidSDP` applies to its own solutions)."""
+        samples = self.boundary_samples(evader)
+        d = samples - evader
+        if len(d) and float(np.min(np.einsum("ij,jk,ik->i", d, Q, d))) < (1.0 + self.eps) * (1.0 + _CHECK_TOL):
+            return False
+        dp = np.asarray(pursuer, dtype=float) - evader
+        return float(dp @ Q @ dp) <= (1.0 - self.eps) * (1.0 - _CHECK_TOL)
+
     def safety_ellipsoid(self, evader: np.ndarray, pursuer: np.ndarray) -> np.ndarray | None:
         """The SDP (2) centred at ``evader`` with this planner's zones, radii and margin."""
         samples = self.boundary_samples(evader)
@@ -835,11 +845,15 @@ class Planner:
 
     # --- Algorithm 1 ---------------------------------------------------------------------------------------------
 
-    def plan(self, pursuer: np.ndarray, target: np.ndarray) -> PlanResult:
+    def plan(self, pursuer: np.ndarray, target: np.ndarray, reuse: np.ndarray | None = None) -> PlanResult:
         """Algorithm 1 for one pursuer: the dummy evader ``e_i*`` and ``Q_eps``.
 
         :param pursuer: ``p_i(k)``, shape (2,).
         :param target: the pursuer's target evader ``e_i(k)``, shape (2,) (the evader, or a coverage target).
+        :param reuse: optional ``Q_eps`` from the previous step: where the SDP (2) would be solved, this matrix is
+            used instead if it satisfies (2)'s constraints there (every boundary sample outside by the margin, the
+            pursuer inside; its eigenvalue bounds do not depend on the centre).  A feasible point of (2), though not
+            its minimum-trace one; it keeps the ellipse's shape steady from step to step and skips the solve.
         :returns: a :class:`PlanResult`; see the class docstring for the guarantees and fallbacks.
         """
         p, e_star = _point("pursuer", pursuer), _point("target", target).copy()
@@ -865,7 +879,7 @@ class Planner:
                 e_star = self.proximity(p, x)
                 continue
             for b in range(self.max_backoff + 1):  # steps 18-25
-                Q = self.safety_ellipsoid(e_star, p)
+                Q = reuse if reuse is not None and self.ellipse_valid(reuse, e_star, p) else self.safety_ellipsoid(e_star, p)
                 if Q is not None:
                     if self._in_zone(e_star) is None and self.line_of_sight(p, e_star):
                         return PlanResult(e_star, Q, it, b)

@@ -49,6 +49,9 @@ class SafeTracker:
     :param eps: planner's SDP margin.
     :param max_backoffs: fallback back-off attempts per pursuer and step (>= 0).
     :param rmpc_options: extra keyword arguments of ``RobustMPC`` (e.g. ``formulation``, ``solver``).
+    :param keep_ellipse: pass the last safety ellipse to Algorithm 1 to reuse while it still satisfies (2) at the new
+        dummy evader (``Planner.plan(reuse=...)``); default: on with ``resolve="certified"``, off with the paper's
+        ``"every_step"`` (which solves (2) every step).
     """
 
     def __init__(
@@ -61,7 +64,11 @@ class SafeTracker:
         eps: float = 0.05,
         max_backoffs: int = 2,
         rmpc_options: dict[str, Any] | None = None,
+        keep_ellipse: bool | None = None,
     ) -> None:
+        if keep_ellipse is None:
+            keep_ellipse = resolve == "certified"
+        self.keep_ellipse = keep_ellipse
         if resolve not in RESOLVE_MODES:
             raise ValueError(f"resolve must be one of {RESOLVE_MODES}, got {resolve!r}")
         if isinstance(max_backoffs, bool) or not isinstance(max_backoffs, int) or max_backoffs < 0:
@@ -83,6 +90,7 @@ class SafeTracker:
 
     def reset(self) -> None:
         self.previous: list[RMPCResult | None] = [None] * self.scenario.n_pursuers
+        self.ellipses: list[np.ndarray | None] = [None] * self.scenario.n_pursuers
         self.fallbacks = dict.fromkeys(FALLBACK_KINDS, 0)
         self.solves = 0
         self.diagnostics: dict[str, Any] = {}
@@ -102,7 +110,8 @@ class SafeTracker:
         solved = np.zeros(n, dtype=bool)
         for i in range(n):
             start = time.perf_counter()
-            plan = self.planner.plan(states[i, :2], targets[i])
+            plan = self.planner.plan(states[i, :2], targets[i], reuse=self.ellipses[i] if self.keep_ellipse else None)
+            self.ellipses[i] = plan.Q
             plan_seconds[i] = time.perf_counter() - start
             if plan.fallback is not None:
                 self.fallbacks["planner"] += 1

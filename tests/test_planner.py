@@ -405,3 +405,20 @@ def test_planner_rejects_bad_input():
         Planner([L_ZONE, "U"])
     with pytest.raises(ValueError, match="pursuer"):
         Planner(ZONES).plan(np.zeros(3), np.zeros(2))
+
+
+def test_plan_reuses_a_previous_ellipse_only_where_it_satisfies_equation_2():
+    from shapely.geometry import Polygon
+
+    from baselines.planner import Planner
+
+    planner = Planner([Polygon([(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)])])
+    pursuer, target = np.array([-1.2, 0.4]), np.array([-0.6, 0.5])
+    first = planner.plan(pursuer, target)
+    assert first.Q is not None and first.fallback is None
+    again = planner.plan(pursuer, target + [0.0, 0.01], reuse=first.Q)
+    assert again.Q is first.Q or not planner.ellipse_valid(first.Q, again.target, pursuer)
+    assert planner.ellipse_valid(again.Q, again.target, pursuer)
+    shrunk_far = first.Q * 100.0  # a tiny ellipse no longer holds the pursuer: it must not be reused
+    third = planner.plan(pursuer, target, reuse=shrunk_far)
+    assert third.Q is not shrunk_far and planner.ellipse_valid(third.Q, third.target, pursuer)

@@ -1,0 +1,64 @@
+"""PPO training speed against each opponent (env steps per second of ``model.learn``, rollouts and updates).
+
+    python benchmarks/training.py [--steps 2048] [--quick]
+
+Rows: the evader learning against each pursuer policy (``EvaderEnv`` copies in ``SubprocVecEnv`` workers, or one
+process), and the pursuers learning with parameter sharing (``SharedPursuersVecEnv``; a step there is one
+pursuer-step, so a world step counts n).  Torch runs one thread per process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+from train.cli import build_env
+
+
+def measure(side: str, opponent: str, n_envs: int, steps: int, action_mode: str = "direct", subprocess: bool = True) -> float:
+    import stable_baselines3 as sb3
+    import torch
+
+    torch.set_num_threads(1)
+    with tempfile.TemporaryDirectory() as tmp:
+        venv = build_env(side, "paper", opponent, n_envs, 0, Path(tmp), action_mode, {}, subprocess=subprocess)
+        try:
+            n_steps = max(16, min(256, steps // venv.num_envs))
+            model = sb3.PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=64, seed=0, device="cpu", verbose=0)
+            start = time.perf_counter()
+            model.learn(steps)
+            elapsed = time.perf_counter() - start
+            return model.num_timesteps / elapsed
+        finally:
+            venv.close()
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=2048)
+    parser.add_argument("--quick", action="store_true", help="a quarter of the steps")
+    args = parser.parse_args(argv)
+    steps = args.steps // 4 if args.quick else args.steps
+    rows = [
+        ("evader", "greedy", 2, "direct", True),
+        ("evader", "greedy", 1, "direct", False),
+        ("evader", "nominal_mpc", 2, "direct", True),
+        ("evader", "reference", 2, "direct", True),
+        ("evader", "reference", 1, "direct", False),
+        ("pursuers", "flee", 8, "direct", False),
+        ("pursuers", "hide", 2, "waypoint", False),
+    ]
+    print(f"PPO (MlpPolicy, n_steps <= 256, batch 64), `paper`, about {steps} steps per row\n")
+    print("| learner | opponent | worlds | processes | action mode | env steps/s |")
+    print("|---|---|---|---|---|---|")
+    for side, opponent, n_envs, mode, subprocess in rows:
+        budget = steps if opponent not in ("reference", "nominal_mpc") and mode == "direct" else max(256, steps // 4)
+        rate = measure(side, opponent, n_envs, budget, mode, subprocess)
+        processes = n_envs if subprocess and side == "evader" and n_envs > 1 else 1
+        print(f"| {side} | {opponent} | {n_envs} | {processes} | {mode} | {rate:,.0f} |")
+
+
+if __name__ == "__main__":
+    main()
