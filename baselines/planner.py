@@ -736,10 +736,10 @@ class Planner:
         and ``pursuer`` (the check :class:`SafetyEllipsoidSDP` applies to its own solutions)."""
         samples = self.boundary_samples(evader)
         d = samples - evader
-        if len(d) and float(np.min(np.einsum("ij,jk,ik->i", d, Q, d))) < (1.0 + self.eps) * (1.0 + _CHECK_TOL):
+        if len(d) and float(np.min(np.einsum("ij,jk,ik->i", d, Q, d))) < (1.0 + self.eps) * (1.0 - _CHECK_TOL):
             return False
         dp = np.asarray(pursuer, dtype=float) - evader
-        return float(dp @ Q @ dp) <= (1.0 - self.eps) * (1.0 - _CHECK_TOL)
+        return float(dp @ Q @ dp) <= (1.0 - self.eps) * (1.0 + _CHECK_TOL)
 
     def safety_ellipsoid(self, evader: np.ndarray, pursuer: np.ndarray) -> np.ndarray | None:
         """The SDP (2) centred at ``evader`` with this planner's zones, radii and margin."""
