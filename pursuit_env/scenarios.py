@@ -9,13 +9,19 @@ name                    world
 ``two_zones``           the same arena with an L-shaped and a U-shaped zone, for hopping between hiding places
 ``urban``               a 10 x 8 m block of six buildings (rectangles, an L, a U and a T), four pursuers,
                         evader 0.4 m/s, 1,200 steps
+``random:SEED[:N]``     ``random_scenario(SEED, n_zones=N)`` (default N = 3): a map nobody tuned for
 ======================  ==========================================================================================
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from pathlib import Path
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon, box
 
 from .scenario import Scenario
 
@@ -50,6 +56,69 @@ def urban() -> Scenario:
     return Scenario(name="urban", arena=(0.0, 0.0, 10.0, 8.0), zones=buildings, n_pursuers=4, evader_speed=0.4, max_steps=1200)
 
 
+def random_scenario(
+    seed: int,
+    n_zones: int = 3,
+    arena: tuple[float, float, float, float] = (-2.5, -2.0, 2.5, 2.0),
+    zone_size: tuple[float, float] = (0.4, 0.8),
+    gap: float = 0.6,
+    max_area_fraction: float = 0.35,
+    **fields: object,
+) -> Scenario:
+    """A random valid map: ``n_zones`` disjoint, mostly non-convex zones (star-shaped polygons with 7-11 vertices
+    whose radii vary by up to a factor 2.5) at least ``gap`` apart and from the walls, covering at most
+    ``max_area_fraction`` of the arena.  Everything else takes the ``Scenario`` defaults (spawns are drawn in free
+    space at reset), or ``fields``.
+
+    :param seed: the map's seed (the episode seed is separate).
+    :param n_zones: number of zones (>= 0).
+    :param arena: ``[xmin, ymin, xmax, ymax]``.
+    :param zone_size: range of a zone's outer radius (m).
+    :param gap: free clearance between zones and from the walls (m).
+    :param max_area_fraction: cap on the zones' total area over the arena's.
+    """
+    if isinstance(n_zones, bool) or not isinstance(n_zones, int) or n_zones < 0:
+        raise ValueError(f"n_zones must be an integer >= 0, got {n_zones!r}")
+    lo, hi = zone_size
+    if not 0 < lo <= hi:
+        raise ValueError(f"zone_size must satisfy 0 < low <= high, got {list(zone_size)}")
+    if not 0 < max_area_fraction < 1:
+        raise ValueError(f"max_area_fraction must lie in (0, 1), got {max_area_fraction}")
+    rng = np.random.default_rng(seed)
+    xmin, ymin, xmax, ymax = arena
+    inner = box(xmin + gap, ymin + gap, xmax - gap, ymax - gap)
+    budget = max_area_fraction * (xmax - xmin) * (ymax - ymin)
+    zones: list[Polygon] = []
+    for _ in range(20):  # restarts: greedy placement can paint itself into a corner
+        zones = []
+        for _ in range(200 * max(n_zones, 1)):
+            if len(zones) == n_zones:
+                break
+            poly = _random_zone(rng, arena, lo, hi)
+            if not poly.is_valid or poly.area < 0.05 or not inner.contains(poly):
+                continue
+            if any(poly.distance(z) < gap for z in zones) or sum(z.area for z in zones) + poly.area > budget:
+                continue
+            zones.append(shapely.set_precision(poly, 1e-6))
+        if len(zones) == n_zones:
+            break
+    if len(zones) < n_zones:
+        raise ValueError(f"could not place {n_zones} zones in arena {list(arena)} with gap {gap}; use fewer or smaller zones")
+    coords = tuple(tuple(map(tuple, np.asarray(z.exterior.coords)[:-1].tolist())) for z in zones)
+    return Scenario(**{"name": f"random:{seed}:{n_zones}", "arena": arena, "zones": coords, **fields})
+
+
+def _random_zone(rng: np.random.Generator, arena: tuple[float, float, float, float], lo: float, hi: float) -> Polygon:
+    """A star-shaped polygon around a uniform centre: sorted random angles, radii in [0.4, 1] x a radius in [lo, hi]."""
+    xmin, ymin, xmax, ymax = arena
+    radius = rng.uniform(lo, hi)
+    k = int(rng.integers(7, 12))
+    angles = np.sort(rng.uniform(0, 2 * math.pi, k))
+    radii = radius * rng.uniform(0.4, 1.0, k)
+    centre = rng.uniform((xmin, ymin), (xmax, ymax))
+    return Polygon(np.column_stack([centre[0] + radii * np.cos(angles), centre[1] + radii * np.sin(angles)]))
+
+
 BUILTIN_SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "paper": paper,
     "open": open_arena,
@@ -75,5 +144,17 @@ def load_scenario(scenario: str | Path | Scenario = "paper") -> Scenario:
     if isinstance(scenario, str):
         if scenario in BUILTIN_SCENARIOS:
             return BUILTIN_SCENARIOS[scenario]()
-        raise ValueError(f"scenario must be one of {scenario_names()}, a .toml path or a Scenario, got {scenario!r}")
+        if scenario.startswith("random:"):
+            parts = scenario.split(":")[1:]
+            try:
+                numbers = [int(p) for p in parts]
+            except ValueError:
+                numbers = []
+            if len(numbers) not in (1, 2) or min(numbers) < 0:
+                raise ValueError(f"a random scenario is named 'random:SEED' or 'random:SEED:N_ZONES', got {scenario!r}")
+            return random_scenario(*numbers)
+        raise ValueError(
+            f"scenario must be one of {scenario_names()}, 'random:SEED[:N_ZONES]', a .toml path or a Scenario, "
+            f"got {scenario!r}"
+        )
     raise ValueError(f"scenario must be a name, a .toml path or a Scenario, got {type(scenario).__name__}")
