@@ -78,8 +78,10 @@ MAX_VERTEX_N_DELTA = 12
 _OPTIMAL = (cp.OPTIMAL,)
 #: Accepted only if every constraint of the problem verifies within ``verify_tol`` at the returned point.
 _INACCURATE = (cp.OPTIMAL_INACCURATE,)
-#: Exceptions a solver call may raise that mean "no usable solution" (anything else is a bug and propagates).
-_SOLVER_FAILURES = (cp.SolverError, ArithmeticError, np.linalg.LinAlgError)
+#: Exceptions of a solver call that mean "no usable solution".  Any exception counts: solvers raise their own types
+#: (and Rust panics surface as other exceptions), the inputs were validated before the call, and an unattended run
+#: must fall back rather than crash; the type and message are kept in ``RMPCResult.message``.
+_SOLVER_FAILURES = (Exception,)
 #: Clarabel settings of the fast formulation unless overridden through ``solver_options`` (measured on the quadrotor
 #: problem, 2 shared cores): one thread (faer's threading costs more than it gains on cones this small), no
 #: equilibration and no iterative refinement (our own normalisation keeps the data O(1)).  Together they take a fast
