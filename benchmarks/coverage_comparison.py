@@ -24,12 +24,11 @@ EVADERS = ("waypoints", "hide")
 
 def _chunk(job: tuple[str, str, str, int, int, int]) -> list[dict]:
     pursuers, evader, uncertainty, seed, episodes, max_steps = job
-    report, _ = evaluate(pursuers, evader, "paper", uncertainty=uncertainty, seed=seed, episodes=episodes,
-                         max_steps=max_steps)
+    report, _ = evaluate(pursuers, evader, "paper", uncertainty=uncertainty, seed=seed, episodes=episodes, max_steps=max_steps)
     return report["episodes"]
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--max-steps", type=int, default=400)
@@ -40,31 +39,42 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     from train.metrics import aggregate
 
-    jobs = [(p, e, args.uncertainty, s, min(args.chunk, args.episodes - s), args.max_steps)
-            for e in EVADERS for p in POLICIES for s in range(0, args.episodes, args.chunk)]
+    jobs = [
+        (p, e, args.uncertainty, s, min(args.chunk, args.episodes - s), args.max_steps)
+        for e in EVADERS
+        for p in POLICIES
+        for s in range(0, args.episodes, args.chunk)
+    ]
     start = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
         chunks = list(pool.map(_chunk, jobs))
     results: dict[tuple[str, str], list[dict]] = {}
     for job, episodes in zip(jobs, chunks, strict=True):
         results.setdefault((job[1], job[0]), []).extend(episodes)
-    print(f"`paper`, uncertainty `{args.uncertainty}`, {args.episodes} episodes (seeds 0..{args.episodes - 1}) of at most "
-          f"{args.max_steps} steps per row; wall time {time.perf_counter() - start:.0f} s with {args.workers} workers\n")
-    print("| evader | pursuers | capture rate | mean time to capture (s) | pursuer-steps in zones | min clearance (m) |"
-          " mean hidden distance (m) | hidden / v_max(t-tau) | mean emergence distance (m) | emergences |"
-          " cost of capture | fallbacks |")
+    print(
+        f"`paper`, uncertainty `{args.uncertainty}`, {args.episodes} episodes (seeds 0..{args.episodes - 1}) of at most "
+        f"{args.max_steps} steps per row; wall time {time.perf_counter() - start:.0f} s with {args.workers} workers\n"
+    )
+    print(
+        "| evader | pursuers | capture rate | mean time to capture (s) | pursuer-steps in zones | min clearance (m) |"
+        " mean hidden distance (m) | hidden / v_max(t-tau) | mean emergence distance (m) | emergences |"
+        " cost of capture | fallbacks |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     table = {}
     for (evader, pursuers), episodes in results.items():
         a = aggregate(episodes)
         table[f"{evader}/{pursuers}"] = a
         emergences = sum(e["emergences"] for e in episodes)
-        print(f"| {evader} | {pursuers} | {a['capture_rate']:.2f} | {_f(a['mean_time_to_capture'], 1)} | "
-              f"{a['zone_violations']} | {_f(a['min_clearance'], 3)} | {_f(a['mean_hidden_distance'], 3)} | "
-              f"{_f(a['hidden_distance_ratio'], 3)} | {_f(a['mean_emergence_distance'], 3)} | {emergences} | "
-              f"{_f(a['cost_of_capture'], 3)} | {a['fallbacks']} |")
+        print(
+            f"| {evader} | {pursuers} | {a['capture_rate']:.2f} | {_f(a['mean_time_to_capture'], 1)} | "
+            f"{a['zone_violations']} | {_f(a['min_clearance'], 3)} | {_f(a['mean_hidden_distance'], 3)} | "
+            f"{_f(a['hidden_distance_ratio'], 3)} | {_f(a['mean_emergence_distance'], 3)} | {emergences} | "
+            f"{_f(a['cost_of_capture'], 3)} | {a['fallbacks']} |"
+        )
     if args.json is not None:
         args.json.write_text(json.dumps(table, indent=2))
+    return table
 
 
 def _f(value: float | None, digits: int) -> str:

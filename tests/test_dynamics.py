@@ -10,22 +10,26 @@ from pursuit_env.dynamics import UncertaintySet, quadrotor_model
 @pytest.mark.parametrize(("dt", "g", "hover"), [(0.1, 9.81, 1.0), (0.05, 9.7, 2.5)])
 def test_quadrotor_model_matches_equation_6_entry_by_entry(dt, g, hover):
     A, B = quadrotor_model(dt, g=g, hover_thrust=hover)
-    expected_A = np.array([
-        [1, 0, 0, dt, 0, 0],
-        [0, 1, 0, 0, dt, 0],
-        [0, 0, 1, 0, 0, dt],
-        [0, 0, 0, 1, 0, 0],
-        [0, 0, 0, 0, 1, 0],
-        [0, 0, 0, 0, 0, 1],
-    ])
-    expected_B = dt * np.array([
-        [0, 0, 0],
-        [0, 0, 0],
-        [0, 0, 0],
-        [0, 0, -g],
-        [0, g, 0],
-        [-g / hover, 0, 0],
-    ])
+    expected_A = np.array(
+        [
+            [1, 0, 0, dt, 0, 0],
+            [0, 1, 0, 0, dt, 0],
+            [0, 0, 1, 0, 0, dt],
+            [0, 0, 0, 1, 0, 0],
+            [0, 0, 0, 0, 1, 0],
+            [0, 0, 0, 0, 0, 1],
+        ]
+    )
+    expected_B = dt * np.array(
+        [
+            [0, 0, 0],
+            [0, 0, 0],
+            [0, 0, 0],
+            [0, 0, -g],
+            [0, g, 0],
+            [-g / hover, 0, 0],
+        ]
+    )
     assert A.shape == (6, 6) and B.shape == (6, 3)
     np.testing.assert_array_equal(A, expected_A)
     np.testing.assert_allclose(B, expected_B, rtol=0, atol=1e-15)

@@ -154,8 +154,9 @@ def test_evader_never_exceeds_its_speed_and_stays_in_the_arena():
 
 
 def test_capture_terminates_everyone_with_the_bonus():
-    env = pursuit_env.parallel_env("open", pursuer_spawns=[[0.0, 0.0], [1.5, 1.5], [-1.5, 1.5]], evader_spawn=[0.12, 0.0],
-                                   min_spawn_distance=0.0)
+    env = pursuit_env.parallel_env(
+        "open", pursuer_spawns=[[0.0, 0.0], [1.5, 1.5], [-1.5, 1.5]], evader_spawn=[0.12, 0.0], min_spawn_distance=0.0
+    )
     env.reset(seed=0)
     _, rew, term, trunc, info = env.step({**{p: np.zeros(3) for p in env.unwrapped.pursuers}, "evader": np.array([-1.0, 0.0])})
     assert all(term.values()) and not any(trunc.values())
@@ -169,8 +170,11 @@ def test_zone_cost_penalty_and_optional_termination():
     zone = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
     spawns = [[-0.3, 0.5], [-2.0, -1.5], [2.0, 1.5]]
     for terminate in (False, True):
-        env = pursuit_env.parallel_env(pursuit_env.Scenario(zones=[zone], pursuer_spawns=spawns, evader_spawn=[2.0, -1.5]),
-                                       terminate_on_violation=terminate, evader_policy="random")
+        env = pursuit_env.parallel_env(
+            pursuit_env.Scenario(zones=[zone], pursuer_spawns=spawns, evader_spawn=[2.0, -1.5]),
+            terminate_on_violation=terminate,
+            evader_policy="random",
+        )
         env.reset(seed=0)
         env.unwrapped.sim.pursuer_state[0, 0, 3] = 0.6  # flying into the zone at 0.6 m/s
         costs = []
@@ -187,7 +191,7 @@ def test_zone_cost_penalty_and_optional_termination():
 def test_truncation_at_max_steps():
     env = pursuit_env.parallel_env("paper", max_steps=7, evader_policy="hide")
     env.reset(seed=0)
-    for k in range(7):
+    for _ in range(7):
         _, _, term, trunc, _ = env.step({a: np.zeros(3) for a in env.agents})
     assert all(trunc.values()) and not any(term.values()) and env.agents == []
 
@@ -213,7 +217,9 @@ def test_observation_layout_splits_into_named_fields():
     np.testing.assert_allclose(fields["own_state"], truth["pursuer_states"][1], atol=1e-6)
     np.testing.assert_allclose(fields["evader_relative"], truth["evader_position"] - truth["pursuer_states"][1, :2], atol=1e-6)
     assert fields["others"].shape == (12,) and fields["ranges"].shape == (8,)
-    np.testing.assert_allclose(fields["others"][:3], truth["pursuer_states"][0, :3] - truth["pursuer_states"][1, :3], atol=1e-6)
+    np.testing.assert_allclose(
+        fields["others"][:3], truth["pursuer_states"][0, :3] - truth["pursuer_states"][1, :3], atol=1e-6
+    )
     ev = env.unwrapped.observation_layout("evader").split(obs["evader"])
     np.testing.assert_allclose(ev["own_position"], truth["evader_position"], atol=1e-6)
     assert "| 0-5 | `own_state`" in layout.table()

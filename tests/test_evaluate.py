@@ -11,14 +11,40 @@ from train.metrics import aggregate
 
 def test_cli_writes_json_csv_plot_and_prints_the_table(tmp_path, capsys):
     out = tmp_path / "r.json"
-    report = evaluate.cli(["--pursuers", "greedy", "--evader", "hide", "--episodes", "2", "--max-steps", "120",
-                            "--json", str(out), "--csv", str(tmp_path / "r.csv"), "--plot", str(tmp_path / "f.png"),
-                            "--no-progress"])
+    report = evaluate.cli(
+        [
+            "--pursuers",
+            "greedy",
+            "--evader",
+            "hide",
+            "--episodes",
+            "2",
+            "--max-steps",
+            "120",
+            "--json",
+            str(out),
+            "--csv",
+            str(tmp_path / "r.csv"),
+            "--plot",
+            str(tmp_path / "f.png"),
+            "--no-progress",
+        ]
+    )
     text = capsys.readouterr().out
     assert "| capture_rate |" in text and "greedy vs hide on paper" in text
     data = json.loads(out.read_text())
-    keys = {"capture_rate", "mean_time_to_capture", "zone_violations", "min_clearance", "mean_hidden_distance",
-            "mean_emergence_distance", "cost_of_capture", "controller_ms_mean", "controller_ms_p95", "fallbacks"}
+    keys = {
+        "capture_rate",
+        "mean_time_to_capture",
+        "zone_violations",
+        "min_clearance",
+        "mean_hidden_distance",
+        "mean_emergence_distance",
+        "cost_of_capture",
+        "controller_ms_mean",
+        "controller_ms_p95",
+        "fallbacks",
+    }
     assert keys <= set(data["aggregate"]) and len(data["episodes"]) == 2
     assert data == json.loads(json.dumps(report))
     assert (tmp_path / "f.png").stat().st_size > 10_000

@@ -416,7 +416,7 @@ def test_plan_reuses_a_previous_ellipse_only_where_it_satisfies_equation_2():
     pursuer, target = np.array([-1.2, 0.4]), np.array([-0.6, 0.5])
     first = planner.plan(pursuer, target)
     assert first.Q is not None and first.fallback is None
-    again = planner.plan(pursuer, target + [0.0, 0.01], reuse=first.Q)
+    again = planner.plan(pursuer, target + np.array([0.0, 0.01]), reuse=first.Q)
     assert again.Q is first.Q or not planner.ellipse_valid(first.Q, again.target, pursuer)
     assert planner.ellipse_valid(again.Q, again.target, pursuer)
     shrunk_far = first.Q * 100.0  # a tiny ellipse no longer holds the pursuer: it must not be reused

@@ -31,8 +31,9 @@ def test_random_maps_are_valid_and_mostly_non_convex(seed, n_zones):
 @SETTINGS
 @given(map_seeds, st.integers(0, 2**31 - 1), st.sampled_from([None, "random", "flee", "hide", "waypoints"]))
 def test_observations_stay_in_their_spaces_and_the_evader_within_its_speed(map_seed, episode_seed, policy):
-    env = pursuit_env.parallel_env(random_scenario(map_seed), evader_policy=policy, max_steps=40,
-                                   visibility="line_of_sight", observation_noise=0.03)
+    env = pursuit_env.parallel_env(
+        random_scenario(map_seed), evader_policy=policy, max_steps=40, visibility="line_of_sight", observation_noise=0.03
+    )
     obs, _ = env.reset(seed=episode_seed)
     s = env.unwrapped.scenario
     previous = env.unwrapped.ground_truth()["evader_position"]

@@ -94,7 +94,9 @@ print(digest.hexdigest())
 
 
 def test_same_seed_same_episode_in_two_processes():
-    runs = [subprocess.run([sys.executable, "-c", _EPISODE], capture_output=True, text=True, check=True).stdout.strip()
-            for _ in range(2)]
+    runs = [
+        subprocess.run([sys.executable, "-c", _EPISODE], capture_output=True, text=True, check=True).stdout.strip()
+        for _ in range(2)
+    ]
     assert runs[0] == runs[1] and len(runs[0]) == 64
     assert hashlib.sha256(b"").hexdigest() not in runs

@@ -24,8 +24,10 @@ def test_builtins_load_and_match_the_paper():
 
 def test_toml_round_trip_and_defaults(tmp_path):
     path = tmp_path / "corridor.toml"
-    path.write_text('arena = [0.0, 0.0, 6.0, 3.0]\nzones = [[[2, 0.5], [4, 0.5], [4, 2.5], [3.5, 2.5], [3.5, 1], [2, 1]]]\n'
-                    "evader_speed = 0.3\nn_pursuers = 5\n")
+    path.write_text(
+        "arena = [0.0, 0.0, 6.0, 3.0]\nzones = [[[2, 0.5], [4, 0.5], [4, 2.5], [3.5, 2.5], [3.5, 1], [2, 1]]]\n"
+        "evader_speed = 0.3\nn_pursuers = 5\n"
+    )
     s = load_scenario(str(path))
     assert s.name == "corridor" and s.evader_speed == 0.3 and s.n_pursuers == 5
     assert s.dt == Scenario().dt and s.capture_radius == Scenario().capture_radius
@@ -39,7 +41,9 @@ def test_toml_round_trip_and_defaults(tmp_path):
 
 @pytest.mark.parametrize("n", [1, 2, 7])
 def test_defaults_work_for_any_arena_and_team_size(n):
-    s = Scenario(arena=(10.0, -3.0, 13.0, 9.0), zones=[[[11, 0], [12, 0], [12, 5], [11.5, 5], [11.5, 1], [11, 1]]], n_pursuers=n)
+    s = Scenario(
+        arena=(10.0, -3.0, 13.0, 9.0), zones=[[[11, 0], [12, 0], [12, 5], [11.5, 5], [11.5, 1], [11, 1]]], n_pursuers=n
+    )
     assert len(set(s.altitudes.tolist())) == n
     env = pursuit_env.parallel_env(s, evader_policy="hide")
     for seed in range(10):

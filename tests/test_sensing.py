@@ -30,9 +30,15 @@ class Scripted:
 @pytest.mark.parametrize("visibility", ["zones", "line_of_sight"])
 @pytest.mark.parametrize("noise", [0.0, 0.05])
 def test_hidden_evader_position_never_reaches_pursuer_observations(visibility, noise):
-    scenario = Scenario(arena=(-2.5, -2.0, 3.0, 2.0), zones=[U_ZONE, L_ZONE], evader_spawn=(-0.2, 0.0),
-                        pursuer_spawns=[(-1.0, -1.5), (2.2, 1.5), (2.2, -1.5)], visibility=visibility, observation_noise=noise,
-                        uncertainty="time_varying")
+    scenario = Scenario(
+        arena=(-2.5, -2.0, 3.0, 2.0),
+        zones=[U_ZONE, L_ZONE],
+        evader_spawn=(-0.2, 0.0),
+        pursuer_spawns=[(-1.0, -1.5), (2.2, 1.5), (2.2, -1.5)],
+        visibility=visibility,
+        observation_noise=noise,
+        uncertainty="time_varying",
+    )
     envs = [pursuit_env.parallel_env(scenario, evader_policy=Scripted(d)) for d in ([0.0, 1.0], [0.0, -1.0])]
     obs = [e.reset(seed=3)[0] for e in envs]
     rng = np.random.default_rng(0)
@@ -48,7 +54,9 @@ def test_hidden_evader_position_never_reaches_pursuer_observations(visibility, n
                 assert obs[0][agent].tobytes() == obs[1][agent].tobytes(), (step, agent)
             fields = envs[0].unwrapped.observation_layout("pursuer_0").split(obs[0]["pursuer_0"])
             assert fields["evader_visible"][0] == 0.0
-            assert fields["reachable_radius"][0] == pytest.approx(scenario.evader_speed * fields["time_since_seen"][0], rel=1e-6)
+            assert fields["reachable_radius"][0] == pytest.approx(
+                scenario.evader_speed * fields["time_since_seen"][0], rel=1e-6
+            )
     assert hidden_steps >= 40
     assert np.linalg.norm(truths[0]["evader_position"] - truths[1]["evader_position"]) > 0.5  # they really diverged
     entry = truths[0]["entry_point"]

@@ -1,0 +1,105 @@
+"""Safety campaign: the reference on random maps nobody tuned for, under the harshest model draws.
+
+    python benchmarks/safety.py [--episodes 500] [--max-steps 200] [--workers 2]
+
+Episode ``k`` runs on ``random_scenario(k, n_zones=1 + k % 3)`` with uncertainty ``worst`` (k even) or
+``time_varying`` (k odd) and the ``hide`` (k % 4 < 2) or ``flee`` evader, episode seed ``k``.  Prints one markdown
+table per (uncertainty, evader) and overall: pursuer-steps inside zones (must be 0), minimum clearance, fallbacks by
+kind, capture rate.  ``main`` returns the totals (the CI test runs a small slice).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+import pursuit_env
+from baselines import ReferencePursuers
+from pursuit_env.scenarios import random_scenario
+
+
+def episode(k: int, max_steps: int) -> dict:
+    uncertainty = "worst" if k % 2 == 0 else "time_varying"
+    evader = "hide" if k % 4 < 2 else "flee"
+    env = pursuit_env.parallel_env(
+        random_scenario(k, n_zones=1 + k % 3), evader_policy=evader, uncertainty=uncertainty, max_steps=max_steps
+    )
+    controller = ReferencePursuers(env)
+    obs, _ = env.reset(seed=k)
+    controller.reset()
+    inside, clearance, captured, steps = 0, np.inf, False, 0
+    zones = env.unwrapped.sim.zones
+    while env.agents:
+        obs, _, _, _, info = env.step(controller(obs))
+        positions = env.unwrapped.ground_truth()["pursuer_states"][:, :2]
+        inside += int(zones.inside(positions).sum())
+        clearance = min(clearance, float(zones.nearest_boundary(positions)[1].min()))
+        captured |= info["pursuer_0"]["captured"]
+        steps += 1
+    return {
+        "k": k,
+        "uncertainty": uncertainty,
+        "evader": evader,
+        "inside": inside,
+        "clearance": clearance,
+        "captured": captured,
+        "steps": steps,
+        "fallbacks": dict(controller.fallbacks),
+    }
+
+
+def _job(args: tuple[int, int]) -> dict:
+    return episode(*args)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--episodes", type=int, default=500)
+    parser.add_argument("--max-steps", type=int, default=200)
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args(argv)
+    start = time.perf_counter()
+    jobs = [(k, args.max_steps) for k in range(args.episodes)]
+    if args.workers > 1:
+        with ProcessPoolExecutor(args.workers) as pool:
+            results = list(pool.map(_job, jobs, chunksize=4))
+    else:
+        results = [_job(j) for j in jobs]
+    wall = time.perf_counter() - start
+    print(
+        f"Reference (certified re-solve) on {args.episodes} random maps, at most {args.max_steps} steps each; "
+        f"{sum(r['steps'] for r in results):,} env steps in {wall:.0f} s with {args.workers} workers\n"
+    )
+    print(
+        "| uncertainty | evader | episodes | pursuer-steps in zones | min clearance (m) | capture rate |"
+        " fallbacks (planner / previous gain / back-off / hover) |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in results:
+        groups.setdefault((r["uncertainty"], r["evader"]), []).append(r)
+    groups[("all", "all")] = results
+    totals = {}
+    for (uncertainty, evader), rows in groups.items():
+        kinds = {k: sum(r["fallbacks"][k] for r in rows) for k in ("planner", "previous_gain", "backoff", "hover")}
+        summary = {
+            "episodes": len(rows),
+            "inside": sum(r["inside"] for r in rows),
+            "min_clearance": min(r["clearance"] for r in rows),
+            "capture_rate": float(np.mean([r["captured"] for r in rows])),
+            "fallbacks": kinds,
+        }
+        totals[f"{uncertainty}/{evader}"] = summary
+        print(
+            f"| {uncertainty} | {evader} | {summary['episodes']} | {summary['inside']} | {summary['min_clearance']:.3f} | "
+            f"{summary['capture_rate']:.2f} | {kinds['planner']} / {kinds['previous_gain']} / {kinds['backoff']} / "
+            f"{kinds['hover']} |"
+        )
+    return totals["all/all"]
+
+
+if __name__ == "__main__":
+    main()
