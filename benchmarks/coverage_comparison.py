@@ -46,8 +46,11 @@ def main(argv: list[str] | None = None) -> dict:
         for s in range(0, args.episodes, args.chunk)
     ]
     start = time.perf_counter()
-    with ProcessPoolExecutor(args.workers) as pool:
-        chunks = list(pool.map(_chunk, jobs))
+    if args.workers > 1:
+        with ProcessPoolExecutor(args.workers) as pool:
+            chunks = list(pool.map(_chunk, jobs))
+    else:
+        chunks = [_chunk(job) for job in jobs]
     results: dict[tuple[str, str], list[dict]] = {}
     for job, episodes in zip(jobs, chunks, strict=True):
         results.setdefault((job[1], job[0]), []).extend(episodes)

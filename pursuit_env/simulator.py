@@ -133,10 +133,12 @@ class Simulation:
         if self.evader_policies is None:
             raise RuntimeError("this simulation has no evader_policies")
         evader_obs = self.observe()[1]
-        return np.stack([
-            check_action("evader", policy(evader_obs[w]), 2, source="evader_policy")
-            for w, policy in enumerate(self.evader_policies)
-        ])
+        return np.stack(
+            [
+                check_action("evader", policy(evader_obs[w]), 2, source="evader_policy")
+                for w, policy in enumerate(self.evader_policies)
+            ]
+        )
 
     def _draw_free(self, rng: np.random.Generator, region: tuple | None, evader: np.ndarray | None) -> np.ndarray:
         """A uniform point of ``region`` (default arena) at least ``spawn_clearance`` from every zone and, when
