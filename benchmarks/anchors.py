@@ -1,0 +1,113 @@
+"""Env stepping speed side by side with MPE2 and VMAS, in one process run (needs the ``bench`` extra).
+
+    pip install -e ".[bench]" -c constraints.txt && python benchmarks/anchors.py [--repeats 5]
+
+Rows (pre-sampled random actions, auto-reset included, median of ``--repeats`` timed runs):
+
+- MPE2 ``simple_tag_v3`` parallel env: 1 good agent, 3 adversaries, 2 obstacles, continuous actions;
+- VMAS ``simple_tag`` on the CPU: 1 world and 1,024 worlds batched;
+- pursuit-env ``paper``: the ParallelEnv (3 pursuers + evader), and the simulation core with 1,024 worlds batched
+  (``Simulation.step`` + ``observe``, the code under ``SharedPursuersVecEnv`` / ``EvaderVecEnv``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+import pursuit_env
+from pursuit_env.simulator import Simulation
+
+
+def mpe2_parallel(steps: int) -> float:
+    from mpe2 import simple_tag_v3
+
+    env = simple_tag_v3.parallel_env(num_good=1, num_adversaries=3, num_obstacles=2, continuous_actions=True, max_cycles=200)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    pre = {a: rng.uniform(0, 1, (steps, *env.action_space(a).shape)).astype(np.float32) for a in env.possible_agents}
+    start = time.perf_counter()
+    for k in range(steps):
+        if not env.agents:
+            env.reset()
+        env.step({a: pre[a][k] for a in env.agents})
+    return steps / (time.perf_counter() - start)
+
+
+def vmas_batched(steps: int, n_worlds: int) -> float:
+    import torch
+    import vmas
+
+    env = vmas.make_env("simple_tag", num_envs=n_worlds, device="cpu", continuous_actions=True, seed=0, max_steps=200)
+    env.reset()
+    shapes = [env.get_agent_action_size(agent) for agent in env.agents]
+    pre = [[torch.rand(n_worlds, size) * 2 - 1 for size in shapes] for _ in range(16)]
+    start = time.perf_counter()
+    for k in range(steps):
+        _, _, dones, _ = env.step(pre[k % 16])
+        if dones.any():
+            for i in torch.nonzero(dones).flatten().tolist():
+                env.reset_at(i)
+    return steps * n_worlds / (time.perf_counter() - start)
+
+
+def ours_parallel(steps: int) -> float:
+    env = pursuit_env.parallel_env("paper")
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    pre = {a: rng.uniform(-1, 1, (steps, *env.action_space(a).shape)).astype(np.float32) for a in env.possible_agents}
+    start = time.perf_counter()
+    for k in range(steps):
+        if not env.agents:
+            env.reset()
+        env.step({a: pre[a][k] for a in env.agents})
+    return steps / (time.perf_counter() - start)
+
+
+def ours_batched(steps: int, n_worlds: int) -> float:
+    scenario = pursuit_env.load_scenario("paper")
+    sim = Simulation(scenario, n_worlds=n_worlds)
+    sim.reset(seeds=list(range(n_worlds)))
+    rng = np.random.default_rng(0)
+    pursuers = rng.uniform(-1, 1, (16, n_worlds, scenario.n_pursuers, 3))
+    evaders = rng.uniform(-1, 1, (16, n_worlds, 2))
+    start = time.perf_counter()
+    for k in range(steps):
+        outcome = sim.step(pursuers[k % 16], evaders[k % 16])
+        sim.observe()
+        done = np.flatnonzero(outcome.terminated | outcome.truncated)
+        if len(done):
+            sim.reset(worlds=done)
+    return steps * n_worlds / (time.perf_counter() - start)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--steps", type=int, default=3000, help="steps of the single envs")
+    parser.add_argument("--batched-steps", type=int, default=200, help="steps of the 1,024-world runs")
+    args = parser.parse_args(argv)
+    rows = [
+        ("MPE2 simple_tag_v3, parallel, 4 agents", 4, lambda: mpe2_parallel(args.steps)),
+        ("VMAS simple_tag, CPU, 1 world", 4, lambda: vmas_batched(max(100, args.steps // 10), 1)),
+        ("VMAS simple_tag, CPU, 1,024 worlds", 4, lambda: vmas_batched(args.batched_steps, 1024)),
+        ("pursuit-env paper, ParallelEnv, 4 agents", 4, lambda: ours_parallel(args.steps)),
+        ("pursuit-env paper, core, 1,024 worlds", 4, lambda: ours_batched(args.batched_steps, 1024)),
+    ]
+    results = {}
+    for name, agents, run in rows:
+        results[name] = (statistics.median(run() for _ in range(args.repeats)), agents)
+    mpe = results[rows[0][0]][0]
+    vmas_batch = results[rows[2][0]][0]
+    print(f"Median of {args.repeats} runs, pre-sampled random actions, one process\n")
+    print("| env | world-steps/s | agent-steps/s | vs MPE2 | vs VMAS 1,024 |")
+    print("|---|---|---|---|---|")
+    for name, (rate, agents) in results.items():
+        print(f"| {name} | {rate:,.0f} | {rate * agents:,.0f} | {rate / mpe:.2f}x | {rate / vmas_batch:.2f}x |")
+
+
+if __name__ == "__main__":
+    main()
