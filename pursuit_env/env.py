@@ -14,7 +14,6 @@ from pettingzoo.utils import parallel_to_aec
 
 from .actions import check_action
 from .evaders import EvaderPolicy, make_evader_policy
-from .observations import evader_space
 from .scenario import Scenario
 from .scenarios import load_scenario
 from .simulator import Simulation, StepOutcome
@@ -117,7 +116,7 @@ class PursuitEvasionEnv(ParallelEnv):
         self.possible_agents = self.pursuers + ([] if self.evader_policy is not None else [EVADER])
         self.agents: list[str] = []
         self._pursuer_space = self.sim.pursuer_layout.space()
-        self._evader_space = evader_space(self.scenario)
+        self._evader_space = self.sim.evader_layout.space()
         self._pursuer_action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
         self._evader_action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         self.state_space = self.sim.state_layout.space()

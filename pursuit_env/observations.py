@@ -47,10 +47,12 @@ INF = np.inf
 
 @dataclass(frozen=True)
 class Field:
+    """One named slice; ``low`` / ``high`` are scalars or one bound per element."""
+
     name: str
     size: int
-    low: float
-    high: float
+    low: float | tuple[float, ...]
+    high: float | tuple[float, ...]
 
 
 class Layout:
@@ -70,8 +72,8 @@ class Layout:
         self.size = start
 
     def space(self) -> spaces.Box:
-        low = np.concatenate([np.full(f.size, f.low, dtype=np.float32) for f in self.fields])
-        high = np.concatenate([np.full(f.size, f.high, dtype=np.float32) for f in self.fields])
+        low = np.concatenate([np.broadcast_to(np.asarray(f.low, dtype=np.float32), (f.size,)) for f in self.fields])
+        high = np.concatenate([np.broadcast_to(np.asarray(f.high, dtype=np.float32), (f.size,)) for f in self.fields])
         return spaces.Box(low=low, high=high, dtype=np.float32)
 
     def split(self, observation: np.ndarray) -> dict[str, np.ndarray]:
@@ -85,8 +87,12 @@ class Layout:
         rows = ["| index | field | low | high |", "|---|---|---|---|"]
         for f in self.fields:
             s = self.slices[f.name]
-            rows.append(f"| {s.start}-{s.stop - 1} | `{f.name}` | {f.low:g} | {f.high:g} |")
+            rows.append(f"| {s.start}-{s.stop - 1} | `{f.name}` | {_bound(f.low)} | {_bound(f.high)} |")
         return "\n".join(rows)
+
+
+def _bound(value: float | tuple[float, ...]) -> str:
+    return f"{value:g}" if np.isscalar(value) else "(" + ", ".join(f"{v:g}" for v in value) + ")"
 
 
 def pursuer_layout(scenario: Scenario) -> Layout:
@@ -120,17 +126,6 @@ def evader_layout(scenario: Scenario) -> Layout:
             Field("ranges", k, 0.0, r),
         ]
     )
-
-
-def evader_space(scenario: Scenario) -> spaces.Box:
-    """The evader's Box, with the per-axis arena bounds on ``own_position``."""
-    layout = evader_layout(scenario)
-    box = layout.space()
-    low, high = box.low.copy(), box.high.copy()
-    xmin, ymin, xmax, ymax = scenario.arena
-    low[0:2] = (xmin, ymin)
-    high[0:2] = (xmax, ymax)
-    return spaces.Box(low=low, high=high, dtype=np.float32)
 
 
 def state_layout(scenario: Scenario) -> Layout:

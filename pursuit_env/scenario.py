@@ -183,10 +183,10 @@ class Scenario:
             for j in range(i):
                 if poly.intersects(self._polygons[j]):
                     raise ValueError(f"zones[{i}] and zones[{j}] overlap or touch; zones must be disjoint")
-        self._check_altitudes()
+        self._check_limits_and_altitudes()
         self._check_spawns(arena)
 
-    def _check_altitudes(self) -> None:
+    def _check_limits_and_altitudes(self) -> None:
         if self.max_thrust_deviation >= self.hover_thrust:
             raise ValueError(
                 f"max_thrust_deviation must be below hover_thrust={self.hover_thrust} (rotors cannot push down), "

@@ -249,7 +249,7 @@ class Simulation:
             [
                 self.evader_position,
                 np.concatenate([relative, x[..., 3:]], axis=-1).reshape(W, 6 * n),
-                (~self.evader_visible_by_zones())[:, None],
+                self.zones.inside(self.evader_position)[:, None],
                 zone_vector[:, n],
                 zone_distance[:, n, None],
                 ranges[:, n],
@@ -258,10 +258,6 @@ class Simulation:
         ).astype(np.float32)
         self._observation_cache = (pursuer_obs, evader_obs)
         return self._observation_cache
-
-    def evader_visible_by_zones(self) -> np.ndarray:
-        """Whether each world's evader is outside every zone, shape (W,)."""
-        return ~self.zones.inside(self.evader_position)
 
     def state(self) -> np.ndarray:
         """Global state (W, S) for centralized critics (layout ``observations.state_layout``)."""
