@@ -61,26 +61,33 @@ class ZoneMap:
             out[shapely.intersects_xy(poly, points[..., 0], points[..., 1])] = k
         return out
 
-    def nearest_boundary(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def nearest_boundary(self, points: np.ndarray, inside: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The vector from each point to its nearest zone-boundary point, and the signed distance.
 
         Returns ``(vector, distance)`` with shapes (..., 2) and (...); the distance is negative inside a zone and
-        both are capped at ``sensor_range`` (with no zone: vector 0, distance ``sensor_range``).
+        both are capped at ``sensor_range`` (with no zone: vector 0, distance ``sensor_range``).  ``inside``, if
+        the caller already has ``self.inside(points)``, saves computing it again.
         """
         points = np.asarray(points, dtype=float)
         lead = points.shape[:-1]
         if not self.polygons:
             return np.zeros((*lead, 2)), np.full(lead, self.sensor_range)
-        rel = points[..., None, :] - self.edge_start  # (..., E, 2)
-        t = np.clip(np.einsum("...ej,ej->...e", rel, self.edge_vec) / self.edge_len2, 0.0, 1.0)
-        foot = self.edge_start + t[..., None] * self.edge_vec
-        diff = foot - points[..., None, :]
-        d2 = np.einsum("...ej,...ej->...e", diff, diff)
-        best = np.argmin(d2, axis=-1)
-        vector = np.take_along_axis(diff, best[..., None, None], axis=-2)[..., 0, :]
-        distance = np.sqrt(np.take_along_axis(d2, best[..., None], axis=-1)[..., 0])
-        distance = np.where(self.inside(points), -distance, distance)
-        distance = np.clip(distance, -self.sensor_range, self.sensor_range)
+        flat = points.reshape(-1, 2)
+        px, py = flat[:, :1], flat[:, 1:]  # (P, 1) against the edges (E,)
+        ax, ay = self.edge_start[:, 0], self.edge_start[:, 1]
+        ex, ey = self.edge_vec[:, 0], self.edge_vec[:, 1]
+        t = np.clip(((px - ax) * ex + (py - ay) * ey) / self.edge_len2, 0.0, 1.0)
+        dx = ax + t * ex - px
+        dy = ay + t * ey - py
+        d2 = dx * dx + dy * dy
+        best = d2.argmin(axis=1)
+        rows = np.arange(len(flat))
+        vector = np.stack([dx[rows, best], dy[rows, best]], axis=-1).reshape(*lead, 2)
+        distance = np.sqrt(d2[rows, best]).reshape(lead)
+        if inside is None:
+            inside = self.inside(points)
+        distance = np.where(inside, -distance, distance)
+        np.clip(distance, -self.sensor_range, self.sensor_range, out=distance)
         return vector, distance
 
     def ray_ranges(self, points: np.ndarray, directions: np.ndarray) -> np.ndarray:

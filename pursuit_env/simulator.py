@@ -88,6 +88,7 @@ class Simulation:
         self.zeta = np.zeros((W, n, self.uncertainty.n_delta))
         self.A, self.B = self.uncertainty.matrices(self.zeta)
         self._observation_cache: tuple[np.ndarray, np.ndarray] | None = None
+        self._inside: np.ndarray | None = None  # (W, n + 1): pursuers and evader inside a zone, as of the last step
 
     # ------------------------------------------------------------------ reset
     def reset(self, worlds: np.ndarray | list[int] | None = None, seeds: list[int | None] | None = None) -> None:
@@ -103,6 +104,7 @@ class Simulation:
                 self.rngs[w] = np.random.default_rng(seed)
             self._reset_world(w)
         self._observation_cache = None
+        self._inside = None
 
     def _reset_world(self, w: int) -> None:
         s, rng = self.scenario, self.rngs[w]
@@ -118,7 +120,8 @@ class Simulation:
         self.step_count[w] = 0
         self.last_seen[w] = evader  # the pursuers are briefed on the evader's start, as in the paper's runs
         self.last_seen_step[w] = 0
-        self.evader_visible[w] = self._visible(self.pursuer_state[w : w + 1], self.evader_position[w : w + 1])[0]
+        evader = self.evader_position[w : w + 1]
+        self.evader_visible[w] = self._visible(self.pursuer_state[w : w + 1], evader, self.zones.inside(evader))[0]
         mode = s.uncertainty
         if mode == "nominal":
             self.zeta[w] = 0.0
@@ -189,7 +192,8 @@ class Simulation:
         self.evader_position = np.clip(self.evader_position + (s.evader_speed * s.dt) * a, self.arena_low, self.arena_high)
         self.step_count += 1
 
-        visible = self._visible(x_next, self.evader_position)
+        inside_all = self.zones.inside(np.concatenate([x_next[..., :2], self.evader_position[:, None, :]], axis=1))
+        visible = self._visible(x_next, self.evader_position, inside_all[:, -1])
         observed = self.evader_position
         if s.observation_noise > 0:
             noise = np.stack([rng.normal(0.0, s.observation_noise, size=2) for rng in self.rngs])
@@ -198,8 +202,9 @@ class Simulation:
         self.last_seen = np.where(visible[:, None], observed, self.last_seen)
         self.last_seen_step = np.where(visible, self.step_count, self.last_seen_step)
         self._observation_cache = None
+        self._inside = inside_all
 
-        inside = self.zones.inside(x_next[..., :2])
+        inside = inside_all[:, :-1]
         min_distance = np.linalg.norm(x_next[..., :2] - self.evader_position[:, None, :], axis=-1).min(axis=-1)
         captured = visible & (min_distance <= s.capture_radius)
         reward = s.capture_reward * captured - (s.distance_weight * s.dt) * min_distance - s.zone_penalty * inside.sum(-1)
@@ -207,8 +212,8 @@ class Simulation:
         truncated = (self.step_count >= s.max_steps) & ~terminated
         return StepOutcome(reward, captured, terminated, truncated, inside, visible, min_distance)
 
-    def _visible(self, pursuer_state: np.ndarray, evader_position: np.ndarray) -> np.ndarray:
-        visible = ~self.zones.inside(evader_position)
+    def _visible(self, pursuer_state: np.ndarray, evader_position: np.ndarray, evader_inside: np.ndarray) -> np.ndarray:
+        visible = ~evader_inside
         if self.scenario.visibility == "line_of_sight":
             clear = self.zones.segment_clear(pursuer_state[..., :2], evader_position[:, None, :])
             visible &= clear.any(axis=-1)
@@ -223,39 +228,39 @@ class Simulation:
         s, n, W = self.scenario, self.n_pursuers, self.n_worlds
         x = self.pursuer_state
         points = np.concatenate([x[..., :2], self.evader_position[:, None, :]], axis=1)  # (W, n + 1, 2)
-        zone_vector, zone_distance = self.zones.nearest_boundary(points)
+        if self._inside is None:
+            self._inside = self.zones.inside(points)
+        zone_vector, zone_distance = self.zones.nearest_boundary(points, self._inside)
         ranges = self.zones.ray_ranges(points, self.ray_directions)
+        time_since = (self.step_count - self.last_seen_step) * s.dt
 
-        time_since = ((self.step_count - self.last_seen_step) * s.dt)[:, None, None]
-        others = np.concatenate([x[:, self._others, :3] - x[:, :, None, :3], x[:, self._others, 3:]], axis=-1)
-        pursuer_obs = np.concatenate(
-            [
-                x,
-                others.reshape(W, n, 6 * (n - 1)),
-                self.last_seen[:, None, :] - x[..., :2],
-                np.broadcast_to(self.evader_visible[:, None, None], (W, n, 1)),
-                np.broadcast_to(time_since, (W, n, 1)),
-                np.broadcast_to(s.evader_speed * time_since, (W, n, 1)),
-                zone_vector[:, :n],
-                zone_distance[:, :n, None],
-                ranges[:, :n],
-            ],
-            axis=-1,
-        ).astype(np.float32)
+        field = self.pursuer_layout.slices
+        pursuer_obs = np.empty((W, n, self.pursuer_layout.size), dtype=np.float32)
+        pursuer_obs[..., field["own_state"]] = x
+        if "others" in field:
+            others = x[:, self._others]  # (W, n, n - 1, 6), a copy
+            others[..., :3] -= x[:, :, None, :3]
+            pursuer_obs[..., field["others"]] = others.reshape(W, n, 6 * (n - 1))
+        pursuer_obs[..., field["evader_relative"]] = self.last_seen[:, None, :] - x[..., :2]
+        pursuer_obs[..., field["evader_visible"]] = self.evader_visible[:, None, None]
+        pursuer_obs[..., field["time_since_seen"]] = time_since[:, None, None]
+        pursuer_obs[..., field["reachable_radius"]] = (s.evader_speed * time_since)[:, None, None]
+        pursuer_obs[..., field["zone_vector"]] = zone_vector[:, :n]
+        pursuer_obs[..., field["zone_distance"]] = zone_distance[:, :n, None]
+        if "ranges" in field:
+            pursuer_obs[..., field["ranges"]] = ranges[:, :n]
 
-        relative = x[..., :3].copy()
-        relative[..., :2] -= self.evader_position[:, None, :]
-        evader_obs = np.concatenate(
-            [
-                self.evader_position,
-                np.concatenate([relative, x[..., 3:]], axis=-1).reshape(W, 6 * n),
-                self.zones.inside(self.evader_position)[:, None],
-                zone_vector[:, n],
-                zone_distance[:, n, None],
-                ranges[:, n],
-            ],
-            axis=-1,
-        ).astype(np.float32)
+        field = self.evader_layout.slices
+        evader_obs = np.empty((W, self.evader_layout.size), dtype=np.float32)
+        evader_obs[:, field["own_position"]] = self.evader_position
+        seen = x.copy()
+        seen[..., :2] -= self.evader_position[:, None, :]
+        evader_obs[:, field["pursuers"]] = seen.reshape(W, 6 * n)
+        evader_obs[:, field["inside_zone"]] = self._inside[:, -1:]
+        evader_obs[:, field["zone_vector"]] = zone_vector[:, n]
+        evader_obs[:, field["zone_distance"]] = zone_distance[:, n, None]
+        if "ranges" in field:
+            evader_obs[:, field["ranges"]] = ranges[:, n]
         self._observation_cache = (pursuer_obs, evader_obs)
         return self._observation_cache
 
