@@ -93,3 +93,24 @@ def test_bad_arguments_exit_with_a_message(argv, message, capsys):
 def test_aggregate_rejects_no_episodes():
     with pytest.raises(ValueError, match="episodes"):
         aggregate([])
+
+
+def test_random_maps_work_by_name_in_pursuit_eval(tmp_path):
+    report = evaluate.cli(
+        [
+            "--pursuers",
+            "greedy",
+            "--evader",
+            "random",
+            "--scenario",
+            "random:7:2",
+            "--episodes",
+            "1",
+            "--max-steps",
+            "30",
+            "--plot",
+            str(tmp_path / "r.png"),
+            "--no-progress",
+        ]
+    )
+    assert report["config"]["scenario"] == "random:7:2" and (tmp_path / "r.png").is_file()
