@@ -22,19 +22,24 @@ import pursuit_env
 from pursuit_env.simulator import Simulation
 
 
-def mpe2_parallel(steps: int) -> float:
-    from mpe2 import simple_tag_v3
-
-    env = simple_tag_v3.parallel_env(num_good=1, num_adversaries=3, num_obstacles=2, continuous_actions=True, max_cycles=200)
+def time_parallel(env, steps: int, low: float) -> float:
+    """Steps/s of a PettingZoo ParallelEnv with pre-sampled uniform actions in [low, 1] (resets included)."""
     env.reset(seed=0)
     rng = np.random.default_rng(0)
-    pre = {a: rng.uniform(0, 1, (steps, *env.action_space(a).shape)).astype(np.float32) for a in env.possible_agents}
+    pre = {a: rng.uniform(low, 1, (steps, *env.action_space(a).shape)).astype(np.float32) for a in env.possible_agents}
     start = time.perf_counter()
     for k in range(steps):
         if not env.agents:
             env.reset()
         env.step({a: pre[a][k] for a in env.agents})
     return steps / (time.perf_counter() - start)
+
+
+def mpe2_parallel(steps: int) -> float:
+    from mpe2 import simple_tag_v3
+
+    env = simple_tag_v3.parallel_env(num_good=1, num_adversaries=3, num_obstacles=2, continuous_actions=True, max_cycles=200)
+    return time_parallel(env, steps, low=0.0)  # MPE's continuous actions live in [0, 1]
 
 
 def vmas_batched(steps: int, n_worlds: int) -> float:
@@ -55,16 +60,7 @@ def vmas_batched(steps: int, n_worlds: int) -> float:
 
 
 def ours_parallel(steps: int) -> float:
-    env = pursuit_env.parallel_env("paper")
-    env.reset(seed=0)
-    rng = np.random.default_rng(0)
-    pre = {a: rng.uniform(-1, 1, (steps, *env.action_space(a).shape)).astype(np.float32) for a in env.possible_agents}
-    start = time.perf_counter()
-    for k in range(steps):
-        if not env.agents:
-            env.reset()
-        env.step({a: pre[a][k] for a in env.agents})
-    return steps / (time.perf_counter() - start)
+    return time_parallel(pursuit_env.parallel_env("paper"), steps, low=-1.0)
 
 
 def ours_batched(steps: int, n_worlds: int) -> float:

@@ -97,21 +97,22 @@ class ZoneMap:
         n_rays = len(directions)
         if not self.polygons or n_rays == 0:
             return np.full((*lead, n_rays), self.sensor_range)
-        # Solve p + s d = a + t e for s >= 0, t in [0, 1]: cross-product form over (..., K, E).
-        rel = self.edge_start - points[..., None, :]  # (..., E, 2)
-        d = directions[:, None, :]  # (K, 1, 2)
-        e = self.edge_vec[None, :, :]  # (1, E, 2)
-        denom = d[..., 0] * e[..., 1] - d[..., 1] * e[..., 0]  # (K, E)
-        rel = rel[..., None, :, :]  # (..., 1, E, 2)
-        s_num = rel[..., 0] * e[..., 1] - rel[..., 1] * e[..., 0]
-        t_num = rel[..., 0] * d[..., 1] - rel[..., 1] * d[..., 0]
-        parallel = np.abs(denom) < _EPS
-        safe = np.where(parallel, 1.0, denom)
-        s = s_num / safe
-        t = t_num / safe
-        hit = (~parallel) & (s >= 0.0) & (t >= 0.0) & (t <= 1.0)
-        s = np.where(hit, s, np.inf)
-        return np.minimum(s.min(axis=-1), self.sensor_range)
+        s, t, valid = self._edge_crossings(points[..., None, :], directions)  # (..., K, E)
+        hit = valid & (s >= 0.0) & (t >= 0.0) & (t <= 1.0)
+        return np.minimum(np.where(hit, s, np.inf).min(axis=-1), self.sensor_range)
+
+    def _edge_crossings(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Solve ``o + s d = a + t e`` against every edge ``a + t e``: ``(s, t, not parallel)``, each of shape
+        ``broadcast(origins, directions)[:-1] + (E,)``."""
+        rel = self.edge_start - origins[..., None, :]  # (..., E, 2)
+        d = directions[..., None, :]  # (..., 1, 2)
+        ex, ey = self.edge_vec[:, 0], self.edge_vec[:, 1]
+        denom = d[..., 0] * ey - d[..., 1] * ex
+        valid = np.abs(denom) >= _EPS
+        safe = np.where(valid, denom, 1.0)
+        s = (rel[..., 0] * ey - rel[..., 1] * ex) / safe
+        t = (rel[..., 0] * d[..., 1] - rel[..., 1] * d[..., 0]) / safe
+        return s, t, valid
 
     def segment_clear(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Whether the segment from p to q (shapes broadcast to (..., 2)) crosses no zone: neither end inside a zone
@@ -120,17 +121,8 @@ class ZoneMap:
         lead = p.shape[:-1]
         if not self.polygons:
             return np.ones(lead, dtype=bool)
-        r = (q - p)[..., None, :]  # (..., 1, 2)
-        rel = self.edge_start - p[..., None, :]  # (..., E, 2)
-        e = self.edge_vec
-        denom = r[..., 0] * e[..., 1] - r[..., 1] * e[..., 0]
-        s_num = rel[..., 0] * e[..., 1] - rel[..., 1] * e[..., 0]
-        t_num = rel[..., 0] * r[..., 1] - rel[..., 1] * r[..., 0]
-        parallel = np.abs(denom) < _EPS
-        safe = np.where(parallel, 1.0, denom)
-        s = s_num / safe
-        t = t_num / safe
-        crosses = ((~parallel) & (s >= 0) & (s <= 1) & (t >= 0) & (t <= 1)).any(axis=-1)
+        s, t, valid = self._edge_crossings(p, q - p)
+        crosses = (valid & (s >= 0) & (s <= 1) & (t >= 0) & (t <= 1)).any(axis=-1)
         return ~(crosses | self.inside(p) | self.inside(q))
 
 
