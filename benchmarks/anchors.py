@@ -22,10 +22,10 @@ import pursuit_env
 from pursuit_env.simulator import Simulation
 
 
-def time_parallel(env, steps: int, low: float) -> float:
+def time_parallel(env, steps: int, low: float, seed: int = 0) -> float:
     """Steps/s of a PettingZoo ParallelEnv with pre-sampled uniform actions in [low, 1] (resets included)."""
-    env.reset(seed=0)
-    rng = np.random.default_rng(0)
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
     pre = {a: rng.uniform(low, 1, (steps, *env.action_space(a).shape)).astype(np.float32) for a in env.possible_agents}
     start = time.perf_counter()
     for k in range(steps):

@@ -10,25 +10,17 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import time
 
-import numpy as np
+from anchors import time_parallel
 
 import pursuit_env
 
 
 def measure(scenario: str, steps: int, evader_policy: str | None, seed: int = 0) -> tuple[float, int]:
+    """(seconds for ``steps`` steps, number of agents)."""
     env = pursuit_env.parallel_env(scenario, evader_policy=evader_policy)
-    env.reset(seed=seed)
-    rng = np.random.default_rng(seed)
-    agents = list(env.possible_agents)
-    pre = {a: rng.uniform(-1, 1, size=(steps, *env.action_space(a).shape)).astype(np.float32) for a in agents}
-    start = time.perf_counter()
-    for k in range(steps):
-        if not env.agents:
-            env.reset()
-        env.step({a: pre[a][k] for a in env.agents})
-    return time.perf_counter() - start, len(agents)
+    rate = time_parallel(env, steps, low=-1.0, seed=seed)
+    return steps / rate, len(env.possible_agents)
 
 
 def main(argv: list[str] | None = None) -> None:
