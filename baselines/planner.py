@@ -454,7 +454,7 @@ class SafetyEllipsoidSDP:
         The only place a solver is called: a seam for fault-injection tests.  Exceptions raised here are caught by
         :meth:`solve`, and whatever is returned is verified there, so a double may return garbage.
         """
-        self.problem.solve(solver=solver)
+        self.problem.solve(solver=solver, warm_start=False)  # no solver reuse: results depend on this call only
         if self.problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self._q.value is not None:
             return self.problem.status, np.array(self._q.value, dtype=float)
         return self.problem.status, None

@@ -475,7 +475,8 @@ class RobustMPC:
         with warnings.catch_warnings():
             # cvxpy warns on every inaccurate solution; we report it in the status and verify it instead.
             warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
-            problem.solve(solver=self.solver, **self.solver_options)
+            # no solver reuse between calls: a result depends on this call's data only (reproducible episodes)
+            problem.solve(solver=self.solver, **{"warm_start": False, **self.solver_options})
         return str(problem.status)
 
     def solve(self, x: np.ndarray, ellipsoid: np.ndarray | None = None) -> RMPCResult:

@@ -114,3 +114,11 @@ def test_random_maps_work_by_name_in_pursuit_eval(tmp_path):
         ]
     )
     assert report["config"]["scenario"] == "random:7:2" and (tmp_path / "r.png").is_file()
+
+
+def test_an_episode_does_not_depend_on_the_episodes_before_it():
+    """Solvers keep no state between calls, so episode k evaluated alone equals episode k of a longer run."""
+    alone, _ = evaluate.evaluate("reference", "hide", "paper", uncertainty="worst", seed=1, episodes=1, max_steps=60)
+    run, _ = evaluate.evaluate("reference", "hide", "paper", uncertainty="worst", seed=0, episodes=2, max_steps=60)
+    strip = lambda e: {k: v for k, v in e.items() if not k.startswith("controller_ms")}  # noqa: E731
+    assert strip(alone["episodes"][0]) == strip(run["episodes"][1])

@@ -184,8 +184,10 @@ def test_problem_is_dpp_and_built_once():
     with pytest.raises(ValueError, match="max_samples"):
         SafetyEllipsoidSDP(32, R_MIN, R_MAX, EPS).solve(e, p, v)
     assert a is not None and b is not None
-    np.testing.assert_allclose(a, b, atol=1e-9)
-    np.testing.assert_allclose(safety_ellipsoid(e, p, v), a, atol=1e-9)
+    np.testing.assert_array_equal(a, b)  # the same data give the same answer, whatever the instance solved before
+    # the functional form pads to another size: min trace Q does not fix Q's off-diagonal, so compare the objective
+    c = safety_ellipsoid(e, p, v)
+    assert np.trace(c) == pytest.approx(np.trace(a), rel=1e-7)
 
 
 @pytest.mark.parametrize("samples", [np.zeros((0, 2)), np.array([[2.3, 1.8], [-2.0, -1.9]])])
