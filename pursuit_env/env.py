@@ -43,13 +43,26 @@ class PursuitEvasionEnv(ParallelEnv):
     Finite actions outside [-1, 1] are clipped; wrong shapes, NaN or inf raise ``ValueError``.
 
     ## Observation Space
-    Flat float32 Boxes; the field layout is in ``pursuit_env.observations`` (``env.observation_layout(agent)``
-    gives ``split(obs)`` into named fields).  Pursuers see their own state, the other pursuers, the evader's last
-    known relative position, whether it is visible, the time since it was seen and the reachable radius
-    ``evader_speed * (t - tau)``, the nearest zone-boundary vector and signed distance, and ``n_rays`` range
-    readings.  While the evader hides, nothing about its true position reaches them.  The evader sees its own
-    position, every pursuer's relative position and velocity, whether it is inside a zone, the nearest boundary
-    vector and its range readings.  ``state()`` (``state_space``) is the global state for centralized critics.
+    Flat float32 Boxes (``env.observation_layout(agent).split(obs)`` names the fields; layouts in
+    ``pursuit_env.observations``).  Pursuer ``i``, with ``n`` pursuers and ``K = n_rays`` (34 values on ``paper``):
+
+    | Num               | Observation                                                  | Min    | Max   |
+    |-------------------|--------------------------------------------------------------|--------|-------|
+    | 0-5               | own ``[x, y, z, vx, vy, vz]``                                 | -Inf   | Inf   |
+    | 6 .. 6n-1         | each other pursuer: relative position (3), velocity (3)      | -Inf   | Inf   |
+    | 6n, 6n+1          | last known evader ``[x, y]`` minus own ``[x, y]``             | -Inf   | Inf   |
+    | 6n+2              | evader visible (1) or hidden (0)                             | 0      | 1     |
+    | 6n+3              | time since seen ``t - tau`` (s)                              | 0      | Inf   |
+    | 6n+4              | reachable radius ``evader_speed (t - tau)`` (m)              | 0      | Inf   |
+    | 6n+5, 6n+6        | vector to the nearest zone-boundary point                    | -Inf   | Inf   |
+    | 6n+7              | signed distance to it (negative inside a zone)               | -range | range |
+    | 6n+8 .. 6n+7+K    | distance to zone edges along K world directions              | 0      | range |
+
+    Evader (32 values on ``paper``): own ``[x, y]`` (arena bounds), each pursuer's position relative to it (its
+    third entry is the pursuer's altitude) and velocity (6 each), inside-zone flag, nearest boundary vector (2),
+    signed distance, K range readings.  ``range`` is ``Scenario.sensor_range``.  While the evader hides, nothing
+    about its true position reaches the pursuers.  ``state()`` (``state_space``) is the global state for
+    centralized critics, true evader position included.
 
     ## Rewards
     The pursuers share a team reward each step: ``capture_reward`` on capture, minus ``distance_weight * dt *``
