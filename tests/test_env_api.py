@@ -223,3 +223,12 @@ def test_observation_layout_splits_into_named_fields():
     ev = env.unwrapped.observation_layout("evader").split(obs["evader"])
     np.testing.assert_allclose(ev["own_position"], truth["evader_position"], atol=1e-6)
     assert "| 0-5 | `own_state`" in layout.table()
+
+
+def test_docstring_examples_run():
+    import doctest
+
+    import pursuit_env.env as env_module
+
+    failures, tried = doctest.testmod(env_module)
+    assert tried >= 4 and failures == 0
