@@ -6,7 +6,7 @@
 """
 
 from .dynamics import UncertaintySet, quadrotor_model
-from .env import EVADER, PursuitEvasionEnv, env, parallel_env
+from .environment import EVADER, PursuitEvasionEnv, env, parallel_env
 from .evaders import EVADER_POLICIES, make_evader_policy
 from .scenario import Scenario
 from .scenarios import load_scenario, scenario_names

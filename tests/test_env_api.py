@@ -228,7 +228,7 @@ def test_observation_layout_splits_into_named_fields():
 def test_docstring_examples_run():
     import doctest
 
-    import pursuit_env.env as env_module
+    import pursuit_env.environment as env_module
 
     failures, tried = doctest.testmod(env_module)
     assert tried >= 4 and failures == 0

@@ -36,7 +36,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 
 from pursuit_env.actions import check_action, check_batch
-from pursuit_env.env import EVADER, PursuitEvasionEnv
+from pursuit_env.environment import EVADER, PursuitEvasionEnv
 from pursuit_env.evaders import make_evader_policy
 from pursuit_env.simulator import Simulation
 
