@@ -70,6 +70,9 @@ class ReferencePursuers:
         if tracker is None:
             tracker = SafeTracker(s, env.unwrapped.pursuer_uncertainty, resolve, r_min, r_max, eps, max_backoffs, rmpc_options)
         self.tracker = tracker
+        # Where a pursuer may wait: outside each zone dilated by the planner's clearance (Procedure 1's threshold).
+        margin = 1.02 * getattr(self.planner, "clearance", r_min)
+        self.admissible = [zone.buffer(margin, quad_segs=8) for zone in self.zones]
         self.reset()
 
     # ------------------------------------------------------------------ episode state
@@ -124,18 +127,24 @@ class ReferencePursuers:
         region = reachable_set(zone, team.evader, self.scenario.evader_speed, team.time_since_seen)
         if region.is_empty or region.area < 1e-6:
             return np.repeat(team.evader[None], n, axis=0), {"cells": [], "centroids": None, "region": None}
-        targets, extra = self.hiding_targets(team, zone, region)
+        targets, extra = self.hiding_targets(team, self.admissible[zone_index], region)
         return targets, {"region": region, "zone_index": zone_index, **extra}
 
-    def hiding_targets(self, team: TeamKnowledge, zone: Any, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
-        """Algorithm 2 + Hungarian + Proposition 1 (override to change the coverage rule)."""
+    def hiding_targets(self, team: TeamKnowledge, boundary: Any, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        """Algorithm 2 + Hungarian + Proposition 1 (override to change the coverage rule).
+
+        :param boundary: the zone dilated by the planner's clearance: Proposition 1 projects onto its boundary, the
+            nearest points a pursuer may actually hold (the proof applies to any closed admissible set).  Projecting
+            onto the zone itself would leave targets Algorithm 1 must move again, to the bounding ellipse ``E_Z``.
+        :param region: the reachable set ``R_j``.
+        """
         positions = team.states[:, :2]
         start = self.generators if self.generators is not None else positions
         centroids, cells = centroidal_voronoi(region, start, max_iter=self.lloyd_iterations, tol=self.lloyd_tol)
         self.generators = centroids
         assignment = assign_targets(positions, centroids)
         ordered = centroids[assignment]
-        return project_to_boundary(zone, ordered), {"cells": cells, "centroids": ordered}
+        return project_to_boundary(boundary, ordered), {"cells": cells, "centroids": ordered}
 
     def _hiding_zone(self, entry: np.ndarray) -> int | None:
         """The zone the evader entered: the nearest to its last seen point, if within two evader steps (plus the
@@ -168,8 +177,8 @@ class EntryHoverPursuers(ReferencePursuers):
 
     name = "entry_hover"
 
-    def hiding_targets(self, team: TeamKnowledge, zone: Any, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
-        nearest = np.array(shapely.get_coordinates(shapely.shortest_line(zone.exterior, shapely.Point(team.evader)))[0])
+    def hiding_targets(self, team: TeamKnowledge, boundary: Any, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        nearest = np.array(shapely.get_coordinates(shapely.shortest_line(boundary.exterior, shapely.Point(team.evader)))[0])
         return np.repeat(nearest[None], len(self.names), axis=0), {"cells": [], "centroids": None}
 
 
@@ -179,8 +188,8 @@ class UniformPerimeterPursuers(ReferencePursuers):
 
     name = "uniform_perimeter"
 
-    def hiding_targets(self, team: TeamKnowledge, zone: Any, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
-        ring = zone.exterior
+    def hiding_targets(self, team: TeamKnowledge, boundary: Any, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        ring = boundary.exterior
         n = len(self.names)
         start = ring.project(shapely.Point(team.evader))
         spots = np.array([ring.interpolate((start + k * ring.length / n) % ring.length).coords[0] for k in range(n)])

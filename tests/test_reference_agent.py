@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import shapely
 
 import baselines
 import pursuit_env
@@ -59,7 +60,7 @@ def test_coverage_variants_stay_out_of_zones_while_the_evader_hides(name):
     assert not env.unwrapped.sim.zones.inside(d["dummy_evaders"]).any()
 
 
-def test_hiding_phase_targets_lie_on_the_zone_boundary_and_cells_cover_the_reachable_set():
+def test_hiding_phase_targets_lie_on_the_admissible_boundary_and_cells_cover_the_reachable_set():
     env = pursuit_env.parallel_env("paper", evader_policy="hide")
     controller = ReferencePursuers(env)
     obs, _ = env.reset(seed=1)
@@ -70,8 +71,11 @@ def test_hiding_phase_targets_lie_on_the_zone_boundary_and_cells_cover_the_reach
         d = controller.diagnostics
         if d.get("region") is not None and d.get("cells"):
             zone = env.unwrapped.scenario.polygons[d["zone_index"]]
+            boundary = controller.admissible[d["zone_index"]].exterior
             for t in d["targets"]:
-                assert zone.exterior.distance(__import__("shapely").Point(t)) < 1e-9
+                point = shapely.Point(t)
+                assert boundary.distance(point) < 1e-9  # Proposition 1 on the clearance-dilated zone
+                assert zone.distance(point) >= controller.planner.clearance
             assert sum(c.area for c in d["cells"]) == pytest.approx(d["region"].area, rel=1e-6)
             checked += 1
         obs, *_ = env.step(actions)
