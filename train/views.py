@@ -35,6 +35,8 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 
+from baselines.common import inputs_to_action
+from baselines.tracking import SafeTracker
 from pursuit_env.actions import check_action, check_batch
 from pursuit_env.environment import EVADER, PursuitEvasionEnv
 from pursuit_env.evaders import make_evader_policy
@@ -47,10 +49,6 @@ class WaypointActions:
     """Turns waypoint actions (n, 2) in [-1, 1] into env actions (n, 3) through Algorithm 1 + RMPC."""
 
     def __init__(self, description: PursuitEvasionEnv) -> None:
-        from baselines.common import inputs_to_action
-        from baselines.tracking import SafeTracker
-
-        self._to_action = inputs_to_action
         self.scenario = description.scenario
         self.tracker = SafeTracker(self.scenario, description.pursuer_uncertainty)
         self.low = np.array(self.scenario.arena[:2])
@@ -60,7 +58,7 @@ class WaypointActions:
         return self.low + (np.clip(actions, -1.0, 1.0) + 1.0) / 2.0 * self.size
 
     def __call__(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        return self._to_action(self.tracker.track(states, self.targets(actions)), self.scenario)
+        return inputs_to_action(self.tracker.track(states, self.targets(actions)), self.scenario)
 
     def reset(self) -> None:
         self.tracker.reset()
