@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy.linalg as sla
 
 from pursuit_env.scenario import Scenario
 
@@ -72,3 +73,19 @@ def acceleration_to_inputs(acceleration: np.ndarray, scenario: Scenario) -> np.n
     a = np.asarray(acceleration, dtype=float)
     g, hover = scenario.g, scenario.hover_thrust
     return np.stack([-a[..., 2] * hover / g, a[..., 1] / g, -a[..., 0] / g], axis=-1)
+
+
+def discrete_lqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(K, P)``: the LQR gain of ``u = K x`` (sign included) and the Riccati solution (scipy's DARE)."""
+    P = sla.solve_discrete_are(A, B, Q, R)
+    BtP = B.T @ P
+    return -np.linalg.solve(R + BtP @ B, BtP @ A), P
+
+
+def brake(gain: np.ndarray, state: np.ndarray, altitude: float, limits: np.ndarray) -> np.ndarray:
+    """The hover fallback: stop where the pursuer is and hold ``altitude`` (LQR ``gain`` on the velocity and
+    altitude error only), saturated to ``limits``."""
+    x = np.asarray(state, dtype=float).copy()
+    x[:2] = 0.0
+    x[2] -= altitude
+    return np.clip(gain @ x, -limits, limits)

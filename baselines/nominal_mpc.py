@@ -22,7 +22,7 @@ import scipy.sparse as sp
 from pursuit_env.dynamics import UncertaintySet
 from pursuit_env.scenario import Scenario
 
-from .common import input_limits
+from .common import brake, discrete_lqr, input_limits
 from .planner import Planner
 from .reference import ReferencePursuers
 from .rmpc import default_weights
@@ -54,9 +54,7 @@ class NominalMPCTracker:
         A, B = uncertainty.A, uncertainty.B
         n_x, n_u = B.shape
         Qw, Rw = default_weights()
-        P = sla.solve_discrete_are(A, B, Qw, Rw)
-        BtP = B.T @ P
-        self.lqr_gain = -np.linalg.solve(Rw + BtP @ B, BtP @ A)
+        self.lqr_gain, P = discrete_lqr(A, B, Qw, Rw)
         powers = [np.linalg.matrix_power(A, k) for k in range(horizon + 1)]
         self.Phi = np.vstack(powers[1:])  # (N n_x, n_x): x_1..x_N from x_0
         Gamma = np.zeros((horizon * n_x, horizon * n_u))
@@ -115,8 +113,7 @@ class NominalMPCTracker:
                 u[i] = np.clip(result.x[: self.n_u], -self.limits, self.limits)
             else:
                 self.fallbacks["hover"] += 1
-                x[:2] = 0.0
-                u[i] = np.clip(self.lqr_gain @ x, -self.limits, self.limits)
+                u[i] = brake(self.lqr_gain, state, self.altitudes[i], self.limits)
         self.diagnostics = {
             "dummy_evaders": np.array(dummies),
             "ellipses": [None] * len(states),

@@ -25,12 +25,11 @@ import time
 from typing import Any
 
 import numpy as np
-import scipy.linalg as sla
 
 from pursuit_env.dynamics import UncertaintySet
 from pursuit_env.scenario import Scenario
 
-from .common import input_limits
+from .common import brake, discrete_lqr, input_limits
 from .planner import Planner, PlanResult
 from .rmpc import RMPCResult, RobustMPC, default_weights
 
@@ -83,9 +82,7 @@ class SafeTracker:
         self.rmpc = RobustMPC.from_uncertainty(
             uncertainty, state_weight, input_weight, input_limits=self.limits, **(rmpc_options or {})
         )
-        P = sla.solve_discrete_are(uncertainty.A, uncertainty.B, state_weight, input_weight)
-        BtP = uncertainty.B.T @ P
-        self.lqr_gain = -np.linalg.solve(input_weight + BtP @ uncertainty.B, BtP @ uncertainty.A)
+        self.lqr_gain, _ = discrete_lqr(uncertainty.A, uncertainty.B, state_weight, input_weight)
         self.reset()
 
     def reset(self) -> None:
@@ -178,8 +175,7 @@ class SafeTracker:
 
     def _hover(self, i: int, state: np.ndarray) -> np.ndarray:
         """Brake to a stop at the current position and hold the altitude (nominal LQR, saturated)."""
-        x = self._deviation(i, state, state[:2])
-        return np.clip(self.lqr_gain @ x, -self.limits, self.limits)
+        return brake(self.lqr_gain, state, self.altitudes[i], self.limits)
 
     def draw(self, ax: Any) -> None:
         """Draw the last step's dummy evaders and safety ellipses on matplotlib axes ``ax``."""
