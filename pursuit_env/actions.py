@@ -15,7 +15,7 @@ def check_action(agent: str, action: Any, size: int, source: str = "action") -> 
         raise ValueError(f"{source} for agent {agent!r} must be a numeric array of shape ({size},), got {action!r}") from exc
     if array.shape != (size,):
         raise ValueError(f"{source} for agent {agent!r} must have shape ({size},), got {array.shape}")
-    if not np.all(np.isfinite(array)):
+    if not np.isfinite(array).all():
         raise ValueError(f"{source} for agent {agent!r} must be finite (no NaN or inf), got {array.tolist()}")
     return array
 

@@ -176,7 +176,7 @@ class PursuitEvasionEnv(ParallelEnv):
         self.trail = [self.sim.pursuer_state[0, :, :2].copy()]
         self._evader_trail = [self.sim.evader_position[0].copy()]
         self.last_outcome = None
-        return self._observations(), {a: self._info(a, None) for a in self.agents}
+        return self._observations(), self._infos(None)
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         if not self._has_reset:
@@ -209,7 +209,7 @@ class PursuitEvasionEnv(ParallelEnv):
         truncated = bool(outcome.truncated[0])
         terminations = dict.fromkeys(self.agents, terminated)
         truncations = dict.fromkeys(self.agents, truncated)
-        infos = {a: self._info(a, outcome) for a in self.agents}
+        infos = self._infos(outcome)
         if terminated or truncated:
             self.agents = []
         if self.render_mode == "human":
@@ -223,16 +223,17 @@ class PursuitEvasionEnv(ParallelEnv):
             obs[EVADER] = evader_obs[0]
         return obs
 
-    def _info(self, agent: str, outcome: StepOutcome | None) -> dict[str, Any]:
+    def _infos(self, outcome: StepOutcome | None) -> dict[str, dict[str, Any]]:
+        """Every live agent's info: the shared fields plus its own ``cost``."""
         inside = outcome.inside[0] if outcome is not None else self.sim.zones.inside(self.sim.pursuer_state[0, :, :2])
-        cost = 0.0 if agent == EVADER else float(inside[self.pursuers.index(agent)])
-        return {
-            "cost": cost,
+        shared = {
             "captured": bool(outcome.captured[0]) if outcome is not None else False,
             "evader_visible": bool(self.sim.evader_visible[0]),
             "violation": bool(inside.any()),
             "pursuers_in_zones": int(inside.sum()),
         }
+        costs = dict(zip(self.pursuers, inside.astype(float).tolist(), strict=True))
+        return {a: {"cost": costs.get(a, 0.0), **shared} for a in self.agents}
 
     def state(self) -> np.ndarray:
         return self.sim.state()[0]

@@ -178,7 +178,7 @@ class Simulation:
             for w in range(self.n_worlds):
                 self.zeta[w] = self.uncertainty.sample_zeta(self.rngs[w], (self.n_pursuers,))
             self.A, self.B = self.uncertainty.matrices(self.zeta)
-        u = np.clip(pursuer_actions, -1.0, 1.0) * self.input_scale
+        u = np.minimum(np.maximum(pursuer_actions, -1.0), 1.0) * self.input_scale
         x = self.pursuer_state
         x_next = np.einsum("wnij,wnj->wni", self.A, x) + np.einsum("wnij,wnj->wni", self.B, u)
         if s.disturbance > 0:
@@ -187,9 +187,10 @@ class Simulation:
         self.pursuer_state = x_next
 
         a = np.asarray(evader_actions, dtype=float)
-        norm = np.linalg.norm(a, axis=-1, keepdims=True)
+        norm = np.sqrt(a[:, :1] ** 2 + a[:, 1:] ** 2)
         a = a / np.maximum(norm, 1.0)
-        self.evader_position = np.clip(self.evader_position + (s.evader_speed * s.dt) * a, self.arena_low, self.arena_high)
+        moved = self.evader_position + (s.evader_speed * s.dt) * a
+        self.evader_position = np.minimum(np.maximum(moved, self.arena_low), self.arena_high)
         self.step_count += 1
 
         inside_all = self.zones.inside(np.concatenate([x_next[..., :2], self.evader_position[:, None, :]], axis=1))
@@ -205,7 +206,8 @@ class Simulation:
         self._inside = inside_all
 
         inside = inside_all[:, :-1]
-        min_distance = np.linalg.norm(x_next[..., :2] - self.evader_position[:, None, :], axis=-1).min(axis=-1)
+        gap = x_next[..., :2] - self.evader_position[:, None, :]
+        min_distance = np.sqrt((gap[..., 0] ** 2 + gap[..., 1] ** 2).min(axis=-1))
         captured = visible & (min_distance <= s.capture_radius)
         reward = s.capture_reward * captured - (s.distance_weight * s.dt) * min_distance - s.zone_penalty * inside.sum(-1)
         terminated = captured | (s.terminate_on_violation & inside.any(-1))
