@@ -41,6 +41,8 @@ class ZoneMap:
         self.edge_zone = np.concatenate(owner) if owner else np.zeros(0, dtype=int)
         self.edge_vec = self.edge_end - self.edge_start
         self.edge_len2 = np.maximum(np.einsum("ij,ij->i", self.edge_vec, self.edge_vec), _EPS)
+        self._edge_unit = self.edge_vec / self.edge_len2[:, None]  # e / |e|^2: projection onto an edge in one multiply
+        self._ray_cache: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     @property
     def n_zones(self) -> int:
@@ -76,7 +78,7 @@ class ZoneMap:
         px, py = flat[:, :1], flat[:, 1:]  # (P, 1) against the edges (E,)
         ax, ay = self.edge_start[:, 0], self.edge_start[:, 1]
         ex, ey = self.edge_vec[:, 0], self.edge_vec[:, 1]
-        t = np.clip(((px - ax) * ex + (py - ay) * ey) / self.edge_len2, 0.0, 1.0)
+        t = np.minimum(np.maximum((px - ax) * self._edge_unit[:, 0] + (py - ay) * self._edge_unit[:, 1], 0.0), 1.0)
         dx = ax + t * ex - px
         dy = ay + t * ey - py
         d2 = dx * dx + dy * dy
@@ -97,9 +99,23 @@ class ZoneMap:
         n_rays = len(directions)
         if not self.polygons or n_rays == 0:
             return np.full((*lead, n_rays), self.sensor_range)
-        s, t, valid = self._edge_crossings(points[..., None, :], directions)  # (..., K, E)
+        valid, inverse, d = self._rays(directions)  # (K, E), (K, E), (K, 2)
+        rel = self.edge_start - points[..., None, :]  # (..., E, 2)
+        ex, ey = self.edge_vec[:, 0], self.edge_vec[:, 1]
+        s = ((rel[..., 0] * ey - rel[..., 1] * ex)[..., None, :]) * inverse  # (..., K, E)
+        t = (rel[..., None, :, 0] * d[:, 1:] - rel[..., None, :, 1] * d[:, :1]) * inverse
         hit = valid & (s >= 0.0) & (t >= 0.0) & (t <= 1.0)
         return np.minimum(np.where(hit, s, np.inf).min(axis=-1), self.sensor_range)
+
+    def _rays(self, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per ray set, what does not depend on the origin: non-parallel mask and 1 / (d x e), both (K, E)."""
+        key = directions.tobytes()
+        if key not in self._ray_cache:
+            d = np.asarray(directions, dtype=float)
+            denom = d[:, None, 0] * self.edge_vec[:, 1] - d[:, None, 1] * self.edge_vec[:, 0]
+            valid = np.abs(denom) >= _EPS
+            self._ray_cache[key] = (valid, 1.0 / np.where(valid, denom, 1.0), d)
+        return self._ray_cache[key]
 
     def _edge_crossings(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Solve ``o + s d = a + t e`` against every edge ``a + t e``: ``(s, t, not parallel)``, each of shape
