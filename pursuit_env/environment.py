@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar
@@ -141,32 +140,23 @@ class PursuitEvasionEnv(ParallelEnv):
         self.last_outcome: StepOutcome | None = None
 
     # ------------------------------------------------------------------ spaces
-    @functools.cache  # noqa: B019 - one env, a handful of agents: the same object every call
     def observation_space(self, agent: str) -> spaces.Box:
-        return self._evader_space if agent == EVADER else self._pursuer_space_for(agent)
+        """The same object on every call (PettingZoo's API test checks it)."""
+        self._check_known(agent)
+        return self._evader_space if agent == EVADER else self._pursuer_space
 
-    @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Box:
-        return self._evader_action_space if agent == EVADER else self._pursuer_action_space_for(agent)
-
-    def _pursuer_space_for(self, agent: str) -> spaces.Box:
         self._check_known(agent)
-        return self._pursuer_space
-
-    def _pursuer_action_space_for(self, agent: str) -> spaces.Box:
-        self._check_known(agent)
-        return self._pursuer_action_space
+        return self._evader_action_space if agent == EVADER else self._pursuer_action_space
 
     def _check_known(self, agent: str) -> None:
-        if agent not in self.pursuers:
+        if agent != EVADER and agent not in self.pursuers:
             raise ValueError(f"unknown agent {agent!r}; agents are {[*self.pursuers, EVADER]}")
 
     def observation_layout(self, agent: str):
         """The ``observations.Layout`` of ``agent``'s observation (``layout.split(obs)`` names its fields)."""
-        if agent == EVADER:
-            return self.sim.evader_layout
         self._check_known(agent)
-        return self.sim.pursuer_layout
+        return self.sim.evader_layout if agent == EVADER else self.sim.pursuer_layout
 
     # ------------------------------------------------------------------ API
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:

@@ -232,3 +232,17 @@ def test_docstring_examples_run():
 
     failures, tried = doctest.testmod(env_module)
     assert tried >= 4 and failures == 0
+
+
+def test_envs_are_freed_after_use():
+    """Nothing global (such as a method cache) keeps an env alive: many envs in a sweep do not pile up."""
+    import gc
+    import weakref
+
+    env = pursuit_env.parallel_env("paper")
+    env.reset(seed=0)
+    env.observation_space("pursuer_0"), env.action_space("evader")
+    ref = weakref.ref(env)
+    del env
+    gc.collect()
+    assert ref() is None
