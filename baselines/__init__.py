@@ -13,10 +13,11 @@ from typing import Any
 
 from .greedy import GreedyPursuers
 from .nominal_mpc import NominalMPCPursuers
-from .reference import EntryHoverPursuers, ReferencePursuers, UniformPerimeterPursuers
+from .reference import BoundaryBandPursuers, EntryHoverPursuers, ReferencePursuers, UniformPerimeterPursuers
 
 PURSUER_POLICIES: dict[str, Callable[..., Any]] = {
     "reference": ReferencePursuers,
+    "reference_band": BoundaryBandPursuers,
     "nominal_mpc": NominalMPCPursuers,
     "greedy": GreedyPursuers,
     "entry_hover": EntryHoverPursuers,
@@ -33,6 +34,7 @@ def make_pursuer_policy(name: str, env: Any, **kwargs: Any) -> Any:
 
 __all__ = [
     "PURSUER_POLICIES",
+    "BoundaryBandPursuers",
     "EntryHoverPursuers",
     "GreedyPursuers",
     "NominalMPCPursuers",

@@ -171,6 +171,31 @@ class ReferencePursuers:
         self.tracker.draw(ax)
 
 
+class BoundaryBandPursuers(ReferencePursuers):
+    """The reference with Remark 1's "more complex reachable set": Lloyd runs on the part of ``R_j`` within
+    ``band`` metres of the zone's boundary (``R_j`` minus the zone eroded by ``band``), the positions from which
+    the evader can emerge soonest, instead of all of ``R_j``.  Everything else is the reference's.  Not the
+    paper's default; offered because the uniform ``R_j`` weighs the zone's interior, while capture can only happen
+    after the evader crosses its boundary.
+
+    :param band: width of the band in metres (> 0).
+    """
+
+    name = "reference_band"
+
+    def __init__(self, env: Any, band: float = 0.25, **kwargs: Any) -> None:
+        if not (np.isfinite(band) and band > 0):
+            raise ValueError(f"band must be a finite number > 0, got {band!r}")
+        super().__init__(env, **kwargs)
+        self.band = float(band)
+        self.interiors = [zone.buffer(-self.band) for zone in self.zones]
+
+    def hiding_targets(self, team: TeamKnowledge, boundary: Any, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        interior = self.interiors[self.admissible.index(boundary)]
+        band = region.difference(interior)
+        return super().hiding_targets(team, boundary, band if band.area > 1e-6 else region)
+
+
 class EntryHoverPursuers(ReferencePursuers):
     """While the evader hides, every pursuer waits at the boundary point nearest the entry point (the rest as the
     reference)."""
