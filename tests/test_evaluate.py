@@ -122,3 +122,12 @@ def test_an_episode_does_not_depend_on_the_episodes_before_it():
     run, _ = evaluate.evaluate("reference", "hide", "paper", uncertainty="worst", seed=0, episodes=2, max_steps=60)
     strip = lambda e: {k: v for k, v in e.items() if not k.startswith("controller_ms")}  # noqa: E731
     assert strip(alone["episodes"][0]) == strip(run["episodes"][1])
+
+
+def test_a_file_that_is_not_a_model_is_rejected_by_name(tmp_path, capsys):
+    bogus = tmp_path / "notes.zip"
+    bogus.write_bytes(b"not a zip archive")
+    with pytest.raises(SystemExit):
+        evaluate.cli(["--evader", str(bogus), "--no-progress", "--plot", ""])
+    err = capsys.readouterr().err
+    assert "notes.zip" in err and "not a loadable SB3 model" in err
