@@ -161,7 +161,8 @@ def train(
         else:
             model = _new_model(algo, venv, seed, out, n_steps)
             model.save(out / "untrained.zip")
-        remaining = max(0, timesteps - model.num_timesteps)
+        already = model.num_timesteps
+        remaining = max(0, timesteps - already)
         checkpoint = CheckpointCallback(
             max(1, checkpoint_every // venv.num_envs), str(out / "checkpoints"), name_prefix="model"
         )
@@ -181,7 +182,7 @@ def train(
         "config": config,
         "trained_timesteps": int(model.num_timesteps),
         "wall_seconds": wall,
-        "steps_per_second": remaining / wall if wall > 0 and remaining else None,
+        "steps_per_second": (model.num_timesteps - already) / wall if wall > 0 and remaining else None,
     }
     if eval_episodes:
         report["evaluation"] = evaluate_run(side, out, scenario, opponent, eval_episodes, eval_seed, overrides)
