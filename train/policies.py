@@ -31,7 +31,9 @@ def load_model(path: str | Path) -> Any:
     except ImportError as exc:  # pragma: no cover - depends on the install
         raise ValueError("loading a saved model needs the train extra: pip install 'pursuit-env[train]'") from exc
     errors = []
-    for name in SB3_ALGORITHMS:
+    recorded = str(model_config(path).get("algo", "")).upper()  # pursuit-train writes it beside the model
+    order = ([recorded] if recorded in SB3_ALGORITHMS else []) + [a for a in SB3_ALGORITHMS if a != recorded]
+    for name in order:
         try:
             return getattr(sb3, name).load(path, device="cpu")
         except Exception as exc:  # try the next algorithm, report all at the end
