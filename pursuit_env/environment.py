@@ -173,19 +173,20 @@ class PursuitEvasionEnv(ParallelEnv):
             raise RuntimeError("step() called before reset(); call env.reset(seed=...) first")
         if not self.agents:
             raise RuntimeError("step() called after the episode ended; call env.reset() first")
-        pursuer_actions = np.zeros((1, len(self.pursuers), 3))
         for agent in actions:
             if agent not in self.agents:
                 raise ValueError(f"action given for agent {agent!r}, which is not live; live agents: {self.agents}")
-        for i, agent in enumerate(self.pursuers):
-            if agent not in actions:
-                raise ValueError(f"no action for live agent {agent!r}")
-            pursuer_actions[0, i] = check_action(agent, actions[agent], 3)
-        evader_actions = None
-        if self.evader_policy is None:
-            if EVADER not in actions:
-                raise ValueError(f"no action for live agent {EVADER!r}")
-            evader_actions = check_action(EVADER, actions[EVADER], 2)[None]
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"no action for live agent {missing[0]!r}")
+        try:  # fast path: every action well formed; otherwise check each to name the culprit
+            pursuer_actions = np.array([actions[a] for a in self.pursuers], dtype=float)[None]
+            ok = pursuer_actions.shape == (1, len(self.pursuers), 3) and np.isfinite(pursuer_actions).all()
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            pursuer_actions = np.stack([check_action(a, actions[a], 3) for a in self.pursuers])[None]
+        evader_actions = None if self.evader_policy is not None else check_action(EVADER, actions[EVADER], 2)[None]
 
         outcome = self.sim.step(pursuer_actions, evader_actions)
         self.last_outcome = outcome

@@ -42,6 +42,10 @@ class ZoneMap:
         self.edge_vec = self.edge_end - self.edge_start
         self.edge_len2 = np.maximum(np.einsum("ij,ij->i", self.edge_vec, self.edge_vec), _EPS)
         self._edge_unit = self.edge_vec / self.edge_len2[:, None]  # e / |e|^2: projection onto an edge in one multiply
+        # the same, split by coordinate once, for the hot loops
+        self._ax, self._ay = self.edge_start[:, 0].copy(), self.edge_start[:, 1].copy()
+        self._ex, self._ey = self.edge_vec[:, 0].copy(), self.edge_vec[:, 1].copy()
+        self._ux, self._uy = self._edge_unit[:, 0].copy(), self._edge_unit[:, 1].copy()
         self._ray_cache: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     @property
@@ -76,11 +80,10 @@ class ZoneMap:
             return np.zeros((*lead, 2)), np.full(lead, self.sensor_range)
         flat = points.reshape(-1, 2)
         px, py = flat[:, :1], flat[:, 1:]  # (P, 1) against the edges (E,)
-        ax, ay = self.edge_start[:, 0], self.edge_start[:, 1]
-        ex, ey = self.edge_vec[:, 0], self.edge_vec[:, 1]
-        t = np.minimum(np.maximum((px - ax) * self._edge_unit[:, 0] + (py - ay) * self._edge_unit[:, 1], 0.0), 1.0)
-        dx = ax + t * ex - px
-        dy = ay + t * ey - py
+        rx, ry = self._ax - px, self._ay - py  # (P, E): edge start relative to the point
+        t = np.minimum(np.maximum(-(rx * self._ux + ry * self._uy), 0.0), 1.0)
+        dx = rx + t * self._ex
+        dy = ry + t * self._ey
         d2 = dx * dx + dy * dy
         best = d2.argmin(axis=1)
         rows = np.arange(len(flat))
@@ -100,10 +103,10 @@ class ZoneMap:
         if not self.polygons or n_rays == 0:
             return np.full((*lead, n_rays), self.sensor_range)
         valid, inverse, d = self._rays(directions)  # (K, E), (K, E), (K, 2)
-        rel = self.edge_start - points[..., None, :]  # (..., E, 2)
-        ex, ey = self.edge_vec[:, 0], self.edge_vec[:, 1]
-        s = ((rel[..., 0] * ey - rel[..., 1] * ex)[..., None, :]) * inverse  # (..., K, E)
-        t = (rel[..., None, :, 0] * d[:, 1:] - rel[..., None, :, 1] * d[:, :1]) * inverse
+        rx = (self._ax - points[..., :1])[..., None, :]  # (..., 1, E)
+        ry = (self._ay - points[..., 1:])[..., None, :]
+        s = (rx * self._ey - ry * self._ex) * inverse  # (..., K, E)
+        t = (rx * d[:, 1:] - ry * d[:, :1]) * inverse
         hit = valid & (s >= 0.0) & (t >= 0.0) & (t <= 1.0)
         return np.minimum(np.where(hit, s, np.inf).min(axis=-1), self.sensor_range)
 
