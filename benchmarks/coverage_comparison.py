@@ -36,6 +36,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--chunk", type=int, default=5, help="episodes per job")
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--policies", nargs="+", default=list(POLICIES), help="pursuer policies to compare")
     args = parser.parse_args(argv)
     from train.metrics import aggregate
 
