@@ -43,7 +43,7 @@ def main(argv: list[str] | None = None) -> dict:
     jobs = [
         (p, e, args.uncertainty, s, min(args.chunk, args.episodes - s), args.max_steps)
         for e in EVADERS
-        for p in POLICIES
+        for p in args.policies
         for s in range(0, args.episodes, args.chunk)
     ]
     start = time.perf_counter()
