@@ -18,7 +18,7 @@ coords = st.tuples(st.floats(-2.4, 2.4), st.floats(-1.9, 1.9))
 
 @SETTINGS
 @given(map_seeds, st.integers(1, 4))
-def test_random_maps_are_valid_and_mostly_non_convex(seed, n_zones):
+def test_random_maps_are_valid_disjoint_and_reproducible(seed, n_zones):
     s = random_scenario(seed, n_zones)
     assert len(s.polygons) == n_zones
     for i, a in enumerate(s.polygons):
@@ -67,6 +67,12 @@ def test_projected_points_lie_on_the_boundary_or_stay_outside(seed, points):
             assert zone.exterior.distance(Point(after)) < 1e-9
         else:
             np.testing.assert_array_equal(before, after)
+
+
+def test_random_zones_are_mostly_non_convex():
+    zones = [z for seed in range(100) for z in random_scenario(seed).polygons]
+    non_convex = sum(not z.convex_hull.equals(z) for z in zones)
+    assert non_convex >= 0.8 * len(zones)
 
 
 @SETTINGS
