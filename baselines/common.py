@@ -80,12 +80,3 @@ def discrete_lqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> 
     P = sla.solve_discrete_are(A, B, Q, R)
     BtP = B.T @ P
     return -np.linalg.solve(R + BtP @ B, BtP @ A), P
-
-
-def brake(gain: np.ndarray, state: np.ndarray, altitude: float, limits: np.ndarray) -> np.ndarray:
-    """The hover fallback: stop where the pursuer is and hold ``altitude`` (LQR ``gain`` on the velocity and
-    altitude error only), saturated to ``limits``."""
-    x = np.asarray(state, dtype=float).copy()
-    x[:2] = 0.0
-    x[2] -= altitude
-    return np.clip(gain @ x, -limits, limits)

@@ -22,13 +22,11 @@ import scipy.sparse as sp
 from pursuit_env.dynamics import UncertaintySet
 from pursuit_env.scenario import Scenario
 
-from .common import brake, discrete_lqr, input_limits
-from .planner import Planner
 from .reference import ReferencePursuers
-from .rmpc import default_weights
+from .tracking import Tracker
 
 
-class NominalMPCTracker:
+class NominalMPCTracker(Tracker):
     """Algorithm 1 for the dummy evader, then a condensed nominal MPC.
 
     :param scenario: the world.
@@ -47,14 +45,10 @@ class NominalMPCTracker:
     ) -> None:
         if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
             raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
-        self.scenario = scenario
-        self.altitudes = scenario.altitudes
-        self.planner = Planner(list(scenario.polygons), r_min=r_min, r_max=r_max, eps=eps)
-        self.limits = input_limits(scenario)
+        super().__init__(scenario, uncertainty, r_min, r_max, eps)
         A, B = uncertainty.A, uncertainty.B
         n_x, n_u = B.shape
-        Qw, Rw = default_weights()
-        self.lqr_gain, P = discrete_lqr(A, B, Qw, Rw)
+        Qw, Rw, P = self.state_weight, self.input_weight, self.riccati
         powers = [np.linalg.matrix_power(A, k) for k in range(horizon + 1)]
         self.Phi = np.vstack(powers[1:])  # (N n_x, n_x): x_1..x_N from x_0
         Gamma = np.zeros((horizon * n_x, horizon * n_u))
@@ -82,16 +76,6 @@ class NominalMPCTracker:
                 polishing=False,
             )
             self.solvers.append(solver)
-        self.reset()
-
-    def reset(self) -> None:
-        self.fallbacks = {"planner": 0, "hover": 0}
-        self.solves = 0
-        self.diagnostics: dict[str, Any] = {}
-
-    @property
-    def fallback_count(self) -> int:
-        return int(sum(self.fallbacks.values()))
 
     def track(self, states: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """Inputs (n, 3) that fly pursuers with ``states`` (n, 6) toward ``targets`` (n, 2)."""
@@ -102,9 +86,7 @@ class NominalMPCTracker:
             if plan.fallback is not None:
                 self.fallbacks["planner"] += 1
             dummies.append(plan.target)
-            x = np.asarray(state, dtype=float).copy()
-            x[:2] -= plan.target
-            x[2] -= self.altitudes[i]
+            x = self._deviation(i, state, plan.target)
             solver = self.solvers[i]
             solver.update(q=self._linear @ x)
             result = solver.solve()
@@ -113,17 +95,13 @@ class NominalMPCTracker:
                 u[i] = np.clip(result.x[: self.n_u], -self.limits, self.limits)
             else:
                 self.fallbacks["hover"] += 1
-                u[i] = brake(self.lqr_gain, state, self.altitudes[i], self.limits)
+                u[i] = self._hover(i, state)
         self.diagnostics = {
             "dummy_evaders": np.array(dummies),
             "ellipses": [None] * len(states),
             "fallbacks": dict(self.fallbacks),
         }
         return u
-
-    def draw(self, ax: Any) -> None:
-        for centre in self.diagnostics.get("dummy_evaders", []):
-            ax.plot(*centre, "x", color="black", ms=5)
 
 
 class NominalMPCPursuers(ReferencePursuers):

@@ -71,7 +71,7 @@ class ReferencePursuers:
             tracker = SafeTracker(s, env.unwrapped.pursuer_uncertainty, resolve, r_min, r_max, eps, max_backoffs, rmpc_options)
         self.tracker = tracker
         # Where a pursuer may wait: outside each zone dilated by the planner's clearance (Procedure 1's threshold).
-        margin = 1.02 * getattr(self.planner, "clearance", r_min)
+        margin = 1.02 * self.planner.clearance
         self.admissible = [zone.buffer(margin, quad_segs=8) for zone in self.zones]
         self.reset()
 
@@ -115,27 +115,26 @@ class ReferencePursuers:
     # ------------------------------------------------------------------ stage 1: targets
     def targets(self, team: TeamKnowledge) -> tuple[np.ndarray, dict[str, Any]]:
         """Each pursuer's target evader ``e_i(k)``, shape (n, 2), and coverage diagnostics."""
-        n = len(self.names)
-        if team.visible or not self.zones:
-            self.generators = None
-            return np.repeat(team.evader[None], n, axis=0), {"cells": [], "centroids": None, "region": None}
-        zone_index = self._hiding_zone(team.evader)
+        chase = np.repeat(team.evader[None], len(self.names), axis=0), {"cells": [], "centroids": None, "region": None}
+        zone_index = None if team.visible or not self.zones else self._hiding_zone(team.evader)
         if zone_index is None:
             self.generators = None
-            return np.repeat(team.evader[None], n, axis=0), {"cells": [], "centroids": None, "region": None}
-        zone = self.zones[zone_index]
-        region = reachable_set(zone, team.evader, self.scenario.evader_speed, team.time_since_seen)
+            return chase
+        region = reachable_set(self.zones[zone_index], team.evader, self.scenario.evader_speed, team.time_since_seen)
         if region.is_empty or region.area < 1e-6:
-            return np.repeat(team.evader[None], n, axis=0), {"cells": [], "centroids": None, "region": None}
-        targets, extra = self.hiding_targets(team, self.admissible[zone_index], region)
+            return chase
+        targets, extra = self.hiding_targets(team, zone_index, region)
         return targets, {"region": region, "zone_index": zone_index, **extra}
 
-    def hiding_targets(self, team: TeamKnowledge, boundary: Any, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
+    def hiding_targets(self, team: TeamKnowledge, zone_index: int, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
         """Algorithm 2 + Hungarian + Proposition 1 (override to change the coverage rule).
 
-        :param boundary: the zone dilated by the planner's clearance: Proposition 1 projects onto its boundary, the
-            nearest points a pursuer may actually hold (the proof applies to any closed admissible set).  Projecting
-            onto the zone itself would leave targets Algorithm 1 must move again, to the bounding ellipse ``E_Z``.
+        Proposition 1 projects onto the boundary of ``self.admissible[zone_index]``, the zone dilated by the
+        planner's clearance: the nearest points a pursuer may actually hold (the proof applies to any closed
+        admissible set).  Projecting onto the zone itself would leave targets Algorithm 1 must move again, to the
+        bounding ellipse ``E_Z``.
+
+        :param zone_index: the zone ``Z_j`` the evader hides in.
         :param region: the reachable set ``R_j``.
         """
         positions = team.states[:, :2]
@@ -144,7 +143,7 @@ class ReferencePursuers:
         self.generators = centroids
         assignment = assign_targets(positions, centroids)
         ordered = centroids[assignment]
-        return project_to_boundary(boundary, ordered), {"cells": cells, "centroids": ordered}
+        return project_to_boundary(self.admissible[zone_index], ordered), {"cells": cells, "centroids": ordered}
 
     def _hiding_zone(self, entry: np.ndarray) -> int | None:
         """The zone the evader entered: the nearest to its last seen point, if within two evader steps (plus the
@@ -190,10 +189,9 @@ class BoundaryBandPursuers(ReferencePursuers):
         self.band = float(band)
         self.interiors = [zone.buffer(-self.band) for zone in self.zones]
 
-    def hiding_targets(self, team: TeamKnowledge, boundary: Any, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
-        interior = self.interiors[self.admissible.index(boundary)]
-        band = region.difference(interior)
-        return super().hiding_targets(team, boundary, band if band.area > 1e-6 else region)
+    def hiding_targets(self, team: TeamKnowledge, zone_index: int, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        band = region.difference(self.interiors[zone_index])
+        return super().hiding_targets(team, zone_index, band if band.area > 1e-6 else region)
 
 
 class EntryHoverPursuers(ReferencePursuers):
@@ -202,8 +200,9 @@ class EntryHoverPursuers(ReferencePursuers):
 
     name = "entry_hover"
 
-    def hiding_targets(self, team: TeamKnowledge, boundary: Any, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
-        nearest = np.array(shapely.get_coordinates(shapely.shortest_line(boundary.exterior, shapely.Point(team.evader)))[0])
+    def hiding_targets(self, team: TeamKnowledge, zone_index: int, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        ring = self.admissible[zone_index].exterior
+        nearest = np.array(shapely.get_coordinates(shapely.shortest_line(ring, shapely.Point(team.evader)))[0])
         return np.repeat(nearest[None], len(self.names), axis=0), {"cells": [], "centroids": None}
 
 
@@ -213,8 +212,8 @@ class UniformPerimeterPursuers(ReferencePursuers):
 
     name = "uniform_perimeter"
 
-    def hiding_targets(self, team: TeamKnowledge, boundary: Any, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
-        ring = boundary.exterior
+    def hiding_targets(self, team: TeamKnowledge, zone_index: int, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        ring = self.admissible[zone_index].exterior
         n = len(self.names)
         start = ring.project(shapely.Point(team.evader))
         spots = np.array([ring.interpolate((start + k * ring.length / n) % ring.length).coords[0] for k in range(n)])

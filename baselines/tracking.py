@@ -29,7 +29,7 @@ import numpy as np
 from pursuit_env.dynamics import UncertaintySet
 from pursuit_env.scenario import Scenario
 
-from .common import brake, discrete_lqr, input_limits
+from .common import discrete_lqr, input_limits
 from .planner import Planner, PlanResult
 from .rmpc import RMPCResult, RobustMPC, default_weights
 
@@ -37,7 +37,76 @@ RESOLVE_MODES = ("every_step", "certified")
 FALLBACK_KINDS = ("planner", "previous_gain", "backoff", "hover")
 
 
-class SafeTracker:
+class Tracker:
+    """What every low level shares: Algorithm 1's planner for the dummy evaders, the hover point ``(e*, h_i, 0)``,
+    the braking fallback, counted fallbacks and the overlay.  Subclasses implement ``track``.
+
+    :param scenario: the world (zones, altitudes, input limits).
+    :param uncertainty: the nominal model (and its interval set, for robust subclasses).
+    :param r_min: planner's lower semi-axis bound (m).
+    :param r_max: planner's upper semi-axis bound (m).
+    :param eps: planner's SDP margin.
+    """
+
+    fallback_kinds: tuple[str, ...] = ("planner", "hover")
+
+    def __init__(
+        self, scenario: Scenario, uncertainty: UncertaintySet, r_min: float = 0.15, r_max: float = 1.0, eps: float = 0.05
+    ) -> None:
+        self.scenario = scenario
+        self.altitudes = scenario.altitudes
+        self.planner = Planner(list(scenario.polygons), r_min=r_min, r_max=r_max, eps=eps)
+        self.limits = input_limits(scenario)
+        self.state_weight, self.input_weight = default_weights()
+        self.lqr_gain, self.riccati = discrete_lqr(uncertainty.A, uncertainty.B, self.state_weight, self.input_weight)
+        self.reset()
+
+    def reset(self) -> None:
+        self.fallbacks = dict.fromkeys(self.fallback_kinds, 0)
+        self.solves = 0
+        self.diagnostics: dict[str, Any] = {}
+
+    @property
+    def fallback_count(self) -> int:
+        return int(sum(self.fallbacks.values()))
+
+    def track(self, states: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """Inputs ``[dU, phi, theta]`` (n, 3) that fly pursuers with ``states`` (n, 6) toward ``targets`` (n, 2)."""
+        raise NotImplementedError
+
+    def _deviation(self, i: int, state: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """The controller's state: ``state`` minus the hover point ``(target, h_i, 0, 0, 0)``."""
+        x = np.asarray(state, dtype=float).copy()
+        x[:2] -= target
+        x[2] -= self.altitudes[i]
+        return x
+
+    def _hover(self, i: int, state: np.ndarray) -> np.ndarray:
+        """The last fallback: brake to a stop where the pursuer is and hold its altitude (nominal LQR on the
+        velocity and altitude error, saturated)."""
+        x = self._deviation(i, state, state[:2])
+        return np.clip(self.lqr_gain @ x, -self.limits, self.limits)
+
+    def draw(self, ax: Any) -> None:
+        """Draw the last step's dummy evaders and safety ellipses on matplotlib axes ``ax``."""
+        from matplotlib.patches import Ellipse as EllipsePatch
+
+        d = self.diagnostics
+        if not d:
+            return
+        for centre, Q in zip(d["dummy_evaders"], d["ellipses"], strict=True):
+            ax.plot(*centre, "x", color="black", ms=5)
+            if Q is not None:
+                w, V = np.linalg.eigh(Q)
+                angle = np.degrees(np.arctan2(V[1, 0], V[0, 0]))
+                ax.add_patch(
+                    EllipsePatch(
+                        centre, 2 / np.sqrt(w[0]), 2 / np.sqrt(w[1]), angle=angle, fill=False, ec="black", lw=0.6, ls="--"
+                    )
+                )
+
+
+class SafeTracker(Tracker):
     """Algorithm 1 + RMPC for the pursuers of one world.
 
     :param scenario: the world (zones, altitudes, input limits).
@@ -72,29 +141,19 @@ class SafeTracker:
             raise ValueError(f"resolve must be one of {RESOLVE_MODES}, got {resolve!r}")
         if isinstance(max_backoffs, bool) or not isinstance(max_backoffs, int) or max_backoffs < 0:
             raise ValueError(f"max_backoffs must be an integer >= 0, got {max_backoffs!r}")
-        self.scenario = scenario
-        self.altitudes = scenario.altitudes
         self.resolve = resolve
         self.max_backoffs = max_backoffs
-        self.planner = Planner(list(scenario.polygons), r_min=r_min, r_max=r_max, eps=eps)
-        self.limits = input_limits(scenario)
-        state_weight, input_weight = default_weights()
+        super().__init__(scenario, uncertainty, r_min, r_max, eps)
         self.rmpc = RobustMPC.from_uncertainty(
-            uncertainty, state_weight, input_weight, input_limits=self.limits, **(rmpc_options or {})
+            uncertainty, self.state_weight, self.input_weight, input_limits=self.limits, **(rmpc_options or {})
         )
-        self.lqr_gain, _ = discrete_lqr(uncertainty.A, uncertainty.B, state_weight, input_weight)
-        self.reset()
+
+    fallback_kinds = FALLBACK_KINDS
 
     def reset(self) -> None:
+        super().reset()
         self.previous: list[RMPCResult | None] = [None] * self.scenario.n_pursuers
         self.ellipses: list[np.ndarray | None] = [None] * self.scenario.n_pursuers
-        self.fallbacks = dict.fromkeys(FALLBACK_KINDS, 0)
-        self.solves = 0
-        self.diagnostics: dict[str, Any] = {}
-
-    @property
-    def fallback_count(self) -> int:
-        return int(sum(self.fallbacks.values()))
 
     def track(self, states: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """Inputs ``[dU, phi, theta]`` (n, 3) that fly pursuers with ``states`` (n, 6) toward ``targets`` (n, 2)."""
@@ -165,32 +224,3 @@ class SafeTracker:
         self.fallbacks["hover"] += 1
         hover = PlanResult(p.copy(), None, plan.iterations, plan.backoffs, "hover")
         return self._hover(i, state), hover, None, False, seconds
-
-    def _deviation(self, i: int, state: np.ndarray, target: np.ndarray) -> np.ndarray:
-        """The RMPC state: ``state`` minus the hover point ``(target, h_i, 0, 0, 0)``."""
-        x = np.asarray(state, dtype=float).copy()
-        x[:2] -= target
-        x[2] -= self.altitudes[i]
-        return x
-
-    def _hover(self, i: int, state: np.ndarray) -> np.ndarray:
-        """Brake to a stop at the current position and hold the altitude (nominal LQR, saturated)."""
-        return brake(self.lqr_gain, state, self.altitudes[i], self.limits)
-
-    def draw(self, ax: Any) -> None:
-        """Draw the last step's dummy evaders and safety ellipses on matplotlib axes ``ax``."""
-        from matplotlib.patches import Ellipse as EllipsePatch
-
-        d = self.diagnostics
-        if not d:
-            return
-        for centre, Q in zip(d["dummy_evaders"], d["ellipses"], strict=True):
-            ax.plot(*centre, "x", color="black", ms=5)
-            if Q is not None:
-                w, V = np.linalg.eigh(Q)
-                angle = np.degrees(np.arctan2(V[1, 0], V[0, 0]))
-                ax.add_patch(
-                    EllipsePatch(
-                        centre, 2 / np.sqrt(w[0]), 2 / np.sqrt(w[1]), angle=angle, fill=False, ec="black", lw=0.6, ls="--"
-                    )
-                )

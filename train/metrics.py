@@ -66,10 +66,12 @@ class EpisodeRecorder:
         p = truth["pursuer_states"][:, :2]
         e = truth["evader_position"]
         distance = float(np.min(np.linalg.norm(p - e, axis=1)))
-        _, clearance = self.env.sim.zones.nearest_boundary(p)
+        inside = self.env.sim.zones.inside(p)
+        _, clearance = self.env.sim.zones.nearest_boundary(p, inside)
         if self.scenario.zones:
             self.min_clearance = min(self.min_clearance, float(clearance.min()))
-        self.violations += int(self.env.sim.zones.inside(p).sum()) if controller_seconds is not None else 0
+        if controller_seconds is not None:  # a step was taken (the reset state counts for clearance only)
+            self.violations += int(inside.sum())
         hidden = bool(truth["evader_hidden"])
         bound = np.nan
         if hidden and truth["entry_point"] is not None:
@@ -144,7 +146,8 @@ def aggregate(episodes: list[dict[str, Any]], controller_ms: np.ndarray | None =
     step's controller time, gives the exact mean and 95th percentile; without it they come from the episodes."""
     if not episodes:
         raise ValueError("episodes must not be empty")
-    emergence = [d for e in episodes for d in ([e["mean_emergence_distance"]] * e["emergences"] if e["emergences"] else [])]
+    emergences = sum(e["emergences"] for e in episodes)
+    emergence_sum = sum(e["mean_emergence_distance"] * e["emergences"] for e in episodes if e["emergences"])
     clearances = [e["min_clearance"] for e in episodes if e["min_clearance"] is not None]
     return {
         "episodes": len(episodes),
@@ -156,7 +159,7 @@ def aggregate(episodes: list[dict[str, Any]], controller_ms: np.ndarray | None =
         "hidden_distance_ratio": _mean(
             [e["hidden_distance_ratio"] for e in episodes if e["hidden_distance_ratio"] is not None]
         ),
-        "mean_emergence_distance": _mean(emergence),
+        "mean_emergence_distance": emergence_sum / emergences if emergences else None,  # over all emergences
         "cost_of_capture": _mean([e["cost_of_capture"] for e in episodes if e["cost_of_capture"] is not None]),
         "controller_ms_mean": float(np.mean(controller_ms))
         if controller_ms is not None and len(controller_ms)
