@@ -13,11 +13,11 @@ from typing import Any
 
 from .greedy import GreedyPursuers
 from .nominal_mpc import NominalMPCPursuers
-from .reference import BoundaryBandPursuers, EntryHoverPursuers, ReferencePursuers, UniformPerimeterPursuers
+from .reference import EntryHoverPursuers, BoundaryCoveragePursuers, ReferencePursuers, UniformPerimeterPursuers
 
 PURSUER_POLICIES: dict[str, Callable[..., Any]] = {
     "reference": ReferencePursuers,
-    "reference_band": BoundaryBandPursuers,
+    "reference_boundary": BoundaryCoveragePursuers,
     "nominal_mpc": NominalMPCPursuers,
     "greedy": GreedyPursuers,
     "entry_hover": EntryHoverPursuers,
@@ -34,7 +34,7 @@ def make_pursuer_policy(name: str, env: Any, **kwargs: Any) -> Any:
 
 __all__ = [
     "PURSUER_POLICIES",
-    "BoundaryBandPursuers",
+    "BoundaryCoveragePursuers",
     "EntryHoverPursuers",
     "GreedyPursuers",
     "NominalMPCPursuers",

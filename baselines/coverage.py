@@ -51,8 +51,10 @@ __all__ = [
     "Density",
     "LloydStep",
     "assign_targets",
+    "boundary_lloyd",
     "capture_cost",
     "centroidal_voronoi",
+    "emergence_points",
     "hiding_zone",
     "lloyd_steps",
     "project_to_boundary",
@@ -564,3 +566,86 @@ def centroidal_voronoi(
             break
     assert last is not None  # lloyd_steps yields at least once
     return last.generators.copy(), list(last.cells)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Remark 1 with the emergence density: the reachable part of the zone's boundary
+# ----------------------------------------------------------------------------------------------------------------
+
+
+def emergence_points(ring: shapely.LinearRing, entry: np.ndarray, radius: float, spacing: float = 0.02) -> np.ndarray:
+    """The part of a closed curve within ``radius`` of ``entry``, sampled every ``spacing`` metres of arc length:
+    the density of :func:`boundary_lloyd` (uniform in arc length over the reachable part of the curve).
+
+    With ``ring`` the boundary of the zone dilated by the clearance and ``radius = v_max (t - tau) + clearance``,
+    these are the waiting points next to every boundary point the evader can have reached, ``dZ_j ∩ R_j``: capture
+    can only happen after the evader crosses ``dZ_j``, so this is Remark 1's density for the emergence point.
+
+    :param ring: a closed curve (shapely LinearRing, e.g. ``polygon.exterior``).
+    :param entry: the entry point ``e(tau)``, shape (2,).
+    :param radius: metres (>= 0).
+    :param spacing: arc length between samples in metres (> 0).
+    :returns: shape (m, 2) with m >= 1: if no sample lies within the radius, the ring point nearest ``entry``.
+    """
+    centre = _points("entry", entry, single=True)
+    if not (np.isfinite(radius) and radius >= 0):
+        raise ValueError(f"radius must be a finite number >= 0, got {radius!r}")
+    if not (np.isfinite(spacing) and spacing > 0):
+        raise ValueError(f"spacing must be a finite number > 0, got {spacing!r}")
+    count = max(int(np.ceil(ring.length / spacing)), 3)
+    points = shapely.get_coordinates(shapely.line_interpolate_point(ring, np.arange(count) * (ring.length / count)))
+    near = points[np.linalg.norm(points - centre, axis=1) <= radius]
+    if len(near):
+        return near
+    return shapely.get_coordinates(shapely.line_interpolate_point(ring, ring.project(shapely.Point(centre))))
+
+
+def boundary_lloyd(
+    ring: shapely.LinearRing, samples: np.ndarray, generators: np.ndarray, max_iter: int = 100, tol: float = 1e-4
+) -> tuple[np.ndarray, np.ndarray]:
+    """Lloyd's iteration (Algorithm 2) on a closed curve: the density is the equally weighted ``samples``, the
+    generators live on ``ring`` and distance is arc length along it (the distance a pursuer on the ring travels).
+
+    Everything happens in the arc-length coordinate ``s in [0, L)`` of the ring, circularly.  Each step assigns
+    every sample to its nearest generator and moves the generator to its cell's mean (the minimiser of the summed
+    squared arc distances), so the cost never increases; on a single arc the fixed point is the even partition,
+    and on the whole ring any evenly spaced placement.  A generator whose cell is empty (coincident starts, e.g.
+    pursuers that were chasing together) is moved to the sample farthest from every generator.
+
+    :param ring: the closed curve the generators are held on, e.g. the boundary of the zone dilated by the
+        planner's clearance (Proposition 1: the nearest points a pursuer may hold).
+    :param samples: density samples, shape (m, 2), m >= 1 (e.g. :func:`emergence_points`); located on the ring by
+        their nearest ring point.
+    :param generators: starting positions, shape (n, 2) (located on the ring the same way).
+    :param max_iter: maximum number of steps (>= 1).
+    :param tol: convergence tolerance on the largest move, metres (> 0).
+    :returns: ``(targets, labels)``: final positions on the ring, shape (n, 2), and each sample's generator (m,).
+    """
+    s_samples = shapely.line_locate_point(ring, shapely.points(_points("samples", samples, single=False)))
+    g = shapely.line_locate_point(ring, shapely.points(_points("generators", generators, single=False)))
+    if int(max_iter) < 1:
+        raise ValueError(f"max_iter must be >= 1, got {max_iter!r}")
+    if not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol must be a finite number > 0, got {tol!r}")
+    length = ring.length
+    n = len(g)
+
+    def offsets(g: np.ndarray) -> np.ndarray:  # signed circular offset of every sample from every generator
+        return (s_samples[:, None] - g[None, :] + length / 2) % length - length / 2
+
+    for _ in range(int(max_iter)):
+        d = offsets(g)
+        labels = np.argmin(np.abs(d), axis=1)
+        counts = np.bincount(labels, minlength=n)
+        shift = np.bincount(labels, weights=d[np.arange(len(labels)), labels], minlength=n) / np.maximum(counts, 1)
+        nxt = (g + shift) % length
+        empty = np.flatnonzero(counts == 0)
+        for k in empty:  # one at a time, so two empty generators do not restart at the same sample
+            others = np.delete(nxt, k)
+            nxt[k] = s_samples[int(np.argmax(np.min(np.abs(offsets(others)), axis=1)))] if n > 1 else nxt[k]
+        moved = float(np.max(np.abs((nxt - g + length / 2) % length - length / 2)))
+        g = nxt
+        if moved < tol and not len(empty):
+            break
+    labels = np.argmin(np.abs(offsets(g)), axis=1)
+    return shapely.get_coordinates(shapely.line_interpolate_point(ring, g)), labels

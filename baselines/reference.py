@@ -4,16 +4,27 @@ Each step, from the pursuers' observations only:
 
 1. Targets.  Evader visible: every pursuer's target is the evader (Sec. II).  Evader hidden in zone ``Z_j``
    (the zone nearest its entry point): the reachable set ``R_j = B(e(tau), v_max (t - tau)) ∩ Z_j``, Lloyd's
-   iteration to a centroidal Voronoi tessellation of it (Algorithm 2, warm-started from the previous step's
-   centroids), the Hungarian assignment of centroids to pursuers, and each centroid projected to the nearest point
-   of ``dZ_j`` (Proposition 1).  The other zones stay obstacles.  If the last seen point is not next to a zone
-   (possible with ``visibility="line_of_sight"``), the target is that point.
+   iteration to a centroidal Voronoi configuration (Algorithm 2, warm-started from the previous step's result),
+   the Hungarian assignment to pursuers, and Proposition 1's projection to the nearest point a pursuer may hold.
+   The density Lloyd covers is the ``coverage`` argument (below).  The other zones stay obstacles.  If the last
+   seen point is not next to a zone (possible with ``visibility="line_of_sight"``), the target is that point.
 2. Algorithm 1 (``baselines.planner.Planner``) turns each target into a dummy evader ``e_i*`` and a safety
    ellipse ``Q_eps``.
 3. The robust MPC (``baselines.rmpc.RobustMPC``, Theorem 1 + Proposition 2, with the input limits on) gives
    ``u = F x`` for ``x`` = the pursuer's state minus the hover point ``(e_i*, h_i, 0)``.
 
 Re-solving, fallbacks and their counts are those of ``baselines.tracking.SafeTracker``.
+
+Coverage density.  The paper's Algorithm 2 covers ``R_j`` with the uniform density (``coverage="area"``, the
+default).  ``coverage="boundary"`` (registered as ``reference_boundary``) is Remark 1 with the density of the
+emergence point instead: capture can only happen after the evader crosses ``dZ_j``, so Lloyd's iteration runs in
+arc length along the waiting ring (the zone dilated by the clearance), over its part next to ``dZ_j ∩ R_j``
+(``baselines.coverage.boundary_lloyd``; its cells and centroids live on the ring, so Proposition 1's projection is
+built in).  Over the whole boundary it spreads the pursuers evenly; while ``R_j`` holds part of the boundary it
+concentrates them there.  ``lead`` (seconds, ours; 0 is the paper) covers the reachable set ``lead`` seconds
+ahead, ``B(e(tau), v_max (t - tau + lead))``, for pursuers that need time to relocate.  README ("Coverage rules
+compared") reports what these choices measure; neither beat an even spread along the boundary on emergence
+distance there, so the paper's rule stays the default.
 """
 
 from __future__ import annotations
@@ -25,7 +36,14 @@ import numpy as np
 import shapely
 
 from .common import TeamKnowledge, inputs_to_action, pursuer_names, read_team
-from .coverage import assign_targets, centroidal_voronoi, project_to_boundary, reachable_set
+from .coverage import (
+    assign_targets,
+    boundary_lloyd,
+    centroidal_voronoi,
+    emergence_points,
+    project_to_boundary,
+    reachable_set,
+)
 from .tracking import SafeTracker
 
 
@@ -41,6 +59,9 @@ class ReferencePursuers:
     :param max_backoffs: fallback back-off attempts per pursuer and step (>= 0).
     :param lloyd_iterations: cap on Lloyd iterations per step (>= 1).
     :param lloyd_tol: Lloyd convergence tolerance (m).
+    :param coverage: ``"area"`` (default: the paper's uniform density on ``R_j``) or ``"boundary"`` (Remark 1's
+        emergence density, see the module docstring).
+    :param lead: seconds ahead the reachable set is taken (>= 0; 0 is the paper's ``R_j(t)``).
     :param rmpc_options: extra keyword arguments of ``RobustMPC`` (e.g. ``formulation``, ``solver``).
     :param tracker: the low level (default: a ``SafeTracker`` from the arguments above); anything with
         ``reset()``, ``track(states, targets) -> inputs``, ``diagnostics``, ``fallbacks`` and ``draw(ax)``.
@@ -58,6 +79,8 @@ class ReferencePursuers:
         max_backoffs: int = 2,
         lloyd_iterations: int = 50,
         lloyd_tol: float = 1e-3,
+        coverage: str = "area",
+        lead: float = 0.0,
         rmpc_options: dict[str, Any] | None = None,
         tracker: Any = None,
     ) -> None:
@@ -65,14 +88,24 @@ class ReferencePursuers:
         self.scenario = s = env.unwrapped.scenario
         self.names = pursuer_names(env)
         self.zones = list(s.polygons)
+        if coverage not in ("boundary", "area"):
+            raise ValueError(f"coverage must be 'boundary' or 'area', got {coverage!r}")
+        if not (isinstance(lead, (int, float)) and np.isfinite(lead) and lead >= 0):
+            raise ValueError(f"lead must be a finite number of seconds >= 0, got {lead!r}")
+        if isinstance(lloyd_iterations, bool) or not isinstance(lloyd_iterations, int) or lloyd_iterations < 1:
+            raise ValueError(f"lloyd_iterations must be an integer >= 1, got {lloyd_iterations!r}")
+        if not (isinstance(lloyd_tol, (int, float)) and np.isfinite(lloyd_tol) and lloyd_tol > 0):
+            raise ValueError(f"lloyd_tol must be a finite number > 0, got {lloyd_tol!r}")
+        self.coverage = coverage
+        self.lead = float(lead)
         self.lloyd_iterations = lloyd_iterations
         self.lloyd_tol = lloyd_tol
         if tracker is None:
             tracker = SafeTracker(s, env.unwrapped.pursuer_uncertainty, resolve, r_min, r_max, eps, max_backoffs, rmpc_options)
         self.tracker = tracker
         # Where a pursuer may wait: outside each zone dilated by the planner's clearance (Procedure 1's threshold).
-        margin = 1.02 * self.planner.clearance
-        self.admissible = [zone.buffer(margin, quad_segs=8) for zone in self.zones]
+        self.margin = 1.02 * self.planner.clearance
+        self.admissible = [zone.buffer(self.margin, quad_segs=8) for zone in self.zones]
         self.reset()
 
     # ------------------------------------------------------------------ episode state
@@ -120,25 +153,37 @@ class ReferencePursuers:
         if zone_index is None:
             self.generators = None
             return chase
-        region = reachable_set(self.zones[zone_index], team.evader, self.scenario.evader_speed, team.time_since_seen)
+        elapsed = team.time_since_seen + self.lead
+        region = reachable_set(self.zones[zone_index], team.evader, self.scenario.evader_speed, elapsed)
         if region.is_empty or region.area < 1e-6:
             return chase
         targets, extra = self.hiding_targets(team, zone_index, region)
         return targets, {"region": region, "zone_index": zone_index, **extra}
 
     def hiding_targets(self, team: TeamKnowledge, zone_index: int, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
-        """Algorithm 2 + Hungarian + Proposition 1 (override to change the coverage rule).
+        """Algorithm 2 + Hungarian + Proposition 1 for the ``coverage`` density (override to change the rule).
 
-        Proposition 1 projects onto the boundary of ``self.admissible[zone_index]``, the zone dilated by the
-        planner's clearance: the nearest points a pursuer may actually hold (the proof applies to any closed
-        admissible set).  Projecting onto the zone itself would leave targets Algorithm 1 must move again, to the
-        bounding ellipse ``E_Z``.
+        ``"area"``: Lloyd on ``region``, then Proposition 1 projects onto the boundary of
+        ``self.admissible[zone_index]``, the zone dilated by the planner's clearance: the nearest points a pursuer
+        may actually hold (the proof applies to any closed admissible set).  Projecting onto the
+        zone itself would leave targets Algorithm 1 must move again, to the bounding ellipse ``E_Z``.
+
+        ``"boundary"``: :func:`~baselines.coverage.boundary_lloyd` on that same ring, over its points within
+        ``v_max (t - tau + lead) + margin`` of the entry (:func:`~baselines.coverage.emergence_points`).
 
         :param zone_index: the zone ``Z_j`` the evader hides in.
-        :param region: the reachable set ``R_j``.
+        :param region: the reachable set ``R_j`` (``lead`` seconds ahead).
         """
         positions = team.states[:, :2]
         start = self.generators if self.generators is not None else positions
+        if self.coverage == "boundary":
+            ring = self.admissible[zone_index].exterior
+            radius = self.scenario.evader_speed * (team.time_since_seen + self.lead) + self.margin
+            samples = emergence_points(ring, team.evader, radius)
+            spots, _ = boundary_lloyd(ring, samples, start, max_iter=self.lloyd_iterations, tol=self.lloyd_tol)
+            self.generators = spots
+            assignment = assign_targets(positions, spots)
+            return spots[assignment], {"cells": [], "centroids": spots[assignment], "samples": samples}
         centroids, cells = centroidal_voronoi(region, start, max_iter=self.lloyd_iterations, tol=self.lloyd_tol)
         self.generators = centroids
         assignment = assign_targets(positions, centroids)
@@ -165,33 +210,11 @@ class ReferencePursuers:
                 if part.geom_type == "Polygon" and not part.is_empty:
                     xy = np.asarray(part.exterior.coords)
                     ax.plot(xy[:, 0], xy[:, 1], "-", color="tab:red", lw=0.6, alpha=0.7)
+        if d.get("samples") is not None:  # the reachable part of the waiting ring (coverage="boundary")
+            ax.plot(d["samples"][:, 0], d["samples"][:, 1], ".", color="tab:red", ms=1, alpha=0.5)
         if d.get("centroids") is not None:
             ax.plot(d["centroids"][:, 0], d["centroids"][:, 1], "+", color="tab:red", ms=6)
         self.tracker.draw(ax)
-
-
-class BoundaryBandPursuers(ReferencePursuers):
-    """The reference with Remark 1's "more complex reachable set": Lloyd runs on the part of ``R_j`` within
-    ``band`` metres of the zone's boundary (``R_j`` minus the zone eroded by ``band``), the positions from which
-    the evader can emerge soonest, instead of all of ``R_j``.  Everything else is the reference's.  Not the
-    paper's default; offered because the uniform ``R_j`` weighs the zone's interior, while capture can only happen
-    after the evader crosses its boundary.
-
-    :param band: width of the band in metres (> 0).
-    """
-
-    name = "reference_band"
-
-    def __init__(self, env: Any, band: float = 0.25, **kwargs: Any) -> None:
-        if not (np.isfinite(band) and band > 0):
-            raise ValueError(f"band must be a finite number > 0, got {band!r}")
-        super().__init__(env, **kwargs)
-        self.band = float(band)
-        self.interiors = [zone.buffer(-self.band) for zone in self.zones]
-
-    def hiding_targets(self, team: TeamKnowledge, zone_index: int, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
-        band = region.difference(self.interiors[zone_index])
-        return super().hiding_targets(team, zone_index, band if band.area > 1e-6 else region)
 
 
 class EntryHoverPursuers(ReferencePursuers):
@@ -219,3 +242,14 @@ class UniformPerimeterPursuers(ReferencePursuers):
         spots = np.array([ring.interpolate((start + k * ring.length / n) % ring.length).coords[0] for k in range(n)])
         ordered = spots[assign_targets(team.states[:, :2], spots)]
         return ordered, {"cells": [], "centroids": None}
+
+
+class BoundaryCoveragePursuers(ReferencePursuers):
+    """The reference with Remark 1's emergence density (``coverage="boundary"``): Lloyd in arc length over the
+    reachable part of the zone's boundary, the rest as the reference."""
+
+    name = "reference_boundary"
+
+    def __init__(self, env: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("coverage", "boundary")
+        super().__init__(env, **kwargs)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar
@@ -181,12 +182,21 @@ class PursuitEvasionEnv(ParallelEnv):
             raise ValueError(f"no action for live agent {missing[0]!r}")
         try:  # fast path: every action well formed; otherwise check each to name the culprit
             pursuer_actions = np.array([actions[a] for a in self.pursuers], dtype=float)[None]
-            ok = pursuer_actions.shape == (1, len(self.pursuers), 3) and np.isfinite(pursuer_actions).all()
+            ok = pursuer_actions.shape == (1, len(self.pursuers), 3)
+            total = pursuer_actions.sum()
+            if self.evader_policy is None:
+                evader_actions = np.asarray(actions[EVADER], dtype=float)
+                ok = ok and evader_actions.shape == (2,)
+                total = total + evader_actions.sum()
+            # a finite sum means finite entries; one that overflows only sends well-formed actions the slow way
+            ok = ok and math.isfinite(total)
         except (TypeError, ValueError):
             ok = False
-        if not ok:
+        if ok:
+            evader_actions = None if self.evader_policy is not None else evader_actions[None]
+        else:
             pursuer_actions = np.stack([check_action(a, actions[a], 3) for a in self.pursuers])[None]
-        evader_actions = None if self.evader_policy is not None else check_action(EVADER, actions[EVADER], 2)[None]
+            evader_actions = None if self.evader_policy is not None else check_action(EVADER, actions[EVADER], 2)[None]
 
         outcome = self.sim.step(pursuer_actions, evader_actions)
         self.last_outcome = outcome
@@ -209,7 +219,10 @@ class PursuitEvasionEnv(ParallelEnv):
 
     def _observations(self) -> dict[str, np.ndarray]:
         pursuer_obs, evader_obs = self.sim.observe()
-        obs = {agent: pursuer_obs[0, i] for i, agent in enumerate(self.pursuers) if agent in self.agents}
+        if len(self.agents) == len(self.possible_agents):
+            obs = dict(zip(self.pursuers, pursuer_obs[0], strict=True))
+        else:
+            obs = {agent: pursuer_obs[0, i] for i, agent in enumerate(self.pursuers) if agent in self.agents}
         if EVADER in self.agents:
             obs[EVADER] = evader_obs[0]
         return obs
@@ -217,13 +230,14 @@ class PursuitEvasionEnv(ParallelEnv):
     def _infos(self, outcome: StepOutcome | None) -> dict[str, dict[str, Any]]:
         """Every live agent's info: the shared fields plus its own ``cost``."""
         inside = outcome.inside[0] if outcome is not None else self.sim.zones.inside(self.sim.pursuer_state[0, :, :2])
+        flags = inside.tolist()
         shared = {
             "captured": bool(outcome.captured[0]) if outcome is not None else False,
             "evader_visible": bool(self.sim.evader_visible[0]),
-            "violation": bool(inside.any()),
-            "pursuers_in_zones": int(inside.sum()),
+            "violation": any(flags),
+            "pursuers_in_zones": sum(flags),
         }
-        costs = dict(zip(self.pursuers, inside.astype(float).tolist(), strict=True))
+        costs = dict(zip(self.pursuers, (1.0 if flag else 0.0 for flag in flags), strict=True))
         return {a: {"cost": costs.get(a, 0.0), **shared} for a in self.agents}
 
     def state(self) -> np.ndarray:

@@ -14,6 +14,7 @@ import shapely
 from shapely.geometry import Polygon
 
 _EPS = 1e-12
+_RAY_CHUNK = 1 << 16  # elements per (rays, edges, points) buffer in ray casting
 
 
 class ZoneMap:
@@ -46,7 +47,13 @@ class ZoneMap:
         self._ax, self._ay = self.edge_start[:, 0].copy(), self.edge_start[:, 1].copy()
         self._ex, self._ey = self.edge_vec[:, 0].copy(), self.edge_vec[:, 1].copy()
         self._ux, self._uy = self._edge_unit[:, 0].copy(), self._edge_unit[:, 1].copy()
-        self._ray_cache: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        # the same as columns (E, 1): the hot loops work on (edges, points) arrays, points innermost, so that numpy's
+        # inner loops run over the (many) points rather than over the (few) edges
+        self._axc, self._ayc = self._ax[:, None].copy(), self._ay[:, None].copy()
+        self._exc, self._eyc = self._ex[:, None].copy(), self._ey[:, None].copy()
+        self._uxc, self._uyc = self._ux[:, None].copy(), self._uy[:, None].copy()
+        self._ray_cache: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._ray_buffers: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
 
     @property
     def n_zones(self) -> int:
@@ -79,21 +86,43 @@ class ZoneMap:
         if not self.polygons:
             return np.zeros((*lead, 2)), np.full(lead, self.sensor_range)
         flat = points.reshape(-1, 2)
-        px, py = flat[:, :1], flat[:, 1:]  # (P, 1) against the edges (E,)
-        rx, ry = self._ax - px, self._ay - py  # (P, E): edge start relative to the point
-        t = np.minimum(np.maximum(-(rx * self._ux + ry * self._uy), 0.0), 1.0)
-        dx = rx + t * self._ex
-        dy = ry + t * self._ey
-        d2 = dx * dx + dy * dy
-        best = d2.argmin(axis=1)
-        rows = np.arange(len(flat))
-        vector = np.stack([dx[rows, best], dy[rows, best]], axis=-1).reshape(*lead, 2)
-        distance = np.sqrt(d2[rows, best]).reshape(lead)
+        rx, ry = self._relative(flat)
+        vector, distance = self._nearest(rx, ry)
         if inside is None:
             inside = self.inside(points)
-        distance = np.where(inside, -distance, distance)
+        return vector.reshape(*lead, 2), self._signed(distance, np.reshape(inside, -1)).reshape(lead)
+
+    def _relative(self, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each edge start relative to each point, ``(rx, ry)`` of shape (E, P), for points (P, 2)."""
+        return self._axc - flat[:, 0], self._ayc - flat[:, 1]
+
+    def _nearest(self, rx: np.ndarray, ry: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """From ``_relative``: the vector to the nearest boundary point (P, 2) and the unsigned distance (P,)."""
+        t = rx * self._uxc
+        t += ry * self._uyc
+        np.negative(t, out=t)
+        np.maximum(t, 0.0, out=t)
+        np.minimum(t, 1.0, out=t)
+        dx = t * self._exc
+        dx += rx
+        dy = np.multiply(t, self._eyc, out=t)
+        dy += ry
+        d2 = dx * dx
+        d2 += dy * dy
+        n_points = rx.shape[1]
+        best = d2.argmin(axis=0)
+        best *= n_points
+        best += np.arange(n_points)
+        vector = np.empty((n_points, 2))
+        vector[:, 0] = dx.ravel()[best]
+        vector[:, 1] = dy.ravel()[best]
+        return vector, np.sqrt(d2.ravel()[best])
+
+    def _signed(self, distance: np.ndarray, inside: np.ndarray) -> np.ndarray:
+        """The unsigned ``distance`` made negative ``inside`` a zone and capped at ``sensor_range`` (in place)."""
+        np.negative(distance, out=distance, where=inside)
         np.clip(distance, -self.sensor_range, self.sensor_range, out=distance)
-        return vector, distance
+        return distance
 
     def ray_ranges(self, points: np.ndarray, directions: np.ndarray) -> np.ndarray:
         """Distance along each unit direction (K, 2) to the first zone edge, capped at ``sensor_range``; (..., K)."""
@@ -102,22 +131,58 @@ class ZoneMap:
         n_rays = len(directions)
         if not self.polygons or n_rays == 0:
             return np.full((*lead, n_rays), self.sensor_range)
-        valid, inverse, d = self._rays(directions)  # (K, E), (K, E), (K, 2)
-        rx = (self._ax - points[..., :1])[..., None, :]  # (..., 1, E)
-        ry = (self._ay - points[..., 1:])[..., None, :]
-        s = (rx * self._ey - ry * self._ex) * inverse  # (..., K, E)
-        t = (rx * d[:, 1:] - ry * d[:, :1]) * inverse
-        hit = valid & (s >= 0.0) & (t >= 0.0) & (t <= 1.0)
-        return np.minimum(np.where(hit, s, np.inf).min(axis=-1), self.sensor_range)
+        rx, ry = self._relative(points.reshape(-1, 2))
+        return np.ascontiguousarray(self._ranges(rx, ry, directions).T).reshape(*lead, n_rays)
 
-    def _rays(self, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Per ray set, what does not depend on the origin: non-parallel mask and 1 / (d x e), both (K, E)."""
+    def _ranges(self, rx: np.ndarray, ry: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """From ``_relative``: the range along each direction, shape (K, P) (zones present, K > 0).
+
+        Per ray, edge and point: ``s = (r x e) / (d x e)`` along the ray and ``t = (r x d) / (d x e)`` along the
+        edge; a hit needs ``s >= 0`` and ``0 <= t <= 1``.  The (K, E, P) work runs in chunks of points through
+        reused buffers, so it stays in cache and allocates nothing per call."""
+        inverse, dx, dy, _ = self._rays(directions)  # (K, E, 1), (K, 1, 1), (K, 1, 1)
+        n_rays, n_edges = inverse.shape[:2]
+        n_points = rx.shape[1]
+        chunk = min(n_points, max(64, _RAY_CHUNK // (n_rays * n_edges)))
+        buffers = self._ray_buffers.get((n_rays, chunk))
+        if buffers is None:
+            shape = (n_rays, n_edges, chunk)
+            buffers = (np.empty(shape), np.empty(shape), np.empty(shape), np.empty(shape, bool), np.empty(shape, bool))
+            buffers += (np.empty((n_rays, chunk)),)
+            self._ray_buffers[(n_rays, chunk)] = buffers
+        out = np.empty((n_rays, n_points))
+        cross = rx * self._eyc
+        cross -= ry * self._exc  # r x e, (E, P): the same for every ray
+        for lo in range(0, n_points, chunk):
+            hi = min(lo + chunk, n_points)
+            m = hi - lo
+            s, t, tmp, hit, ok, nearest = (b[..., :m] for b in buffers)
+            cx, rxc, ryc = cross[:, lo:hi], rx[:, lo:hi], ry[:, lo:hi]
+            np.multiply(cx, inverse, out=s)
+            np.multiply(rxc, dy, out=t)
+            np.multiply(ryc, dx, out=tmp)
+            np.subtract(t, tmp, out=t)
+            np.multiply(t, inverse, out=t)
+            np.greater_equal(s, 0.0, out=hit)
+            np.greater_equal(t, 0.0, out=ok)
+            hit &= ok
+            np.less_equal(t, 1.0, out=ok)
+            hit &= ok
+            np.minimum.reduce(s, axis=1, initial=self.sensor_range, where=hit, out=nearest)
+            out[:, lo:hi] = nearest
+        return out
+
+    def _rays(self, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Per ray set, what does not depend on the origin: ``1 / (d x e)`` as (K, E, 1), NaN where the ray is
+        parallel to the edge (so that no comparison holds there), the directions' x and y as (K, 1, 1), and the
+        directions (K, 2)."""
         key = directions.tobytes()
         if key not in self._ray_cache:
             d = np.asarray(directions, dtype=float)
             denom = d[:, None, 0] * self.edge_vec[:, 1] - d[:, None, 1] * self.edge_vec[:, 0]
             valid = np.abs(denom) >= _EPS
-            self._ray_cache[key] = (valid, 1.0 / np.where(valid, denom, 1.0), d)
+            inverse = np.where(valid, 1.0 / np.where(valid, denom, 1.0), np.nan)[:, :, None]
+            self._ray_cache[key] = (inverse, d[:, 0, None, None].copy(), d[:, 1, None, None].copy(), d)
         return self._ray_cache[key]
 
     def _edge_crossings(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -8,6 +8,7 @@ actions, never on how many worlds are stepped beside it.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -22,6 +23,7 @@ from .scenario import Scenario
 
 _SPAWN_BATCH = 64
 _SPAWN_ROUNDS = 50
+_GATHER_WORLDS = 8  # up to this many worlds, observe assembles by one gather (fewer numpy calls)
 
 
 @dataclass(frozen=True)
@@ -73,10 +75,13 @@ class Simulation:
         self.altitudes = s.altitudes
         self.arena_low = np.array(s.arena[:2])
         self.arena_high = np.array(s.arena[2:])
+        self._arena = tuple(float(v) for v in s.arena)
+        self._evader_step = s.evader_speed * s.dt
         self.pursuer_layout = pursuer_layout(s)
         self.evader_layout = evader_layout(s)
         self.state_layout = state_layout(s)
         self._others = np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=int).reshape(n, n - 1)
+        self._observation_gathers()
 
         self.rngs = [np.random.default_rng() for _ in range(W)]
         self.pursuer_state = np.zeros((W, n, 6))
@@ -187,6 +192,8 @@ class Simulation:
         self.pursuer_state = x_next
 
         a = np.asarray(evader_actions, dtype=float)
+        if self.n_worlds == 1 and s.observation_noise == 0 and a.shape == (1, 2):
+            return self._step_one(x_next, a)
         norm = np.sqrt(a[:, :1] ** 2 + a[:, 1:] ** 2)
         a = a / np.maximum(norm, 1.0)
         moved = self.evader_position + (s.evader_speed * s.dt) * a
@@ -214,6 +221,52 @@ class Simulation:
         truncated = (self.step_count >= s.max_steps) & ~terminated
         return StepOutcome(reward, captured, terminated, truncated, inside, visible, min_distance)
 
+    def _step_one(self, x_next: np.ndarray, evader_action: np.ndarray) -> StepOutcome:
+        """The rest of ``step`` for a single world, in Python floats: the same operations in the same order as the
+        array code (so the same bits), without the per-call cost of numpy on arrays of two or three numbers."""
+        s = self.scenario
+        ax, ay = evader_action[0].tolist()
+        scale = max(math.sqrt(ax * ax + ay * ay), 1.0)
+        ex, ey = self.evader_position[0].tolist()
+        ex += self._evader_step * (ax / scale)
+        ey += self._evader_step * (ay / scale)
+        ex = min(max(ex, self._arena[0]), self._arena[2])
+        ey = min(max(ey, self._arena[1]), self._arena[3])
+        self.evader_position = evader = np.array([[ex, ey]])
+        self.step_count += 1
+
+        xy = x_next[..., :2]
+        inside_all = self.zones.inside(np.concatenate([xy, evader[:, None, :]], axis=1))
+        visible = self._visible(x_next, evader, inside_all[:, -1])
+        seen = bool(visible[0])
+        step = int(self.step_count[0])
+        self.evader_visible = visible
+        if seen:
+            self.last_seen = evader.copy()
+            self.last_seen_step = self.step_count.copy()
+        self._observation_cache = None
+        self._inside = inside_all
+
+        inside = inside_all[:, :-1]
+        nearest = min((px - ex) * (px - ex) + (py - ey) * (py - ey) for px, py in xy[0].tolist())
+        distance = math.sqrt(nearest)
+        captured = seen and distance <= s.capture_radius
+        n_inside = int(np.count_nonzero(inside))
+        reward = (
+            s.capture_reward * (1.0 if captured else 0.0) - (s.distance_weight * s.dt) * distance - s.zone_penalty * n_inside
+        )
+        terminated = captured or (s.terminate_on_violation and n_inside > 0)
+        truncated = step >= s.max_steps and not terminated
+        return StepOutcome(
+            np.array([reward]),
+            np.array([captured]),
+            np.array([terminated]),
+            np.array([truncated]),
+            inside,
+            visible,
+            np.array([distance]),
+        )
+
     def _visible(self, pursuer_state: np.ndarray, evader_position: np.ndarray, evader_inside: np.ndarray) -> np.ndarray:
         visible = ~evader_inside
         if self.scenario.visibility == "line_of_sight":
@@ -232,9 +285,60 @@ class Simulation:
         points = np.concatenate([x[..., :2], self.evader_position[:, None, :]], axis=1)  # (W, n + 1, 2)
         if self._inside is None:
             self._inside = self.zones.inside(points)
-        zone_vector, zone_distance = self.zones.nearest_boundary(points, self._inside)
-        ranges = self.zones.ray_ranges(points, self.ray_directions)
+        zones = self.zones
+        if zones.polygons:
+            rx, ry = zones._relative(points.reshape(-1, 2))
+            vector, distance = zones._nearest(rx, ry)
+            zone_vector = vector.reshape(W, n + 1, 2)
+            zone_distance = zones._signed(distance, self._inside.reshape(-1)).reshape(W, n + 1)
+            ranges = zones._ranges(rx, ry, self.ray_directions).T.reshape(W, n + 1, -1) if s.n_rays else None
+        else:
+            zone_vector, zone_distance, ranges = None, None, None
+        if W <= _GATHER_WORLDS:
+            pursuer_obs, evader_obs = self._assemble_gather(zone_vector, zone_distance, ranges)
+        else:
+            pursuer_obs, evader_obs = self._assemble_slices(zone_vector, zone_distance, ranges)
+        self._observation_cache = (pursuer_obs, evader_obs)
+        return self._observation_cache
+
+    def _assemble_gather(self, zone_vector, zone_distance, ranges) -> tuple[np.ndarray, np.ndarray]:
+        """Few worlds: every value an observation holds, per world, in one float64 row; each observation entry is
+        then ``source[a] - source[b]`` (``b`` the row's zero where nothing is subtracted), cast to float32 as it is
+        stored.  A handful of numpy calls whatever the layout."""
+        s, n, W, o = self.scenario, self.n_pursuers, self.n_worlds, self._offsets
+        source = np.empty((W, o["size"]))
+        source[:, o["state"]] = self.pursuer_state.reshape(W, 6 * n)
+        source[:, o["evader"]] = self.evader_position
+        source[:, o["last_seen"]] = self.last_seen
+        source[:, o["visible"]] = self.evader_visible
+        time_since = np.multiply(self.step_count - self.last_seen_step, s.dt, out=source[:, o["time_since"]])
+        np.multiply(s.evader_speed, time_since, out=source[:, o["reach"]])
+        source[:, o["inside"]] = self._inside[:, -1]
+        source[:, o["zero"]] = 0.0
+        if zone_vector is not None:
+            source[:, o["zone_vector"]] = zone_vector.reshape(W, -1)
+            source[:, o["zone_distance"]] = zone_distance
+            if ranges is not None:
+                source[:, o["ranges"]].reshape(ranges.shape)[...] = ranges
+        else:
+            source[:, o["zone_vector"]] = 0.0
+            source[:, o["zone_distance"]] = self.zones.sensor_range
+            source[:, o["ranges"]] = self.zones.sensor_range
+        terms = source.take(self._pursuer_gather, axis=1)  # (W, 2, n, P)
+        pursuer_obs = np.subtract(terms[:, 0], terms[:, 1], out=np.empty((W, n, self.pursuer_layout.size), dtype=np.float32))
+        terms = source.take(self._evader_gather, axis=1)  # (W, 2, E)
+        evader_obs = np.subtract(terms[:, 0], terms[:, 1], out=np.empty((W, self.evader_layout.size), dtype=np.float32))
+        return pursuer_obs, evader_obs
+
+    def _assemble_slices(self, zone_vector, zone_distance, ranges) -> tuple[np.ndarray, np.ndarray]:
+        """Many worlds: each field written into its slice of the observations."""
+        s, n, W = self.scenario, self.n_pursuers, self.n_worlds
+        x = self.pursuer_state
         time_since = (self.step_count - self.last_seen_step) * s.dt
+        if zone_vector is None:
+            zone_vector = np.zeros((W, n + 1, 2))
+            zone_distance = np.full((W, n + 1), self.zones.sensor_range)
+            ranges = np.full((W, n + 1, s.n_rays), self.zones.sensor_range)
 
         field = self.pursuer_layout.slices
         pursuer_obs = np.empty((W, n, self.pursuer_layout.size), dtype=np.float32)
@@ -263,8 +367,54 @@ class Simulation:
         evader_obs[:, field["zone_distance"]] = zone_distance[:, n, None]
         if "ranges" in field:
             evader_obs[:, field["ranges"]] = ranges[:, n]
-        self._observation_cache = (pursuer_obs, evader_obs)
-        return self._observation_cache
+        return pursuer_obs, evader_obs
+
+    def _observation_gathers(self) -> None:
+        """The source row of ``observe`` (``_offsets``) and, per observation entry, the pair of source indices
+        whose difference it is (``_pursuer_gather`` (2, n, P), ``_evader_gather`` (2, E))."""
+        n, k = self.n_pursuers, self.scenario.n_rays
+        sizes = {
+            "state": 6 * n, "evader": 2, "last_seen": 2, "visible": 1, "time_since": 1, "reach": 1, "inside": 1,
+            "zero": 1, "zone_vector": 2 * (n + 1), "zone_distance": n + 1, "ranges": k * (n + 1),
+        }  # fmt: skip
+        offsets: dict[str, Any] = {}
+        start = 0
+        for name, size in sizes.items():
+            offsets[name] = slice(start, start + size) if name in ("state", "evader", "last_seen") or size != 1 else start
+            start += size
+        offsets["size"] = start
+        first = {name: (sl.start if isinstance(sl, slice) else sl) for name, sl in offsets.items() if name != "size"}
+        zero = first["zero"]
+
+        def state(i: int, c: int) -> int:
+            return first["state"] + 6 * i + c
+
+        pursuers = []
+        for i in range(n):
+            pairs = [(state(i, c), zero) for c in range(6)]
+            for j in self._others[i]:
+                pairs += [(state(j, c), state(i, c) if c < 3 else zero) for c in range(6)]
+            pairs += [(first["last_seen"] + c, state(i, c)) for c in range(2)]
+            pairs += [(first["visible"], zero), (first["time_since"], zero), (first["reach"], zero)]
+            pairs += [(first["zone_vector"] + 2 * i + c, zero) for c in range(2)]
+            pairs += [(first["zone_distance"] + i, zero)]
+            pairs += [(first["ranges"] + k * i + r, zero) for r in range(k)]
+            pursuers.append(pairs)
+        evader = [(first["evader"] + c, zero) for c in range(2)]
+        for i in range(n):
+            evader += [(state(i, c), first["evader"] + c if c < 2 else zero) for c in range(6)]
+        evader += [(first["inside"], zero)]
+        evader += [(first["zone_vector"] + 2 * n + c, zero) for c in range(2)]
+        evader += [(first["zone_distance"] + n, zero)]
+        evader += [(first["ranges"] + k * n + r, zero) for r in range(k)]
+        self._offsets = offsets
+        self._pursuer_gather = np.moveaxis(np.array(pursuers, dtype=np.intp).reshape(n, -1, 2), -1, 0).copy()
+        self._evader_gather = np.array(evader, dtype=np.intp).T.copy()
+        if (
+            self._pursuer_gather.shape[-1] != self.pursuer_layout.size
+            or self._evader_gather.shape[-1] != self.evader_layout.size
+        ):
+            raise AssertionError("observation gathers do not match the layouts")  # pragma: no cover
 
     def state(self) -> np.ndarray:
         """Global state (W, S) for centralized critics (layout ``observations.state_layout``)."""

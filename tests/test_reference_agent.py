@@ -37,7 +37,7 @@ class _Blindfold:
         self.env.unwrapped.ground_truth = self.saved
 
 
-@pytest.mark.parametrize("name", ["reference", "reference_band", "entry_hover", "uniform_perimeter"])
+@pytest.mark.parametrize("name", ["reference", "reference_boundary", "entry_hover", "uniform_perimeter"])
 def test_coverage_variants_stay_out_of_zones_while_the_evader_hides(name):
     env = pursuit_env.parallel_env("paper", evader_policy="hide", uncertainty="worst")
     controller = baselines.make_pursuer_policy(name, env)
@@ -133,5 +133,9 @@ def test_bad_arguments():
         ReferencePursuers(env, max_backoffs=-1)
     with pytest.raises(ValueError, match="pursuer policy must be one of"):
         baselines.make_pursuer_policy("telepathic", env)
-    with pytest.raises(ValueError, match="band must be"):
-        baselines.make_pursuer_policy("reference_band", env, band=0.0)
+    with pytest.raises(ValueError, match="coverage must be 'boundary' or 'area'"):
+        ReferencePursuers(env, coverage="volume")
+    with pytest.raises(ValueError, match="lead must be"):
+        ReferencePursuers(env, lead=-1.0)
+    with pytest.raises(ValueError, match="lloyd_iterations must be"):
+        ReferencePursuers(env, lloyd_iterations=0)

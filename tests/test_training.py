@@ -70,8 +70,19 @@ def test_pursuers_train_with_parameter_sharing_and_evaluate(tmp_path, algo):
     assert set(report["evaluation"]) == {"trained", "untrained", "reference"}
     model = load_model(out / "model.zip")
     assert model.observation_space.shape == (34,) and model.action_space.shape == (3,)  # one pursuer's spaces
-    resumed = cli.train("pursuers", algo, 600, opponent="flee", n_envs=2, out=out, n_steps=32, eval_episodes=0,
-                        resume=True, progress=False, overrides={"max_steps": 40})
+    resumed = cli.train(
+        "pursuers",
+        algo,
+        600,
+        opponent="flee",
+        n_envs=2,
+        out=out,
+        n_steps=32,
+        eval_episodes=0,
+        resume=True,
+        progress=False,
+        overrides={"max_steps": 40},
+    )
     assert resumed["trained_timesteps"] >= 600
 
 

@@ -1,0 +1,61 @@
+"""The fast paths give the same bits as the general ones.
+
+``Simulation`` has a scalar step for one world and a gather-based observation for few worlds; ``ZoneMap`` casts rays
+in chunks of points.  A world's episode must not depend on which of these ran, i.e. on how many worlds were stepped
+beside it or how many points were queried together.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import pursuit_env
+from pursuit_env.geometry import ray_directions
+from pursuit_env.simulator import Simulation
+
+
+@pytest.mark.parametrize(
+    ("name", "overrides"),
+    [
+        ("paper", {}),
+        ("urban", {"uncertainty": "worst", "visibility": "line_of_sight"}),
+        ("two_zones", {"uncertainty": "time_varying", "terminate_on_violation": True}),
+        ("open", {"n_pursuers": 1, "n_rays": 0}),
+        ("paper", {"observation_noise": 0.05, "disturbance": 0.05}),
+    ],
+)
+def test_one_world_matches_world_zero_of_many(name, overrides):
+    scenario = pursuit_env.load_scenario(name).replace(**overrides)
+    many, one = Simulation(scenario, n_worlds=12), Simulation(scenario, n_worlds=1)
+    seeds = list(range(40, 52))
+    many.reset(seeds=seeds)
+    one.reset(seeds=seeds[:1])
+    rng = np.random.default_rng(0)
+    for _ in range(150):
+        pursuers = rng.uniform(-1.3, 1.3, (12, scenario.n_pursuers, 3))
+        evaders = rng.uniform(-1.5, 1.5, (12, 2))
+        a, b = many.step(pursuers, evaders), one.step(pursuers[:1], evaders[:1])
+        for field in ("reward", "captured", "terminated", "truncated", "inside", "evader_visible", "min_distance"):
+            x, y = getattr(a, field)[:1], getattr(b, field)
+            assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), field
+        for x, y in zip(many.observe(), one.observe(), strict=True):
+            assert x.dtype == y.dtype and x[:1].tobytes() == y.tobytes()
+        assert many.state()[:1].tobytes() == one.state().tobytes()
+        if a.terminated[0] or a.truncated[0]:
+            many.reset(worlds=[0])
+            one.reset()
+
+
+def test_ray_ranges_do_not_depend_on_the_batch():
+    zones = Simulation(pursuit_env.load_scenario("urban")).zones
+    points = np.random.default_rng(1).uniform(-1.0, 11.0, (3000, 2))
+    directions = ray_directions(8)
+    together = zones.ray_ranges(points, directions)
+    alone = np.concatenate([zones.ray_ranges(p[None], directions) for p in points[:200]])
+    assert together.shape == (3000, 8) and together.flags.c_contiguous
+    assert together[:200].tobytes() == alone.tobytes()
+    vector, distance = zones.nearest_boundary(points)
+    one_vector, one_distance = zones.nearest_boundary(points[7])
+    assert one_vector.shape == (2,) and one_distance.shape == ()
+    assert vector[7].tobytes() == one_vector.tobytes() and distance[7].tobytes() == one_distance.tobytes()
