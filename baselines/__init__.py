@@ -13,11 +13,11 @@ from typing import Any
 
 from .greedy import GreedyPursuers
 from .nominal_mpc import NominalMPCPursuers
-from .reference import EntryHoverPursuers, BoundaryCoveragePursuers, ReferencePursuers, UniformPerimeterPursuers
+from .reference import EntryHoverPursuers, PaperReferencePursuers, ReferencePursuers, UniformPerimeterPursuers
 
 PURSUER_POLICIES: dict[str, Callable[..., Any]] = {
     "reference": ReferencePursuers,
-    "reference_boundary": BoundaryCoveragePursuers,
+    "reference_paper": PaperReferencePursuers,
     "nominal_mpc": NominalMPCPursuers,
     "greedy": GreedyPursuers,
     "entry_hover": EntryHoverPursuers,
@@ -34,10 +34,10 @@ def make_pursuer_policy(name: str, env: Any, **kwargs: Any) -> Any:
 
 __all__ = [
     "PURSUER_POLICIES",
-    "BoundaryCoveragePursuers",
     "EntryHoverPursuers",
     "GreedyPursuers",
     "NominalMPCPursuers",
+    "PaperReferencePursuers",
     "ReferencePursuers",
     "UniformPerimeterPursuers",
     "make_pursuer_policy",

@@ -15,16 +15,18 @@ Each step, from the pursuers' observations only:
 
 Re-solving, fallbacks and their counts are those of ``baselines.tracking.SafeTracker``.
 
-Coverage density.  The paper's Algorithm 2 covers ``R_j`` with the uniform density (``coverage="area"``, the
-default).  ``coverage="boundary"`` (registered as ``reference_boundary``) is Remark 1 with the density of the
-emergence point instead: capture can only happen after the evader crosses ``dZ_j``, so Lloyd's iteration runs in
-arc length along the waiting ring (the zone dilated by the clearance), over its part next to ``dZ_j ∩ R_j``
+Coverage density (our decision; README "Reference vs the simpler coverage rules" has the measurements).  The
+paper's Algorithm 2 covers ``R_j`` with the uniform density (``coverage="area"``, registered as
+``reference_paper``).  The default, ``coverage="boundary"``, is Remark 1 with the density of the emergence point:
+capture can only happen after the evader crosses ``dZ_j``, so Lloyd's iteration runs in arc length along the
+waiting ring (the zone dilated by the clearance), over its part next to ``dZ_j ∩ R_j``
 (``baselines.coverage.boundary_lloyd``; its cells and centroids live on the ring, so Proposition 1's projection is
 built in).  Over the whole boundary it spreads the pursuers evenly; while ``R_j`` holds part of the boundary it
-concentrates them there.  ``lead`` (seconds, ours; 0 is the paper) covers the reachable set ``lead`` seconds
-ahead, ``B(e(tau), v_max (t - tau + lead))``, for pursuers that need time to relocate.  README ("Coverage rules
-compared") reports what these choices measure; neither beat an even spread along the boundary on emergence
-distance there, so the paper's rule stays the default.
+concentrates them there.  Measured on ``paper`` with worst-case models, the area density left the pursuers
+farther from the emergence point than an even spread along the boundary; the boundary density is closer than both
+on the 50 reported seeds, and on 30 other seeds closer against ``hide`` but not against ``waypoints``.  ``lead``
+(seconds, ours; default 0, the paper's ``R_j(t)``) covers the reachable set ``lead`` seconds ahead,
+``B(e(tau), v_max (t - tau + lead))``; 2, 4 and 6 s were tried and did not help.
 """
 
 from __future__ import annotations
@@ -59,8 +61,8 @@ class ReferencePursuers:
     :param max_backoffs: fallback back-off attempts per pursuer and step (>= 0).
     :param lloyd_iterations: cap on Lloyd iterations per step (>= 1).
     :param lloyd_tol: Lloyd convergence tolerance (m).
-    :param coverage: ``"area"`` (default: the paper's uniform density on ``R_j``) or ``"boundary"`` (Remark 1's
-        emergence density, see the module docstring).
+    :param coverage: ``"boundary"`` (default: Remark 1's emergence density, see the module docstring) or ``"area"``
+        (the paper's uniform density on ``R_j``).
     :param lead: seconds ahead the reachable set is taken (>= 0; 0 is the paper's ``R_j(t)``).
     :param rmpc_options: extra keyword arguments of ``RobustMPC`` (e.g. ``formulation``, ``solver``).
     :param tracker: the low level (default: a ``SafeTracker`` from the arguments above); anything with
@@ -79,7 +81,7 @@ class ReferencePursuers:
         max_backoffs: int = 2,
         lloyd_iterations: int = 50,
         lloyd_tol: float = 1e-3,
-        coverage: str = "area",
+        coverage: str = "boundary",
         lead: float = 0.0,
         rmpc_options: dict[str, Any] | None = None,
         tracker: Any = None,
@@ -244,12 +246,12 @@ class UniformPerimeterPursuers(ReferencePursuers):
         return ordered, {"cells": [], "centroids": None}
 
 
-class BoundaryCoveragePursuers(ReferencePursuers):
-    """The reference with Remark 1's emergence density (``coverage="boundary"``): Lloyd in arc length over the
-    reachable part of the zone's boundary, the rest as the reference."""
+class PaperReferencePursuers(ReferencePursuers):
+    """The reference with the paper's coverage exactly: Algorithm 2 on the uniform density over ``R_j(t)``
+    (``coverage="area"``), the rest as the reference."""
 
-    name = "reference_boundary"
+    name = "reference_paper"
 
     def __init__(self, env: Any, **kwargs: Any) -> None:
-        kwargs.setdefault("coverage", "boundary")
+        kwargs.setdefault("coverage", "area")
         super().__init__(env, **kwargs)

@@ -6,8 +6,11 @@ strategy, its coverage variants and the learned "waypoint" pursuers all use it, 
 Re-solving (``resolve=``): ``"every_step"`` solves the RMPC at every step, as the paper does.
 ``"certified"`` keeps a pursuer's last solution while its certificate still holds for the new state and safety
 ellipse (``RobustMPC.certificate_holds``: ``x^T Q^-1 x <= 1`` and Proposition 2's output condition at every model
-of the box, microseconds of linear algebra) and re-solves only when it fails.  The guarantee is the same: the gain
-in use is always certified for the current state, ellipse and every model in the set.
+of the box, microseconds of linear algebra) and re-solves only when it fails.  Before solving it also tries the
+team's ``pool_size`` most recent feasible solutions (all pursuers share the nominal model and its box, so a
+solution certified for one pursuer's deviation is a solution for any deviation its ellipsoid contains).  The
+guarantee is the same: the gain in use is always certified for the current state, ellipse and every model in the
+set.  ``reused`` counts the steps a pursuer took a pooled solution other than its own last one.
 
 Fallbacks, counted per episode in ``fallbacks`` (by kind) and never NaN:
 
@@ -117,6 +120,8 @@ class SafeTracker(Tracker):
     :param eps: planner's SDP margin.
     :param max_backoffs: fallback back-off attempts per pursuer and step (>= 0).
     :param rmpc_options: extra keyword arguments of ``RobustMPC`` (e.g. ``formulation``, ``solver``).
+    :param pool_size: with ``resolve="certified"``, how many of the team's most recent feasible RMPC solutions are
+        tried (certificate checks) before a solve (>= 0; 0: only the pursuer's own last solution).
     :param keep_ellipse: pass the last safety ellipse to Algorithm 1 to reuse while it still satisfies (2) at the new
         dummy evader (``Planner.plan(reuse=...)``); default: on with ``resolve="certified"``, off with the paper's
         ``"every_step"`` (which solves (2) every step).
@@ -133,7 +138,11 @@ class SafeTracker(Tracker):
         max_backoffs: int = 2,
         rmpc_options: dict[str, Any] | None = None,
         keep_ellipse: bool | None = None,
+        pool_size: int = 8,
     ) -> None:
+        if isinstance(pool_size, bool) or not isinstance(pool_size, int) or pool_size < 0:
+            raise ValueError(f"pool_size must be an integer >= 0, got {pool_size!r}")
+        self.pool_size = pool_size
         if keep_ellipse is None:
             keep_ellipse = resolve == "certified"
         self.keep_ellipse = keep_ellipse
@@ -154,6 +163,8 @@ class SafeTracker(Tracker):
         super().reset()
         self.previous: list[RMPCResult | None] = [None] * self.scenario.n_pursuers
         self.ellipses: list[np.ndarray | None] = [None] * self.scenario.n_pursuers
+        self.pool: list[RMPCResult] = []  # the team's most recent feasible solutions, oldest first
+        self.reused = 0
 
     def track(self, states: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """Inputs ``[dU, phi, theta]`` (n, 3) that fly pursuers with ``states`` (n, 6) toward ``targets`` (n, 2)."""
@@ -194,13 +205,19 @@ class SafeTracker(Tracker):
         certified = plan.Q is not None and previous is not None and self.rmpc.certificate_holds(x, plan.Q, previous)
         if certified and self.resolve == "certified":
             return previous.F @ x, plan, previous, False, 0.0
+        if self.resolve == "certified" and plan.Q is not None:
+            for pooled in reversed(self.pool):
+                if pooled is not previous and self.rmpc.certificate_holds(x, plan.Q, pooled):
+                    self.previous[i] = pooled
+                    self.reused += 1
+                    return pooled.F @ x, plan, pooled, False, 0.0
         seconds = 0.0
         if plan.Q is not None:
             result = self.rmpc.solve(x, plan.Q)
             self.solves += 1
             seconds += result.solve_time
             if result.feasible:
-                self.previous[i] = result
+                self._remember(i, result)
                 return result.F @ x, plan, result, True, seconds
         if certified:
             self.fallbacks["previous_gain"] += 1
@@ -218,9 +235,16 @@ class SafeTracker(Tracker):
             seconds += result.solve_time
             if result.feasible:
                 self.fallbacks["backoff"] += 1
-                self.previous[i] = result
+                self._remember(i, result)
                 backed_off = PlanResult(target, Q, plan.iterations, plan.backoffs, "rmpc_backoff")
                 return result.F @ x, backed_off, result, True, seconds
         self.fallbacks["hover"] += 1
         hover = PlanResult(p.copy(), None, plan.iterations, plan.backoffs, "hover")
         return self._hover(i, state), hover, None, False, seconds
+
+    def _remember(self, i: int, result: RMPCResult) -> None:
+        """Pursuer ``i``'s new feasible solution, also offered to the team (the pool keeps the newest)."""
+        self.previous[i] = result
+        if self.pool_size:
+            self.pool.append(result)
+            del self.pool[: -self.pool_size]

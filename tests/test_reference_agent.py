@@ -37,7 +37,7 @@ class _Blindfold:
         self.env.unwrapped.ground_truth = self.saved
 
 
-@pytest.mark.parametrize("name", ["reference", "reference_boundary", "entry_hover", "uniform_perimeter"])
+@pytest.mark.parametrize("name", ["reference", "reference_paper", "entry_hover", "uniform_perimeter"])
 def test_coverage_variants_stay_out_of_zones_while_the_evader_hides(name):
     env = pursuit_env.parallel_env("paper", evader_policy="hide", uncertainty="worst")
     controller = baselines.make_pursuer_policy(name, env)
@@ -60,23 +60,30 @@ def test_coverage_variants_stay_out_of_zones_while_the_evader_hides(name):
     assert not env.unwrapped.sim.zones.inside(d["dummy_evaders"]).any()
 
 
-def test_hiding_phase_targets_lie_on_the_admissible_boundary_and_cells_cover_the_reachable_set():
+@pytest.mark.parametrize("coverage", ["boundary", "area"])
+def test_hiding_phase_targets_lie_on_the_admissible_boundary_and_cover_the_reachable_set(coverage):
     env = pursuit_env.parallel_env("paper", evader_policy="hide")
-    controller = ReferencePursuers(env)
+    controller = ReferencePursuers(env, coverage=coverage)
     obs, _ = env.reset(seed=1)
     controller.reset()
     checked = 0
     for _ in range(150):
         actions = controller(obs)
         d = controller.diagnostics
-        if d.get("region") is not None and d.get("cells"):
+        if d.get("region") is not None:
             zone = env.unwrapped.scenario.polygons[d["zone_index"]]
             boundary = controller.admissible[d["zone_index"]].exterior
             for t in d["targets"]:
                 point = shapely.Point(t)
                 assert boundary.distance(point) < 1e-9  # Proposition 1 on the clearance-dilated zone
                 assert zone.distance(point) >= controller.planner.clearance
-            assert sum(c.area for c in d["cells"]) == pytest.approx(d["region"].area, rel=1e-6)
+            if coverage == "area":
+                assert sum(c.area for c in d["cells"]) == pytest.approx(d["region"].area, rel=1e-6)
+            else:  # the density: the ring's points next to the reachable part of the boundary
+                team = baselines.common.read_team(env, obs)
+                radius = env.unwrapped.scenario.evader_speed * team.time_since_seen + controller.margin
+                assert len(d["samples"]) and np.all(np.linalg.norm(d["samples"] - team.evader, axis=1) <= radius + 1e-9)
+                assert np.allclose(shapely.distance(shapely.points(d["samples"]), boundary), 0.0, atol=1e-9)
             checked += 1
         obs, *_ = env.step(actions)
         if not env.agents:
