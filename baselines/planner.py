@@ -28,9 +28,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import clarabel
 import cvxpy as cp
 import numpy as np
 import shapely
+from scipy import sparse
 from shapely.geometry import LineString, Point, Polygon
 
 __all__ = [
@@ -446,7 +448,9 @@ class SafetyEllipsoidSDP:
         return None
 
     SOLVERS: tuple[str, ...] = (cp.CLARABEL, cp.SCS)
-    """Solvers tried in turn: a certified infeasibility ends the search, a failure or an unverified answer does not."""
+    """Solvers tried in turn: a certified infeasibility ends the search, a failure or an unverified answer does not.
+    Clarabel is called directly on the problem's second-order-cone form (see :meth:`_solve_clarabel`); others go
+    through the compiled cvxpy problem."""
 
     def _solve_problem(self, solver: str) -> tuple[str, np.ndarray | None]:
         """Run ``solver`` on the current parameter values: ``(status, (Q00, Q01, Q11) or None)``.
@@ -454,10 +458,37 @@ class SafetyEllipsoidSDP:
         The only place a solver is called: a seam for fault-injection tests.  Exceptions raised here are caught by
         :meth:`solve`, and whatever is returned is verified there, so a double may return garbage.
         """
+        if solver == cp.CLARABEL:
+            return self._solve_clarabel()
         self.problem.solve(solver=solver, warm_start=False)  # no solver reuse: results depend on this call only
         if self.problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self._q.value is not None:
             return self.problem.status, np.array(self._q.value, dtype=float)
         return self.problem.status, None
+
+    def _solve_clarabel(self) -> tuple[str, np.ndarray | None]:
+        """The same problem handed to Clarabel without cvxpy (its per-call overhead is ~10x this solve).
+
+        A 2 x 2 symmetric ``S = [[a, b], [b, c]]`` is PSD iff ``a + c >= ||(a - c, 2 b)||``, so the two LMIs are
+        second-order cones of dimension 3 and the problem is ``min q0 + q2`` over ``q`` in R^3 with the sample and
+        pursuer rows as linear inequalities.  Clarabel's form: ``A q + s = b``, ``s`` in the cones.
+        """
+        rows = np.asarray(self._rows.value, dtype=float)
+        pursuer = np.asarray(self._pursuer_row.value, dtype=float)
+        low, high = 1.0 / self.r_max**2, 1.0 / self.r_min**2
+        cone = np.array([[1.0, 0.0, 1.0], [1.0, 0.0, -1.0], [0.0, 2.0, 0.0]])
+        A = np.vstack([-rows, pursuer[None, :], -cone, cone])
+        b = np.concatenate(
+            [np.full(len(rows), -(1.0 + self.eps)), [1.0 - self.eps], [-2.0 * low, 0.0, 0.0], [2.0 * high, 0.0, 0.0]]
+        )
+        cones = [clarabel.NonnegativeConeT(len(rows) + 1), clarabel.SecondOrderConeT(3), clarabel.SecondOrderConeT(3)]
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        settings.max_threads = 1
+        solution = clarabel.DefaultSolver(_ZERO_P3, _TRACE, sparse.csc_matrix(A), b, cones, settings).solve()
+        status = _CLARABEL_STATUS.get(str(solution.status), "solver_error")
+        if status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+            return status, np.array(solution.x, dtype=float)
+        return status, None
 
     def _checked(self, q: np.ndarray, d: np.ndarray, dp: np.ndarray) -> np.ndarray | None:
         """Clip the solution's eigenvalues into the bounds and verify every constraint to ``_CHECK_TOL``."""
@@ -474,6 +505,16 @@ class SafetyEllipsoidSDP:
             return None
         return Q
 
+
+_ZERO_P3 = sparse.csc_matrix((3, 3))
+_TRACE = np.array([1.0, 0.0, 1.0])
+#: Clarabel's statuses in cvxpy's words (anything else is a solver failure).
+_CLARABEL_STATUS = {
+    "Solved": cp.OPTIMAL,
+    "AlmostSolved": cp.OPTIMAL_INACCURATE,
+    "PrimalInfeasible": cp.INFEASIBLE,
+    "AlmostPrimalInfeasible": cp.INFEASIBLE_INACCURATE,
+}
 
 _SDP_CACHE: dict[tuple[int, float, float, float], SafetyEllipsoidSDP] = {}
 

@@ -138,7 +138,7 @@ class SafeTracker(Tracker):
         max_backoffs: int = 2,
         rmpc_options: dict[str, Any] | None = None,
         keep_ellipse: bool | None = None,
-        pool_size: int = 8,
+        pool_size: int = 32,
     ) -> None:
         if isinstance(pool_size, bool) or not isinstance(pool_size, int) or pool_size < 0:
             raise ValueError(f"pool_size must be an integer >= 0, got {pool_size!r}")
@@ -164,6 +164,7 @@ class SafeTracker(Tracker):
         self.previous: list[RMPCResult | None] = [None] * self.scenario.n_pursuers
         self.ellipses: list[np.ndarray | None] = [None] * self.scenario.n_pursuers
         self.pool: list[RMPCResult] = []  # the team's most recent feasible solutions, oldest first
+        self._pool_factors: list[np.ndarray] = []  # L^-1 with L L^T = Q for each, so that ||L^-1 x||^2 = x^T Q^-1 x
         self.reused = 0
 
     def track(self, states: np.ndarray, targets: np.ndarray) -> np.ndarray:
@@ -205,8 +206,11 @@ class SafeTracker(Tracker):
         certified = plan.Q is not None and previous is not None and self.rmpc.certificate_holds(x, plan.Q, previous)
         if certified and self.resolve == "certified":
             return previous.F @ x, plan, previous, False, 0.0
-        if self.resolve == "certified" and plan.Q is not None:
-            for pooled in reversed(self.pool):
+        if self.resolve == "certified" and plan.Q is not None and self.pool:
+            # containment x^T Q^-1 x <= 1 for the whole pool at once; the full check only where it holds
+            v = np.stack(self._pool_factors) @ x
+            for k in np.flatnonzero(np.einsum("ki,ki->k", v, v) <= 1.0)[::-1]:
+                pooled = self.pool[k]
                 if pooled is not previous and self.rmpc.certificate_holds(x, plan.Q, pooled):
                     self.previous[i] = pooled
                     self.reused += 1
@@ -246,5 +250,10 @@ class SafeTracker(Tracker):
         """Pursuer ``i``'s new feasible solution, also offered to the team (the pool keeps the newest)."""
         self.previous[i] = result
         if self.pool_size:
+            try:
+                factor = np.linalg.inv(np.linalg.cholesky(result.Q))
+            except np.linalg.LinAlgError:  # not positive definite: its certificate could never hold
+                return
             self.pool.append(result)
-            del self.pool[: -self.pool_size]
+            self._pool_factors.append(factor)
+            del self.pool[: -self.pool_size], self._pool_factors[: -self.pool_size]

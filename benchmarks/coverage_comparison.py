@@ -2,8 +2,8 @@
 
     python benchmarks/coverage_comparison.py [--episodes 50] [--max-steps 400] [--uncertainty worst] [--workers 2]
 
-For each evader (`waypoints`, `hide`) and each pursuer policy (`reference`, `reference_paper`, `entry_hover`, `uniform_perimeter`,
-which share the planner and the RMPC and differ only while the evader hides), runs ``--episodes`` episodes with
+For each evader (`waypoints`, `hide`) and each pursuer policy (`reference`, `reference_paper`, `entry_hover`,
+`uniform_perimeter`, which share the planner and the RMPC and differ only while the evader hides), runs ``--episodes`` episodes with
 seeds 0.. through ``train.evaluate`` and prints one markdown table of the aggregates.  Episodes run in
 ``--workers`` processes (the results do not depend on it).
 """
