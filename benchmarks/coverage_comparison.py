@@ -1,11 +1,12 @@
 """The reference's coverage rule against the two simpler ones, on the same seeded episodes.
 
-    python benchmarks/coverage_comparison.py [--episodes 50] [--max-steps 400] [--uncertainty worst] [--workers 2]
+    python benchmarks/coverage_comparison.py [--episodes 50] [--seed 0] [--max-steps 400] [--uncertainty worst]
+                                             [--workers 2] [--policies NAME ...]
 
 For each evader (`waypoints`, `hide`) and each pursuer policy (`reference`, `reference_paper`, `entry_hover`,
-`uniform_perimeter`, which share the planner and the RMPC and differ only while the evader hides), runs ``--episodes`` episodes with
-seeds 0.. through ``train.evaluate`` and prints one markdown table of the aggregates.  Episodes run in
-``--workers`` processes (the results do not depend on it).
+`uniform_perimeter`, which share the planner and the RMPC and differ only while the evader hides), runs
+``--episodes`` episodes with seeds ``--seed``.. through ``train.evaluate`` and prints one markdown table of the
+aggregates.  Episodes run in ``--workers`` processes (the results do not depend on it).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--max-steps", type=int, default=400)
     parser.add_argument("--uncertainty", default="worst")
+    parser.add_argument("--seed", type=int, default=0, help="first seed (episodes use seed, seed + 1, ...)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--chunk", type=int, default=5, help="episodes per job")
     parser.add_argument("--json", type=Path, default=None)
@@ -41,7 +43,7 @@ def main(argv: list[str] | None = None) -> dict:
     from train.metrics import aggregate
 
     jobs = [
-        (p, e, args.uncertainty, s, min(args.chunk, args.episodes - s), args.max_steps)
+        (p, e, args.uncertainty, args.seed + s, min(args.chunk, args.episodes - s), args.max_steps)
         for e in EVADERS
         for p in args.policies
         for s in range(0, args.episodes, args.chunk)
@@ -56,8 +58,9 @@ def main(argv: list[str] | None = None) -> dict:
     for job, episodes in zip(jobs, chunks, strict=True):
         results.setdefault((job[1], job[0]), []).extend(episodes)
     print(
-        f"`paper`, uncertainty `{args.uncertainty}`, {args.episodes} episodes (seeds 0..{args.episodes - 1}) of at most "
-        f"{args.max_steps} steps per row; wall time {time.perf_counter() - start:.0f} s with {args.workers} workers\n"
+        f"`paper`, uncertainty `{args.uncertainty}`, {args.episodes} episodes "
+        f"(seeds {args.seed}..{args.seed + args.episodes - 1}) of at most {args.max_steps} steps per row; "
+        f"wall time {time.perf_counter() - start:.0f} s with {args.workers} workers\n"
     )
     print(
         "| evader | pursuers | capture rate | mean time to capture (s) | pursuer-steps in zones | min clearance (m) |"

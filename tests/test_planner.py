@@ -190,6 +190,31 @@ def test_problem_is_dpp_and_built_once():
     assert np.trace(c) == pytest.approx(np.trace(a), rel=1e-7)
 
 
+def test_direct_clarabel_call_solves_the_cvxpy_problem():
+    """The second-order-cone form handed to Clarabel has the optimum of the compiled cvxpy SDP (min trace Q fixes
+    the trace, not always the off-diagonal) and the same feasibility, on random placements near both zones."""
+    rng = np.random.default_rng(7)
+    sdp = SafetyEllipsoidSDP(128, R_MIN, R_MAX, EPS)
+    compared = infeasible = 0
+    for e in free_points(ZONES, 300, rng):
+        p = e + rng.uniform(-0.6, 0.6, 2)
+        v = sample_boundary(ZONES, e, R_MAX * math.sqrt(1 + EPS))
+        d2 = np.sum((v - e) ** 2, axis=1)
+        d2 = d2[d2 <= R_MAX**2 * (1 + EPS)]
+        if (len(d2) and d2.min() < R_MIN**2 * (1 + EPS)) or np.sum((p - e) ** 2) > R_MAX**2 * (1 - EPS):
+            continue  # infeasibility certified before any solver runs
+        sdp.solve(e, p, v)  # sets the parameters to this placement
+        status, q = sdp._solve_clarabel()
+        sdp.problem.solve(solver="CLARABEL", warm_start=False)
+        assert (status == "optimal") == (sdp.problem.status == "optimal"), (e, p)
+        if status == "optimal":
+            assert q[0] + q[2] == pytest.approx(sdp.problem.value, rel=1e-6, abs=1e-7)
+            compared += 1
+        else:
+            infeasible += 1
+    assert compared > 100 and infeasible > 0
+
+
 @pytest.mark.parametrize("samples", [np.zeros((0, 2)), np.array([[2.3, 1.8], [-2.0, -1.9]])])
 def test_open_space_gives_the_largest_circle(samples):
     Q = safety_ellipsoid(np.array([0.0, 1.5]), np.array([0.4, 1.2]), samples)

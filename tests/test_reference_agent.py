@@ -132,6 +132,36 @@ def test_certified_reuse_solves_less_with_the_same_safety():
     assert counts["certified"] < counts["every_step"]
 
 
+def test_pooled_solutions_are_certified_for_the_state_they_are_used_at():
+    """The shared pool of the certified mode: every gain a pursuer flies with -- its own, a teammate's or a fresh
+    one -- holds its certificate for that step's deviation and safety ellipse."""
+    env = pursuit_env.parallel_env("paper", evader_policy="hide", uncertainty="worst")
+    controller = ReferencePursuers(env)
+    tracker = controller.tracker
+    obs, _ = env.reset(seed=2)
+    controller.reset()
+    checked = 0
+    for _ in range(200):
+        states = baselines.common.read_team(env, obs).states
+        actions = controller(obs)
+        d = controller.diagnostics
+        for i in range(3):
+            result, Q = tracker.previous[i], d["ellipses"][i]
+            if result is None or Q is None or np.isnan(d["gamma"][i]):
+                continue  # braking: no gain in use
+            x = tracker._deviation(i, states[i], d["dummy_evaders"][i])
+            assert controller.rmpc.certificate_holds(x, Q, result, tol=1e-6)
+            checked += 1
+        obs, _, _, _, info = env.step(actions)
+        assert info["pursuer_0"]["pursuers_in_zones"] == 0
+        if not env.agents:
+            break
+    assert checked > 300 and tracker.reused > 0  # teammates' solutions were taken
+    assert len(tracker.pool) <= tracker.pool_size
+    controller.reset()
+    assert tracker.pool == [] and tracker.reused == 0  # nothing carries over between episodes
+
+
 def test_bad_arguments():
     env = pursuit_env.parallel_env("paper")
     with pytest.raises(ValueError, match="resolve must be one of"):
@@ -144,5 +174,7 @@ def test_bad_arguments():
         ReferencePursuers(env, coverage="volume")
     with pytest.raises(ValueError, match="lead must be"):
         ReferencePursuers(env, lead=-1.0)
+    with pytest.raises(ValueError, match="pool_size must be"):
+        baselines.tracking.SafeTracker(env.unwrapped.scenario, env.unwrapped.pursuer_uncertainty, pool_size=-1)
     with pytest.raises(ValueError, match="lloyd_iterations must be"):
         ReferencePursuers(env, lloyd_iterations=0)
