@@ -579,6 +579,44 @@ class RobustMPC:
 
     # ------------------------------------------------------------------ cheap certificate
 
+    def input_usage(self, result: RMPCResult) -> float:
+        """``max_j (F Q F^T)_jj / u_max_j^2``: the largest input over ``E(Q)`` relative to its limit, squared
+        (0 without input limits).  A solve guarantees <= 1; it scales with ``Q``."""
+        if result.F is None or result.Q is None or self.input_limits is None or not self._limited.size:
+            return 0.0
+        F = result.F[self._limited]
+        return float(np.max(np.einsum("ij,jk,ik->i", F, result.Q, F) / self.input_limits[self._limited] ** 2))
+
+    def rescaled(
+        self, x: np.ndarray, ellipsoid: np.ndarray | None, result: RMPCResult, tol: float = 1e-7
+    ) -> RMPCResult | None:
+        """The earlier ``result`` rescaled to the current state, if that certifies it; else None.
+
+        Theorem 1's LMI (13) and its robust form are homogeneous of degree one in ``(Q, G, gamma)`` (and the
+        multipliers), so ``(alpha Q, alpha G, alpha gamma)`` satisfies them for every ``alpha > 0`` with the same
+        gain ``F = G Q^-1``: ``E(alpha Q)`` is invariant and ``x^T P x`` decreases as before.  Only the parts with
+        constants do not scale: containment ``x^T (alpha Q)^-1 x <= 1``, the input limits (``alpha`` times
+        :meth:`input_usage` <= 1) and Proposition 2's output condition (its worst case over the box grows like
+        ``alpha``).  With ``alpha = x^T Q^-1 x``, the smallest ellipsoid of the family that holds ``x``, all three
+        are checked here (the output one exactly, by :meth:`certificate_holds`).  ``alpha <= 1`` shrinks ``E``, so
+        this accepts everything :meth:`certificate_holds` accepts, and more.
+        """
+        if not result.feasible or result.Q is None or result.F is None:
+            return None
+        x = self._check_state(x)
+        try:
+            L = np.linalg.cholesky(result.Q)
+        except np.linalg.LinAlgError:
+            return None
+        v = np.linalg.solve(L, x)
+        alpha = max(float(v @ v), 1e-12)
+        if alpha * self.input_usage(result) > 1.0 + tol:
+            return None
+        scaled = dataclasses.replace(
+            result, Q=alpha * result.Q, G=None if result.G is None else alpha * result.G, gamma=alpha * result.gamma
+        )
+        return scaled if self.certificate_holds(x, ellipsoid, scaled, tol) else None
+
     def certificate_holds(self, x: np.ndarray, ellipsoid: np.ndarray | None, result: RMPCResult, tol: float = 1e-7) -> bool:
         """Whether an earlier feasible ``result`` still certifies the state ``x`` and the safety ellipsoid.
 

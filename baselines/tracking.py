@@ -5,8 +5,10 @@ strategy, its coverage variants and the learned "waypoint" pursuers all use it, 
 
 Re-solving (``resolve=``): ``"every_step"`` solves the RMPC at every step, as the paper does.
 ``"certified"`` keeps a pursuer's last solution while its certificate still holds for the new state and safety
-ellipse (``RobustMPC.certificate_holds``: ``x^T Q^-1 x <= 1`` and Proposition 2's output condition at every model
-of the box, microseconds of linear algebra) and re-solves only when it fails.  Before solving it also tries the
+ellipse and re-solves only when it fails.  The check (``RobustMPC.rescaled``, microseconds of linear algebra) uses
+that Theorem 1's LMIs are homogeneous in ``(Q, G, gamma)``: the same gain is certified on every scaled ellipsoid
+``E(alpha Q)``, so the solution is rescaled to the smallest one holding the new deviation and kept if the input
+limits and Proposition 2's output condition (at every model of the box) still hold there.  Before solving it also tries the
 team's ``pool_size`` most recent feasible solutions (all pursuers share the nominal model and its box, so a
 solution certified for one pursuer's deviation is a solution for any deviation its ellipsoid contains).  The
 guarantee is the same: the gain in use is always certified for the current state, ellipse and every model in the
@@ -14,7 +16,8 @@ set.  ``reused`` counts the steps a pursuer took a pooled solution other than it
 
 Fallbacks, counted per episode in ``fallbacks`` (by kind) and never NaN:
 
-1. ``previous_gain``: the RMPC failed; the pursuer's last feasible gain, if its certificate holds now;
+1. ``previous_gain``: the RMPC failed; the pursuer's last feasible gain, if its certificate holds now (rescaled to
+   the current state, ``RobustMPC.rescaled``);
 2. ``backoff``: else Algorithm 1's back-off: the dummy evader moves toward the pursuer
    (``e* <- theta_p p + (1 - theta_p) e*``, as step 21), a new safety ellipse, a new solve; up to ``max_backoffs``;
 3. ``hover``: else brake to a stop where it is, with the nominal LQR gain on velocity and altitude (saturated):
@@ -37,6 +40,7 @@ from .planner import Planner, PlanResult
 from .rmpc import RMPCResult, RobustMPC, default_weights
 
 RESOLVE_MODES = ("every_step", "certified")
+_POOL_CHECKS = 4  # full certificate checks of pooled solutions per pursuer and step (~0.1 ms each)
 FALLBACK_KINDS = ("planner", "previous_gain", "backoff", "hover")
 
 
@@ -165,6 +169,7 @@ class SafeTracker(Tracker):
         self.ellipses: list[np.ndarray | None] = [None] * self.scenario.n_pursuers
         self.pool: list[RMPCResult] = []  # the team's most recent feasible solutions, oldest first
         self._pool_factors: list[np.ndarray] = []  # L^-1 with L L^T = Q for each, so that ||L^-1 x||^2 = x^T Q^-1 x
+        self._pool_usage: list[float] = []  # RobustMPC.input_usage of each
         self.reused = 0
 
     def track(self, states: np.ndarray, targets: np.ndarray) -> np.ndarray:
@@ -203,18 +208,10 @@ class SafeTracker(Tracker):
         """``(u, plan used, result, solved this step, solve seconds)`` for pursuer ``i``."""
         x = self._deviation(i, state, plan.target)
         previous = self.previous[i]
-        certified = plan.Q is not None and previous is not None and self.rmpc.certificate_holds(x, plan.Q, previous)
-        if certified and self.resolve == "certified":
-            return previous.F @ x, plan, previous, False, 0.0
-        if self.resolve == "certified" and plan.Q is not None and self.pool:
-            # containment x^T Q^-1 x <= 1 for the whole pool at once; the full check only where it holds
-            v = np.stack(self._pool_factors) @ x
-            for k in np.flatnonzero(np.einsum("ki,ki->k", v, v) <= 1.0)[::-1]:
-                pooled = self.pool[k]
-                if pooled is not previous and self.rmpc.certificate_holds(x, plan.Q, pooled):
-                    self.previous[i] = pooled
-                    self.reused += 1
-                    return pooled.F @ x, plan, pooled, False, 0.0
+        if self.resolve == "certified" and plan.Q is not None:
+            reuse = self._reuse(i, x, plan.Q)
+            if reuse is not None:
+                return reuse.F @ x, plan, reuse, False, 0.0
         seconds = 0.0
         if plan.Q is not None:
             result = self.rmpc.solve(x, plan.Q)
@@ -223,9 +220,11 @@ class SafeTracker(Tracker):
             if result.feasible:
                 self._remember(i, result)
                 return result.F @ x, plan, result, True, seconds
-        if certified:
+        kept = None if plan.Q is None or previous is None else self.rmpc.rescaled(x, plan.Q, previous)
+        if kept is not None:
             self.fallbacks["previous_gain"] += 1
-            return previous.F @ x, plan, previous, False, seconds
+            self.previous[i] = kept
+            return kept.F @ x, plan, kept, False, seconds
         p = state[:2]
         target = plan.target
         for _ in range(self.max_backoffs):
@@ -246,6 +245,31 @@ class SafeTracker(Tracker):
         hover = PlanResult(p.copy(), None, plan.iterations, plan.backoffs, "hover")
         return self._hover(i, state), hover, None, False, seconds
 
+    def _reuse(self, i: int, x: np.ndarray, ellipse: np.ndarray) -> RMPCResult | None:
+        """A certified solution for deviation ``x`` and ``ellipse`` without solving: the pursuer's last one, else
+        one of the team's pool (at most ``_POOL_CHECKS`` full checks, smallest scale first), each rescaled to
+        ``x`` (``RobustMPC.rescaled``)."""
+        previous = self.previous[i]
+        if previous is not None:
+            scaled = self.rmpc.rescaled(x, ellipse, previous)
+            if scaled is not None:
+                self.previous[i] = scaled
+                return scaled
+        if not self.pool:
+            return None
+        v = np.stack(self._pool_factors) @ x
+        alpha = np.einsum("ki,ki->k", v, v)  # the scale each pooled solution needs to hold x
+        fits = np.flatnonzero(alpha * np.array(self._pool_usage) <= 1.0)
+        for k in fits[np.argsort(alpha[fits], kind="stable")][:_POOL_CHECKS]:
+            if self.pool[k] is previous:
+                continue
+            scaled = self.rmpc.rescaled(x, ellipse, self.pool[k])
+            if scaled is not None:
+                self.previous[i] = scaled
+                self.reused += 1
+                return scaled
+        return None
+
     def _remember(self, i: int, result: RMPCResult) -> None:
         """Pursuer ``i``'s new feasible solution, also offered to the team (the pool keeps the newest)."""
         self.previous[i] = result
@@ -256,4 +280,5 @@ class SafeTracker(Tracker):
                 return
             self.pool.append(result)
             self._pool_factors.append(factor)
-            del self.pool[: -self.pool_size], self._pool_factors[: -self.pool_size]
+            self._pool_usage.append(self.rmpc.input_usage(result))
+            del self.pool[: -self.pool_size], self._pool_factors[: -self.pool_size], self._pool_usage[: -self.pool_size]
