@@ -239,6 +239,53 @@ def test_certificate_triangle_bound_is_conservative(fast, monkeypatch):
     assert bound[0] and not exact[-1]  # a roomy ellipse passes both, a tighter one neither
 
 
+def _holds_at_scale(z: np.ndarray, r: RMPCResult, ellipse: np.ndarray) -> None:
+    """Everything Theorem 1 + Proposition 2 + the input LMI promise, checked directly for ``r`` at state ``z``."""
+    Q, F = r.Q, r.F
+    assert z @ np.linalg.solve(Q, z) <= 1 + 1e-7  # z in E(Q)
+    Le, L = np.linalg.cholesky(ellipse), np.linalg.cholesky(Q)
+    for Av, Bv in _vertex_models():
+        M = Av + Bv @ F
+        assert np.linalg.eigvalsh(Q - M @ Q @ M.T).min() >= -1e-7 * np.abs(Q).max()  # E(Q) invariant at the vertex
+        assert np.linalg.norm(Le.T @ M[:2] @ L, 2) <= 1 + 1e-6  # the next outputs stay in the safety ellipse
+    assert np.all(np.sqrt(np.einsum("ij,jk,ik->i", F, Q, F)) <= LIMITS * (1 + 1e-6))  # inputs in limits on E(Q)
+
+
+@pytest.mark.parametrize("far", [True, False])  # solved far out (the input limits bind) or near the target (slack)
+def test_rescaled_solutions_keep_every_guarantee_at_their_new_scale(limited, far):
+    ellipse = ELLIPSE
+    x = _start(0.3, 0.5) if far else _start(0.05, 0.1)
+    r = limited.solve(x, ellipse)
+    assert r.feasible
+    rng = np.random.default_rng(3)
+    grown = shrunk = rejected = 0
+    for z in list(_random_states(4, 200) * 0.5) + [x * k for k in (0.1, 0.5, 1.5, 3.0, 10.0)]:
+        held = limited.certificate_holds(z, ellipse, r)
+        s = limited.rescaled(z, ellipse, r)
+        if held:
+            assert s is not None  # rescaling accepts everything the plain certificate accepts
+        if s is None:
+            rejected += 1
+            continue
+        np.testing.assert_array_equal(s.F, r.F)  # the same gain, on the ellipsoid E(alpha Q)
+        alpha = z @ np.linalg.solve(r.Q, z)
+        assert s.gamma == pytest.approx(alpha * r.gamma) and np.allclose(s.Q, alpha * r.Q)
+        _holds_at_scale(z, s, ellipse)
+        grown += alpha > 1
+        shrunk += alpha < 1
+        # and the closed loop under random vertex models of the box keeps all of it
+        for zeta in UNC.sample_zeta(rng, (25,), vertex=True):
+            Ak, Bk = UNC.matrices(zeta)
+            u = s.F @ z
+            assert np.all(np.abs(u) <= LIMITS * (1 + 1e-6))
+            z = Ak @ z + Bk @ u
+            assert z @ np.linalg.solve(s.Q, z) <= 1 + 1e-7 and z[:2] @ ellipse @ z[:2] <= 1 + 1e-7
+    assert shrunk > 0 and rejected > 0  # the teeth: too-large states are refused
+    if not far:  # with slack in the limits, states outside E(Q) are kept on a grown ellipsoid
+        assert grown > 0
+    assert limited.rescaled(x, ELLIPSE, RMPCResult(None, np.inf, False, "infeasible", 0.0)) is None
+
+
 @pytest.mark.parametrize(("fraction", "speed"), [(0.5, 1.5), (0.7, 1.0), (0.3, 2.0)])
 def test_receding_horizon_under_random_vertex_models_never_leaves_the_safety_ellipse(fast, fraction, speed):
     rng = np.random.default_rng(int(100 * fraction + 10 * speed))
