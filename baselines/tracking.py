@@ -8,11 +8,11 @@ Re-solving (``resolve=``): ``"every_step"`` solves the RMPC at every step, as th
 ellipse and re-solves only when it fails.  The check (``RobustMPC.rescaled``, microseconds of linear algebra) uses
 that Theorem 1's LMIs are homogeneous in ``(Q, G, gamma)``: the same gain is certified on every scaled ellipsoid
 ``E(alpha Q)``, so the solution is rescaled to the smallest one holding the new deviation and kept if the input
-limits and Proposition 2's output condition (at every model of the box) still hold there.  Before solving it also tries the
-team's ``pool_size`` most recent feasible solutions (all pursuers share the nominal model and its box, so a
-solution certified for one pursuer's deviation is a solution for any deviation its ellipsoid contains).  The
-guarantee is the same: the gain in use is always certified for the current state, ellipse and every model in the
-set.  ``reused`` counts the steps a pursuer took a pooled solution other than its own last one.
+limits and Proposition 2's output condition (at every model of the box) still hold there.  Before solving it also
+tries the team's ``pool_size`` most recent feasible solutions the same way (all pursuers share the nominal model and
+its box, so one pursuer's solution is as good for another).  The guarantee is the same: the gain in use is always
+certified for the current state, ellipse and every model in the set.  ``reused`` counts the steps a pursuer took a
+pooled solution other than its own last one.
 
 Fallbacks, counted per episode in ``fallbacks`` (by kind) and never NaN:
 
