@@ -34,6 +34,7 @@ for degree <= 3; smooth densities converge as ``O(h^6)`` in the small-triangle s
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -573,38 +574,53 @@ def centroidal_voronoi(
 # ----------------------------------------------------------------------------------------------------------------
 
 
-def emergence_points(ring: shapely.LinearRing, entry: np.ndarray, radius: float, spacing: float = 0.02) -> np.ndarray:
+@functools.lru_cache(maxsize=64)
+def _ring_samples(ring: shapely.LinearRing, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points every ``spacing`` metres along ``ring`` and their arc positions (read-only; computed once per ring)."""
+    count = max(int(np.ceil(ring.length / spacing)), 3)
+    points = shapely.get_coordinates(shapely.line_interpolate_point(ring, np.arange(count) * (ring.length / count)))
+    arcs = shapely.line_locate_point(ring, shapely.points(points))
+    points.flags.writeable = arcs.flags.writeable = False
+    return points, arcs
+
+
+def emergence_points(
+    ring: shapely.LinearRing, entry: np.ndarray, radius: float, spacing: float = 0.02
+) -> tuple[np.ndarray, np.ndarray]:
     """The part of a closed curve within ``radius`` of ``entry``, sampled every ``spacing`` metres of arc length:
     the density of :func:`boundary_lloyd` (uniform in arc length over the reachable part of the curve).
 
     With ``ring`` the boundary of the zone dilated by the clearance and ``radius = v_max (t - tau) + clearance``,
     these are the waiting points next to every boundary point the evader can have reached, ``dZ_j ∩ R_j``: capture
     can only happen after the evader crosses ``dZ_j``, so this is Remark 1's density for the emergence point.
+    The ring's samples are computed once per ring and spacing and reused.
 
     :param ring: a closed curve (shapely LinearRing, e.g. ``polygon.exterior``).
     :param entry: the entry point ``e(tau)``, shape (2,).
     :param radius: metres (>= 0).
     :param spacing: arc length between samples in metres (> 0).
-    :returns: shape (m, 2) with m >= 1: if no sample lies within the radius, the ring point nearest ``entry``.
+    :returns: ``(points, arcs)``: the samples, shape (m, 2) with m >= 1, and their arc positions along the ring,
+        shape (m,).  If no sample lies within the radius, the ring point nearest ``entry``.
     """
     centre = _points("entry", entry, single=True)
     if not (np.isfinite(radius) and radius >= 0):
         raise ValueError(f"radius must be a finite number >= 0, got {radius!r}")
     if not (np.isfinite(spacing) and spacing > 0):
         raise ValueError(f"spacing must be a finite number > 0, got {spacing!r}")
-    count = max(int(np.ceil(ring.length / spacing)), 3)
-    points = shapely.get_coordinates(shapely.line_interpolate_point(ring, np.arange(count) * (ring.length / count)))
-    near = points[np.linalg.norm(points - centre, axis=1) <= radius]
-    if len(near):
-        return near
-    return shapely.get_coordinates(shapely.line_interpolate_point(ring, ring.project(shapely.Point(centre))))
+    points, arcs = _ring_samples(ring, float(spacing))
+    near = np.linalg.norm(points - centre, axis=1) <= radius
+    if near.any():
+        return points[near], arcs[near]
+    arc = ring.project(shapely.Point(centre))
+    return shapely.get_coordinates(shapely.line_interpolate_point(ring, arc)), np.array([arc])
 
 
 def boundary_lloyd(
-    ring: shapely.LinearRing, samples: np.ndarray, generators: np.ndarray, max_iter: int = 100, tol: float = 1e-4
+    ring: shapely.LinearRing, arcs: np.ndarray, generators: np.ndarray, max_iter: int = 100, tol: float = 1e-4
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Lloyd's iteration (Algorithm 2) on a closed curve: the density is the equally weighted ``samples``, the
-    generators live on ``ring`` and distance is arc length along it (the distance a pursuer on the ring travels).
+    """Lloyd's iteration (Algorithm 2) on a closed curve: the density is equally weighted samples at arc positions
+    ``arcs``, the generators live on ``ring`` and distance is arc length along it (the distance a pursuer on the
+    ring travels).
 
     Everything happens in the arc-length coordinate ``s in [0, L)`` of the ring, circularly.  Each step assigns
     every sample to its nearest generator and moves the generator to its cell's mean (the minimiser of the summed
@@ -614,14 +630,17 @@ def boundary_lloyd(
 
     :param ring: the closed curve the generators are held on, e.g. the boundary of the zone dilated by the
         planner's clearance (Proposition 1: the nearest points a pursuer may hold).
-    :param samples: density samples, shape (m, 2), m >= 1 (e.g. :func:`emergence_points`); located on the ring by
-        their nearest ring point.
-    :param generators: starting positions, shape (n, 2) (located on the ring the same way).
+    :param arcs: the samples' arc positions along ``ring``, shape (m,), m >= 1 (e.g. from :func:`emergence_points`).
+    :param generators: starting positions, shape (n, 2) (located on the ring by their nearest ring point).
     :param max_iter: maximum number of steps (>= 1).
     :param tol: convergence tolerance on the largest move, metres (> 0).
     :returns: ``(targets, labels)``: final positions on the ring, shape (n, 2), and each sample's generator (m,).
     """
-    s_samples = shapely.line_locate_point(ring, shapely.points(_points("samples", samples, single=False)))
+    s_samples = np.asarray(arcs, dtype=float)
+    if s_samples.ndim != 1 or not len(s_samples):
+        raise ValueError(f"arcs must have shape (m,) with m >= 1, got {s_samples.shape}")
+    if not np.all(np.isfinite(s_samples)):
+        raise ValueError("arcs must be finite")
     g = shapely.line_locate_point(ring, shapely.points(_points("generators", generators, single=False)))
     if int(max_iter) < 1:
         raise ValueError(f"max_iter must be >= 1, got {max_iter!r}")

@@ -475,8 +475,7 @@ class SafetyEllipsoidSDP:
         rows = np.asarray(self._rows.value, dtype=float)
         pursuer = np.asarray(self._pursuer_row.value, dtype=float)
         low, high = 1.0 / self.r_max**2, 1.0 / self.r_min**2
-        cone = np.array([[1.0, 0.0, 1.0], [1.0, 0.0, -1.0], [0.0, 2.0, 0.0]])
-        A = np.vstack([-rows, pursuer[None, :], -cone, cone])
+        A = np.vstack([-rows, pursuer[None, :], -_PSD2_AS_SOC, _PSD2_AS_SOC])
         b = np.concatenate(
             [np.full(len(rows), -(1.0 + self.eps)), [1.0 - self.eps], [-2.0 * low, 0.0, 0.0], [2.0 * high, 0.0, 0.0]]
         )
@@ -507,6 +506,8 @@ class SafetyEllipsoidSDP:
 
 
 _ZERO_P3 = sparse.csc_matrix((3, 3))
+#: ``(a + c, a - c, 2 b)`` from ``(a, b, c)``: ``[[a, b], [b, c]] >= 0`` iff that vector is in the 3-D second-order cone.
+_PSD2_AS_SOC = np.array([[1.0, 0.0, 1.0], [1.0, 0.0, -1.0], [0.0, 2.0, 0.0]])
 _TRACE = np.array([1.0, 0.0, 1.0])
 #: Clarabel's statuses in cvxpy's words (anything else is a solver failure).
 _CLARABEL_STATUS = {

@@ -108,6 +108,7 @@ class ReferencePursuers:
         # Where a pursuer may wait: outside each zone dilated by the planner's clearance (Procedure 1's threshold).
         self.margin = 1.02 * self.planner.clearance
         self.admissible = [zone.buffer(self.margin, quad_segs=8) for zone in self.zones]
+        self.rings = [zone.exterior for zone in self.admissible]  # the waiting rings
         self.reset()
 
     # ------------------------------------------------------------------ episode state
@@ -179,10 +180,10 @@ class ReferencePursuers:
         positions = team.states[:, :2]
         start = self.generators if self.generators is not None else positions
         if self.coverage == "boundary":
-            ring = self.admissible[zone_index].exterior
+            ring = self.rings[zone_index]
             radius = self.scenario.evader_speed * (team.time_since_seen + self.lead) + self.margin
-            samples = emergence_points(ring, team.evader, radius)
-            spots, _ = boundary_lloyd(ring, samples, start, max_iter=self.lloyd_iterations, tol=self.lloyd_tol)
+            samples, arcs = emergence_points(ring, team.evader, radius)
+            spots, _ = boundary_lloyd(ring, arcs, start, max_iter=self.lloyd_iterations, tol=self.lloyd_tol)
             self.generators = spots
             assignment = assign_targets(positions, spots)
             return spots[assignment], {"cells": [], "centroids": spots[assignment], "samples": samples}

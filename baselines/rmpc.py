@@ -598,24 +598,22 @@ class RobustMPC:
         constants do not scale: containment ``x^T (alpha Q)^-1 x <= 1``, the input limits (``alpha`` times
         :meth:`input_usage` <= 1) and Proposition 2's output condition (its worst case over the box grows like
         ``alpha``).  With ``alpha = x^T Q^-1 x``, the smallest ellipsoid of the family that holds ``x``, all three
-        are checked here (the output one exactly, by :meth:`certificate_holds`).  ``alpha <= 1`` shrinks ``E``, so
-        this accepts everything :meth:`certificate_holds` accepts, and more.
+        are checked here (the output one exactly, as in :meth:`certificate_holds`).  ``alpha <= 1`` shrinks ``E``,
+        so this accepts everything :meth:`certificate_holds` accepts, and more.
         """
-        if not result.feasible or result.Q is None or result.F is None:
+        L = self._factor(result)
+        if L is None:
             return None
         x = self._check_state(x)
-        try:
-            L = np.linalg.cholesky(result.Q)
-        except np.linalg.LinAlgError:
-            return None
         v = np.linalg.solve(L, x)
         alpha = max(float(v @ v), 1e-12)
         if alpha * self.input_usage(result) > 1.0 + tol:
             return None
-        scaled = dataclasses.replace(
+        if ellipsoid is not None and alpha * self._output_gain(ellipsoid, L, result.F) > 1.0 + tol:
+            return None
+        return dataclasses.replace(
             result, Q=alpha * result.Q, G=None if result.G is None else alpha * result.G, gamma=alpha * result.gamma
         )
-        return scaled if self.certificate_holds(x, ellipsoid, scaled, tol) else None
 
     def certificate_holds(self, x: np.ndarray, ellipsoid: np.ndarray | None, result: RMPCResult, tol: float = 1e-7) -> bool:
         """Whether an earlier feasible ``result`` still certifies the state ``x`` and the safety ellipsoid.
@@ -631,18 +629,29 @@ class RobustMPC:
         :param result: a result of :meth:`solve` of this controller.
         :param tol: relative slack on both inequalities.
         """
-        if not result.feasible or result.Q is None or result.F is None:
+        L = self._factor(result)
+        if L is None:
             return False
         x = self._check_state(x)
-        try:
-            L = np.linalg.cholesky(result.Q)
-        except np.linalg.LinAlgError:
-            return False
         v = np.linalg.solve(L, x)
         if float(v @ v) > 1.0 + tol:
             return False
-        if ellipsoid is None:
-            return True
+        return ellipsoid is None or self._output_gain(ellipsoid, L, result.F) <= 1.0 + tol
+
+    @staticmethod
+    def _factor(result: RMPCResult) -> np.ndarray | None:
+        """Cholesky factor ``L`` of a feasible result's ``Q`` (``Q = L L^T``), or None."""
+        if not result.feasible or result.Q is None or result.F is None:
+            return None
+        try:
+            return np.linalg.cholesky(result.Q)
+        except np.linalg.LinAlgError:
+            return None
+
+    def _output_gain(self, ellipsoid: np.ndarray, L: np.ndarray, F: np.ndarray) -> float:
+        """Proposition 2's worst case over the box: ``max ||Q_eps^1/2 C (A + B F) x||^2`` over ``x`` in ``E(L L^T)``
+        (<= 1 means the next outputs stay in the safety ellipsoid).  Exact at the vertices of the entries with
+        ``C e_i != 0``; with too many of them, the square of a triangle-inequality bound.  Scales with ``L L^T``."""
         E = _check_matrix("ellipsoid", ellipsoid, (self.n_y, self.n_y))
         try:
             Le = np.linalg.cholesky(0.5 * (E + E.T))
@@ -650,15 +659,14 @@ class RobustMPC:
             Le = None
         if Le is None or not np.allclose(E, E.T, rtol=0.0, atol=1e-8 * max(1.0, float(np.abs(E).max()))):
             self._check_ellipsoid(E)  # raises the ValueError that solve() would
-        H = np.vstack([np.eye(self.n_x), result.F]) @ L  # x = L v with ||v|| <= 1  ->  [x; u] = H v
+        H = np.vstack([np.eye(self.n_x), F]) @ L  # x = L v with ||v|| <= 1  ->  [x; u] = H v
         LeC = Le.T @ self.C
         T0 = LeC @ self._D @ H  # Q_eps^1/2-weighted output map at the nominal model, shape (n_y, n_x)
         rows, cols, bounds = self._cert_terms
         if rows.size == 0:
-            return float(np.linalg.norm(T0, 2)) <= 1.0 + tol
+            return float(np.linalg.norm(T0, 2)) ** 2
         dT = bounds[:, None, None] * LeC[:, rows].T[:, :, None] * H[cols][:, None, :]  # (m, n_y, n_x)
         if self._cert_signs is None:  # too many vertices: ||T0|| + sum_l ||dT_l|| bounds every model
-            return float(np.linalg.norm(T0, 2) + np.linalg.norm(dT, 2, axis=(1, 2)).sum()) <= 1.0 + tol
+            return float(np.linalg.norm(T0, 2) + np.linalg.norm(dT, 2, axis=(1, 2)).sum()) ** 2
         T = T0 + np.tensordot(self._cert_signs, dT, axes=1)  # every vertex, (2^m, n_y, n_x)
-        worst = np.linalg.eigvalsh(T @ np.swapaxes(T, 1, 2))[:, -1].max()
-        return float(worst) <= 1.0 + tol
+        return float(np.linalg.eigvalsh(T @ np.swapaxes(T, 1, 2))[:, -1].max())

@@ -220,7 +220,9 @@ class SafeTracker(Tracker):
             if result.feasible:
                 self._remember(i, result)
                 return result.F @ x, plan, result, True, seconds
-        kept = None if plan.Q is None or previous is None else self.rmpc.rescaled(x, plan.Q, previous)
+        # (in the certified mode _reuse already tried exactly this and failed)
+        retry = plan.Q is not None and previous is not None and self.resolve != "certified"
+        kept = self.rmpc.rescaled(x, plan.Q, previous) if retry else None
         if kept is not None:
             self.fallbacks["previous_gain"] += 1
             self.previous[i] = kept

@@ -43,16 +43,12 @@ class ZoneMap:
         self.edge_vec = self.edge_end - self.edge_start
         self.edge_len2 = np.maximum(np.einsum("ij,ij->i", self.edge_vec, self.edge_vec), _EPS)
         self._edge_unit = self.edge_vec / self.edge_len2[:, None]  # e / |e|^2: projection onto an edge in one multiply
-        # the same, split by coordinate once, for the hot loops
-        self._ax, self._ay = self.edge_start[:, 0].copy(), self.edge_start[:, 1].copy()
-        self._ex, self._ey = self.edge_vec[:, 0].copy(), self.edge_vec[:, 1].copy()
-        self._ux, self._uy = self._edge_unit[:, 0].copy(), self._edge_unit[:, 1].copy()
-        # the same as columns (E, 1): the hot loops work on (edges, points) arrays, points innermost, so that numpy's
-        # inner loops run over the (many) points rather than over the (few) edges
-        self._axc, self._ayc = self._ax[:, None].copy(), self._ay[:, None].copy()
-        self._exc, self._eyc = self._ex[:, None].copy(), self._ey[:, None].copy()
-        self._uxc, self._uyc = self._ux[:, None].copy(), self._uy[:, None].copy()
-        self._ray_cache: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+        # the same split by coordinate into columns (E, 1), once: the hot loops work on (edges, points) arrays, points
+        # innermost, so that numpy's inner loops run over the (many) points rather than over the (few) edges
+        self._axc, self._ayc = self.edge_start[:, :1].copy(), self.edge_start[:, 1:].copy()
+        self._exc, self._eyc = self.edge_vec[:, :1].copy(), self.edge_vec[:, 1:].copy()
+        self._uxc, self._uyc = self._edge_unit[:, :1].copy(), self._edge_unit[:, 1:].copy()
+        self._ray_cache: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._ray_buffers: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
 
     @property
@@ -140,7 +136,7 @@ class ZoneMap:
         Per ray, edge and point: ``s = (r x e) / (d x e)`` along the ray and ``t = (r x d) / (d x e)`` along the
         edge; a hit needs ``s >= 0`` and ``0 <= t <= 1``.  The (K, E, P) work runs in chunks of points through
         reused buffers, so it stays in cache and allocates nothing per call."""
-        inverse, dx, dy, _ = self._rays(directions)  # (K, E, 1), (K, 1, 1), (K, 1, 1)
+        inverse, dx, dy = self._rays(directions)  # (K, E, 1), (K, 1, 1), (K, 1, 1)
         n_rays, n_edges = inverse.shape[:2]
         n_points = rx.shape[1]
         chunk = min(n_points, max(64, _RAY_CHUNK // (n_rays * n_edges)))
@@ -172,17 +168,16 @@ class ZoneMap:
             out[:, lo:hi] = nearest
         return out
 
-    def _rays(self, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _rays(self, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per ray set, what does not depend on the origin: ``1 / (d x e)`` as (K, E, 1), NaN where the ray is
-        parallel to the edge (so that no comparison holds there), the directions' x and y as (K, 1, 1), and the
-        directions (K, 2)."""
+        parallel to the edge (so that no comparison holds there), and the directions' x and y as (K, 1, 1)."""
         key = directions.tobytes()
         if key not in self._ray_cache:
             d = np.asarray(directions, dtype=float)
             denom = d[:, None, 0] * self.edge_vec[:, 1] - d[:, None, 1] * self.edge_vec[:, 0]
             valid = np.abs(denom) >= _EPS
             inverse = np.where(valid, 1.0 / np.where(valid, denom, 1.0), np.nan)[:, :, None]
-            self._ray_cache[key] = (inverse, d[:, 0, None, None].copy(), d[:, 1, None, None].copy(), d)
+            self._ray_cache[key] = (inverse, d[:, 0, None, None].copy(), d[:, 1, None, None].copy())
         return self._ray_cache[key]
 
     def _edge_crossings(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -362,9 +362,9 @@ def _arc_positions(ring, points):
     return np.sort(shapely.line_locate_point(ring, shapely.points(points)))
 
 
-def _arc_cost(ring, samples, generators):
+def _arc_cost(ring, arcs, generators):
     """Summed squared arc distance from every sample to its nearest generator, along the closed ring."""
-    s = shapely.line_locate_point(ring, shapely.points(samples))
+    s = arcs
     g = shapely.line_locate_point(ring, shapely.points(generators))
     d = np.abs((s[:, None] - g[None, :] + ring.length / 2) % ring.length - ring.length / 2)
     return float(np.sum(d.min(axis=1) ** 2))
@@ -374,14 +374,16 @@ def _arc_cost(ring, samples, generators):
 @pytest.mark.parametrize("n", [2, 3, 5])
 def test_boundary_lloyd_spreads_evenly_over_the_whole_ring(name, n):
     ring = {"U": U_ZONE, "L": L_ZONE}[name].buffer(0.15, quad_segs=8).exterior
-    samples = emergence_points(ring, np.array([0.0, 0.0]), radius=100.0, spacing=0.005)
+    samples, arcs = emergence_points(ring, np.array([0.0, 0.0]), radius=100.0, spacing=0.005)
+    assert np.allclose(shapely.line_locate_point(ring, shapely.points(samples)), arcs)
     rng = np.random.default_rng(n)
     start = shapely.get_coordinates(shapely.line_interpolate_point(ring, rng.uniform(0, ring.length, n)))
-    targets, labels = boundary_lloyd(ring, samples, start, max_iter=2000, tol=1e-7)
+    targets, labels = boundary_lloyd(ring, arcs, start, max_iter=2000, tol=1e-7)
     s = _arc_positions(ring, targets)
     gaps = np.diff(np.concatenate([s, [s[0] + ring.length]]))
-    assert np.allclose(gaps, ring.length / n, atol=0.02)  # even spacing in arc length
-    assert np.all(np.abs(np.bincount(labels, minlength=n) - len(samples) / n) <= 0.02 * len(samples))
+    # even spacing in arc length, up to the sample spacing (each generator is the mean of whole samples)
+    assert np.allclose(gaps, ring.length / n, atol=2 * 0.005)
+    assert np.all(np.abs(np.bincount(labels, minlength=n) - len(samples) / n) <= 2)  # equal cells, +-2 samples
     assert np.allclose(shapely.distance(shapely.points(targets), ring), 0, atol=1e-9)  # on the ring
 
 
@@ -390,16 +392,16 @@ def test_boundary_lloyd_on_a_partial_arc_is_its_even_partition_and_the_cost_neve
     zone = {"U": U_ZONE, "L": L_ZONE}[name]
     ring = zone.buffer(0.15, quad_segs=8).exterior
     entry = np.array(ring.interpolate(0.3 * ring.length).coords[0])
-    samples = emergence_points(ring, entry, radius=0.6, spacing=0.002)
+    samples, arcs = emergence_points(ring, entry, radius=0.6, spacing=0.002)
     assert np.all(np.linalg.norm(samples - entry, axis=1) <= 0.6)
     start = np.repeat(entry[None], 3, axis=0) + np.array([[0.0, 0.0], [1e-3, 0.0], [0.0, 1e-3]])  # nearly coincident
     costs, g = [], start
     for _ in range(60):  # one step at a time: the cost is monotone
-        g, _ = boundary_lloyd(ring, samples, g, max_iter=1)
-        costs.append(_arc_cost(ring, samples, g))
+        g, _ = boundary_lloyd(ring, arcs, g, max_iter=1)
+        costs.append(_arc_cost(ring, arcs, g))
     assert all(b <= a + 1e-9 for a, b in itertools.pairwise(costs))
-    targets, _ = boundary_lloyd(ring, samples, g, max_iter=5000, tol=1e-8)
-    s_samples = _arc_positions(ring, samples)
+    targets, _ = boundary_lloyd(ring, arcs, g, max_iter=5000, tol=1e-8)
+    s_samples = np.sort(arcs)
     if s_samples[-1] - s_samples[0] < ring.length / 2:  # the arc does not wrap around s = 0
         lo, hi = s_samples[0], s_samples[-1]
         expected = lo + (hi - lo) * (2 * np.arange(3) + 1) / 6  # the 1-D CVT of an interval
@@ -409,10 +411,10 @@ def test_boundary_lloyd_on_a_partial_arc_is_its_even_partition_and_the_cost_neve
 
 def test_boundary_lloyd_restarts_empty_cells_deterministically():
     ring = L_ZONE.buffer(0.15, quad_segs=8).exterior
-    samples = emergence_points(ring, np.array([0.6, 0.0]), radius=100.0)
+    _, arcs = emergence_points(ring, np.array([0.6, 0.0]), radius=100.0)
     start = np.repeat([[0.6, 0.0]], 4, axis=0)  # all coincident: three cells are empty at first
-    a, labels = boundary_lloyd(ring, samples, start)
-    b, _ = boundary_lloyd(ring, samples, start)
+    a, labels = boundary_lloyd(ring, arcs, start)
+    b, _ = boundary_lloyd(ring, arcs, start)
     assert np.array_equal(a, b)
     assert len(np.unique(labels)) == 4  # every generator ends with a cell
     assert np.min(np.linalg.norm(a[:, None] - a[None], axis=2) + np.eye(4) * 9) > 0.5
@@ -421,8 +423,8 @@ def test_boundary_lloyd_restarts_empty_cells_deterministically():
 def test_emergence_points_fall_back_to_the_nearest_ring_point():
     ring = U_ZONE.buffer(0.15, quad_segs=8).exterior
     far = np.array([2.4, 1.9])
-    points = emergence_points(ring, far, radius=0.1)
-    assert points.shape == (1, 2)
+    points, arcs = emergence_points(ring, far, radius=0.1)
+    assert points.shape == (1, 2) and arcs.shape == (1,)
     assert points[0] == pytest.approx(shapely.get_coordinates(shapely.shortest_line(ring, shapely.Point(far)))[0])
 
 
@@ -432,9 +434,10 @@ def test_emergence_points_fall_back_to_the_nearest_ring_point():
         (lambda r: emergence_points(r, np.zeros(2), radius=-1.0), "radius must be"),
         (lambda r: emergence_points(r, np.zeros(2), radius=1.0, spacing=0.0), "spacing must be"),
         (lambda r: emergence_points(r, np.zeros(3), radius=1.0), "entry must have shape"),
-        (lambda r: boundary_lloyd(r, np.zeros((2, 2)), np.zeros((2, 2)), max_iter=0), "max_iter must be"),
-        (lambda r: boundary_lloyd(r, np.zeros((2, 2)), np.zeros((2, 2)), tol=np.nan), "tol must be"),
-        (lambda r: boundary_lloyd(r, np.full((2, 2), np.inf), np.zeros((2, 2))), "samples must be finite"),
+        (lambda r: boundary_lloyd(r, np.zeros(2), np.zeros((2, 2)), max_iter=0), "max_iter must be"),
+        (lambda r: boundary_lloyd(r, np.zeros(2), np.zeros((2, 2)), tol=np.nan), "tol must be"),
+        (lambda r: boundary_lloyd(r, np.full(2, np.inf), np.zeros((2, 2))), "arcs must be finite"),
+        (lambda r: boundary_lloyd(r, np.zeros((2, 2)), np.zeros((2, 2))), "arcs must have shape"),
     ],
 )
 def test_boundary_coverage_rejects_bad_input(call, match):
