@@ -65,6 +65,8 @@ class ReferencePursuers:
         (the paper's uniform density on ``R_j``).
     :param lead: seconds ahead the reachable set is taken (>= 0; 0 is the paper's ``R_j(t)``).
     :param rmpc_options: extra keyword arguments of ``RobustMPC`` (e.g. ``formulation``, ``solver``).
+    :param library: certified mode: the ``SolutionLibrary`` tried before a solve (``"default"``: the shipped one when
+        it fits the controller; ``None``: none; see ``baselines.solution_library``).
     :param tracker: the low level (default: a ``SafeTracker`` from the arguments above); anything with
         ``reset()``, ``track(states, targets) -> inputs``, ``diagnostics``, ``fallbacks`` and ``draw(ax)``.
     """
@@ -84,6 +86,7 @@ class ReferencePursuers:
         coverage: str = "boundary",
         lead: float = 0.0,
         rmpc_options: dict[str, Any] | None = None,
+        library: Any = "default",
         tracker: Any = None,
     ) -> None:
         self.env = env
@@ -103,7 +106,9 @@ class ReferencePursuers:
         self.lloyd_iterations = lloyd_iterations
         self.lloyd_tol = lloyd_tol
         if tracker is None:
-            tracker = SafeTracker(s, env.unwrapped.pursuer_uncertainty, resolve, r_min, r_max, eps, max_backoffs, rmpc_options)
+            tracker = SafeTracker(
+                s, env.unwrapped.pursuer_uncertainty, resolve, r_min, r_max, eps, max_backoffs, rmpc_options, library=library
+            )
         self.tracker = tracker
         # Where a pursuer may wait: outside each zone dilated by the planner's clearance (Procedure 1's threshold).
         self.margin = 1.02 * self.planner.clearance

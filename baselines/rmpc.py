@@ -652,6 +652,11 @@ class RobustMPC:
         """Proposition 2's worst case over the box: ``max ||Q_eps^1/2 C (A + B F) x||^2`` over ``x`` in ``E(L L^T)``
         (<= 1 means the next outputs stay in the safety ellipsoid).  Exact at the vertices of the entries with
         ``C e_i != 0``; with too many of them, the square of a triangle-inequality bound.  Scales with ``L L^T``."""
+        return float(self.output_gains(ellipsoid, (np.vstack([np.eye(self.n_x), F]) @ L)[None])[0])
+
+    def output_gains(self, ellipsoid: np.ndarray, H: np.ndarray) -> np.ndarray:
+        """:meth:`_output_gain` of many solutions at once: ``H[k] = [I; F_k] L_k`` (shape (K, n_x + n_u, n_x), so
+        that ``[x; u] = H[k] v`` with ``||v|| <= 1`` sweeps ``E(Q_k)``); returns shape (K,)."""
         E = _check_matrix("ellipsoid", ellipsoid, (self.n_y, self.n_y))
         try:
             Le = np.linalg.cholesky(0.5 * (E + E.T))
@@ -659,14 +664,14 @@ class RobustMPC:
             Le = None
         if Le is None or not np.allclose(E, E.T, rtol=0.0, atol=1e-8 * max(1.0, float(np.abs(E).max()))):
             self._check_ellipsoid(E)  # raises the ValueError that solve() would
-        H = np.vstack([np.eye(self.n_x), F]) @ L  # x = L v with ||v|| <= 1  ->  [x; u] = H v
         LeC = Le.T @ self.C
-        T0 = LeC @ self._D @ H  # Q_eps^1/2-weighted output map at the nominal model, shape (n_y, n_x)
+        T0 = (LeC @ self._D) @ H  # Q_eps^1/2-weighted output map at the nominal model, shape (K, n_y, n_x)
         rows, cols, bounds = self._cert_terms
         if rows.size == 0:
-            return float(np.linalg.norm(T0, 2)) ** 2
-        dT = bounds[:, None, None] * LeC[:, rows].T[:, :, None] * H[cols][:, None, :]  # (m, n_y, n_x)
+            return np.linalg.norm(T0, 2, axis=(1, 2)) ** 2
+        # the uncertain parts, (K, m, n_y, n_x): entry (i, j) of the box moves output row-block LeC[:, i] by row j of H
+        dT = bounds[None, :, None, None] * LeC[:, rows].T[None, :, :, None] * H[:, cols][:, :, None, :]
         if self._cert_signs is None:  # too many vertices: ||T0|| + sum_l ||dT_l|| bounds every model
-            return float(np.linalg.norm(T0, 2) + np.linalg.norm(dT, 2, axis=(1, 2)).sum()) ** 2
-        T = T0 + np.tensordot(self._cert_signs, dT, axes=1)  # every vertex, (2^m, n_y, n_x)
-        return float(np.linalg.eigvalsh(T @ np.swapaxes(T, 1, 2))[:, -1].max())
+            return (np.linalg.norm(T0, 2, axis=(1, 2)) + np.linalg.norm(dT, 2, axis=(2, 3)).sum(axis=1)) ** 2
+        T = T0[:, None] + np.einsum("vm,kmyx->kvyx", self._cert_signs, dT)  # every vertex, (K, 2^m, n_y, n_x)
+        return np.linalg.eigvalsh(T @ np.swapaxes(T, -1, -2))[..., -1].max(axis=1)

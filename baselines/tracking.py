@@ -38,6 +38,7 @@ from pursuit_env.scenario import Scenario
 from .common import discrete_lqr, input_limits
 from .planner import Planner, PlanResult
 from .rmpc import RMPCResult, RobustMPC, default_weights
+from .solution_library import SolutionLibrary, fingerprint
 
 RESOLVE_MODES = ("every_step", "certified")
 _POOL_CHECKS = 4  # full certificate checks of pooled solutions per pursuer and step (~0.1 ms each)
@@ -126,6 +127,9 @@ class SafeTracker(Tracker):
     :param rmpc_options: extra keyword arguments of ``RobustMPC`` (e.g. ``formulation``, ``solver``).
     :param pool_size: with ``resolve="certified"``, how many of the team's most recent feasible RMPC solutions are
         tried (certificate checks) before a solve (>= 0; 0: only the pursuer's own last solution).
+    :param library: with ``resolve="certified"``, a ``SolutionLibrary`` tried after the pool and before a solve;
+        ``"default"``: the shipped one if it was built for this controller (``SolutionLibrary.load``), else none;
+        ``None``: none.
     :param keep_ellipse: pass the last safety ellipse to Algorithm 1 to reuse while it still satisfies (2) at the new
         dummy evader (``Planner.plan(reuse=...)``); default: on with ``resolve="certified"``, off with the paper's
         ``"every_step"`` (which solves (2) every step).
@@ -143,6 +147,7 @@ class SafeTracker(Tracker):
         rmpc_options: dict[str, Any] | None = None,
         keep_ellipse: bool | None = None,
         pool_size: int = 32,
+        library: Any = "default",
     ) -> None:
         if isinstance(pool_size, bool) or not isinstance(pool_size, int) or pool_size < 0:
             raise ValueError(f"pool_size must be an integer >= 0, got {pool_size!r}")
@@ -160,6 +165,15 @@ class SafeTracker(Tracker):
         self.rmpc = RobustMPC.from_uncertainty(
             uncertainty, self.state_weight, self.input_weight, input_limits=self.limits, **(rmpc_options or {})
         )
+        if isinstance(library, str):
+            if library != "default":
+                raise ValueError(f"library must be 'default', None or a SolutionLibrary, got {library!r}")
+            library = SolutionLibrary.load(self.rmpc)
+        elif library is not None and not isinstance(library, SolutionLibrary):
+            raise ValueError(f"library must be 'default', None or a SolutionLibrary, got {type(library).__name__}")
+        elif library is not None and library.rmpc is not self.rmpc and fingerprint(library.rmpc) != fingerprint(self.rmpc):
+            raise ValueError("library was built for a different controller (model, box, weights or limits)")
+        self.library: SolutionLibrary | None = library
 
     fallback_kinds = FALLBACK_KINDS
 
@@ -171,6 +185,7 @@ class SafeTracker(Tracker):
         self._pool_factors: list[np.ndarray] = []  # L^-1 with L L^T = Q for each, so that ||L^-1 x||^2 = x^T Q^-1 x
         self._pool_usage: list[float] = []  # RobustMPC.input_usage of each
         self.reused = 0
+        self.library_hits = 0
 
     def track(self, states: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """Inputs ``[dU, phi, theta]`` (n, 3) that fly pursuers with ``states`` (n, 6) toward ``targets`` (n, 2)."""
@@ -257,8 +272,21 @@ class SafeTracker(Tracker):
             if scaled is not None:
                 self.previous[i] = scaled
                 return scaled
-        if not self.pool:
-            return None
+        if self.pool:
+            found = self._from_pool(i, x, ellipse)
+            if found is not None:
+                return found
+        if self.library is not None:
+            found = self.library.find(x, ellipse)
+            if found is not None:
+                self.previous[i] = found
+                self.library_hits += 1
+                return found
+        return None
+
+    def _from_pool(self, i: int, x: np.ndarray, ellipse: np.ndarray) -> RMPCResult | None:
+        """One of the team's pooled solutions other than pursuer ``i``'s last one, rescaled to ``x``, or None."""
+        previous = self.previous[i]
         v = np.stack(self._pool_factors) @ x
         alpha = np.einsum("ki,ki->k", v, v)  # the scale each pooled solution needs to hold x
         fits = np.flatnonzero(alpha * np.array(self._pool_usage) <= 1.0)

@@ -111,13 +111,20 @@ def test_failed_solves_fall_back_safely_and_are_counted(monkeypatch):
     assert sum(controller.fallbacks[k] for k in ("previous_gain", "backoff", "hover")) > 0
 
 
-def test_solver_that_always_fails_ends_in_hover_not_nan(monkeypatch):
+@pytest.mark.parametrize("library", [None, "default"])
+def test_solver_that_always_fails_ends_in_hover_not_nan(monkeypatch, library):
+    """Without the solution library every step ends in the braking fallback; with it, the stored (certified)
+    gains carry the pursuers as long as one fits, and the rest still brake."""
     env = pursuit_env.parallel_env("paper", evader_policy="random")
-    controller = ReferencePursuers(env)
+    controller = ReferencePursuers(env, library=library)
     monkeypatch.setattr(controller.rmpc, "_solve_problem", lambda problem: "infeasible")
     violations, actions = _episode(env, controller, seed=0, steps=30)
     assert violations == 0 and np.all(np.isfinite(actions))
-    assert controller.fallbacks["hover"] == 30 * 3
+    hits = controller.tracker.library_hits
+    if library is None:
+        assert controller.fallbacks["hover"] == 30 * 3 and hits == 0
+    else:
+        assert hits > 0 and controller.fallbacks["hover"] < 30 * 3
 
 
 def test_certified_reuse_solves_less_with_the_same_safety():
@@ -132,11 +139,13 @@ def test_certified_reuse_solves_less_with_the_same_safety():
     assert counts["certified"] < counts["every_step"]
 
 
-def test_pooled_solutions_are_certified_for_the_state_they_are_used_at():
-    """The shared pool of the certified mode: every gain a pursuer flies with -- its own, a teammate's or a fresh
-    one -- holds its certificate for that step's deviation and safety ellipse."""
+@pytest.mark.parametrize("library", [None, "default"])
+def test_pooled_solutions_are_certified_for_the_state_they_are_used_at(library):
+    """The shared pool (and the solution library) of the certified mode: every gain a pursuer flies with -- its
+    own, a teammate's, a stored or a fresh one -- holds its certificate for that step's deviation and safety
+    ellipse."""
     env = pursuit_env.parallel_env("paper", evader_policy="hide", uncertainty="worst")
-    controller = ReferencePursuers(env)
+    controller = ReferencePursuers(env, library=library)
     tracker = controller.tracker
     obs, _ = env.reset(seed=2)
     controller.reset()
@@ -150,16 +159,19 @@ def test_pooled_solutions_are_certified_for_the_state_they_are_used_at():
             if result is None or Q is None or np.isnan(d["gamma"][i]):
                 continue  # braking: no gain in use
             x = tracker._deviation(i, states[i], d["dummy_evaders"][i])
-            assert controller.rmpc.certificate_holds(x, Q, result, tol=1e-6)
+            # reused gains are checked to 1e-7 before use; a fresh solve holds to the solver's accuracy (Clarabel's
+            # 1e-8 on the normalised problem, seen up to ~1.4e-6 relative here once scaled back)
+            assert controller.rmpc.certificate_holds(x, Q, result, tol=1e-5)
             checked += 1
         obs, _, _, _, info = env.step(actions)
         assert info["pursuer_0"]["pursuers_in_zones"] == 0
         if not env.agents:
             break
-    assert checked > 300 and tracker.reused > 0  # teammates' solutions were taken
+    assert checked > 300
+    assert tracker.reused > 0 if library is None else tracker.library_hits > 0  # teammates' / stored solutions were taken
     assert len(tracker.pool) <= tracker.pool_size
     controller.reset()
-    assert tracker.pool == [] and tracker.reused == 0  # nothing carries over between episodes
+    assert tracker.pool == [] and tracker.reused == 0 and tracker.library_hits == 0  # nothing carries over
 
 
 def test_bad_arguments():

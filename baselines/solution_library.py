@@ -1,0 +1,236 @@
+"""A fixed library of robust-MPC solutions that the certified mode tries before it solves.
+
+Why it is safe.  A feasible solution ``(Q, G, gamma)`` of Theorem 1 has two kinds of guarantees.  The robust
+invariance and cost decrease (LMI (13) over the whole box (8)) and the input limits do not depend on the state or
+the safety ellipse, and they survive scaling: ``(alpha Q, alpha G, alpha gamma)`` satisfies them too, with the
+same gain ``F = G Q^-1``.  What depends on the step -- that ``E(alpha Q)`` holds the current deviation, that the
+inputs stay in their limits on it, and Proposition 2's output condition for the current safety ellipse -- is checked
+for the step by ``RobustMPC.rescaled``, exactly as for the tracker's own earlier solutions.  So a solution computed
+once, for any state, certifies any later state whose checks pass.  This library is a set of such solutions,
+recorded from solves on episodes that no test or benchmark uses (:func:`build`), and shipped with the package.
+
+Why it does not break reproducibility.  The library is data that never changes during a run, so an episode
+depends on its seed only (unlike a pool kept across episodes).
+
+When it is used.  Only by a controller whose model, box, weights, input limits and output matrix are the ones it
+was built for (a SHA-256 :func:`fingerprint` of them is stored and compared); otherwise :meth:`SolutionLibrary.load`
+returns None and the tracker solves as before.  The file also stores a SHA-256 of its arrays, checked on load, so
+a damaged file is refused (``ValueError``) rather than used.  ``tests/test_solution_library.py`` checks every
+stored solution against Theorem 1's LMI at every vertex of the box and against the input-limit LMI.
+
+Rebuild it (deterministic; about 3 minutes) after changing the model, the weights or the limits::
+
+    python -m baselines.solution_library
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .rmpc import RMPCResult, RobustMPC
+
+LIBRARY_PATH = Path(__file__).with_name("data") / "rmpc_solutions.npz"
+#: Candidates given the full check per lookup, smallest needed scale first (after a batched pre-check).
+MAX_CHECKS = 8
+_FORMAT = "pursuit-env rmpc solutions v1"
+
+
+def fingerprint(rmpc: RobustMPC) -> str:
+    """SHA-256 of what a solution's certificate depends on: ``A``, ``B``, ``delta``, ``C``, the weights and the
+    input limits of ``rmpc`` (its formulation and solver do not matter: every formulation certifies the box)."""
+    h = hashlib.sha256(_FORMAT.encode())
+    limits = np.full(rmpc.n_u, np.inf) if rmpc.input_limits is None else rmpc.input_limits
+    for array in (rmpc.A, rmpc.B, rmpc.delta, rmpc.C, rmpc.state_weight, rmpc.input_weight, limits):
+        a = np.ascontiguousarray(array, dtype=float)
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _checksum(Q: np.ndarray, G: np.ndarray, gamma: np.ndarray) -> str:
+    h = hashlib.sha256()
+    for a in (Q, G, gamma):
+        h.update(np.ascontiguousarray(a, dtype=float).tobytes())
+    return h.hexdigest()
+
+
+class SolutionLibrary:
+    """Feasible solutions of ``rmpc`` (shapes: ``Q`` (K, n_x, n_x), ``G`` (K, n_u, n_x), ``gamma`` (K,)).
+
+    :param rmpc: the controller the solutions are for (its checks certify every use).
+    :param Q: symmetric positive definite ``Q`` of each solution.
+    :param G: ``G`` of each solution.
+    :param gamma: ``gamma`` of each solution (finite, >= 0).
+    :param max_checks: candidates given the full check per lookup (>= 1).
+    """
+
+    def __init__(self, rmpc: RobustMPC, Q: np.ndarray, G: np.ndarray, gamma: np.ndarray, max_checks: int = MAX_CHECKS) -> None:
+        n_x, n_u = rmpc.n_x, rmpc.n_u
+        Q, G, gamma = (np.asarray(a, dtype=float) for a in (Q, G, gamma))
+        if Q.ndim != 3 or Q.shape[1:] != (n_x, n_x) or len(Q) == 0:
+            raise ValueError(f"Q must have shape (K >= 1, {n_x}, {n_x}), got {Q.shape}")
+        if G.shape != (len(Q), n_u, n_x):
+            raise ValueError(f"G must have shape ({len(Q)}, {n_u}, {n_x}), got {G.shape}")
+        if gamma.shape != (len(Q),):
+            raise ValueError(f"gamma must have shape ({len(Q)},), got {gamma.shape}")
+        if not (np.all(np.isfinite(Q)) and np.all(np.isfinite(G)) and np.all(np.isfinite(gamma)) and np.all(gamma >= 0)):
+            raise ValueError("Q, G and gamma must be finite, gamma >= 0")
+        if not np.allclose(Q, np.swapaxes(Q, 1, 2), rtol=0.0, atol=1e-12 * max(1.0, float(np.abs(Q).max()))):
+            raise ValueError("every Q must be symmetric")
+        if isinstance(max_checks, bool) or not isinstance(max_checks, int) or max_checks < 1:
+            raise ValueError(f"max_checks must be an integer >= 1, got {max_checks!r}")
+        try:
+            L = np.linalg.cholesky(Q)
+        except np.linalg.LinAlgError:
+            raise ValueError("every Q must be positive definite") from None
+        F = np.swapaxes(np.linalg.solve(Q, np.swapaxes(G, 1, 2)), 1, 2)  # G Q^-1 (Q symmetric)
+        self.rmpc = rmpc
+        self.max_checks = max_checks
+        self.Q, self.G, self.gamma = Q, G, gamma
+        self.results = [RMPCResult(F[k], float(gamma[k]), True, "library", 0.0, Q[k], G[k]) for k in range(len(Q))]
+        self._inverse_factors = np.linalg.inv(L)  # ||L^-1 x||^2 = x^T Q^-1 x
+        self._usage = np.array([rmpc.input_usage(r) for r in self.results])
+        self._H = np.concatenate([np.broadcast_to(np.eye(n_x), (len(Q), n_x, n_x)), F], axis=1) @ L
+
+    def __len__(self) -> int:
+        return len(self.results)
+
+    def find(self, x: np.ndarray, ellipsoid: np.ndarray | None) -> RMPCResult | None:
+        """A stored solution rescaled to certify deviation ``x`` and ``ellipsoid`` (``RobustMPC.rescaled``), or None.
+
+        The scale each solution needs (``x^T Q^-1 x``), its input limits and (batched) its output condition are
+        computed for all solutions at once; the ``max_checks`` that pass with the smallest scale get the full
+        check, and the first to pass it is returned."""
+        v = self._inverse_factors @ np.asarray(x, dtype=float)
+        alpha = np.einsum("ki,ki->k", v, v)
+        fits = np.flatnonzero(alpha * self._usage <= 1.0)
+        if fits.size and ellipsoid is not None:
+            fits = fits[alpha[fits] * self.rmpc.output_gains(ellipsoid, self._H[fits]) <= 1.0]
+        for k in fits[np.argsort(alpha[fits], kind="stable")][: self.max_checks]:
+            scaled = self.rmpc.rescaled(x, ellipsoid, self.results[k])
+            if scaled is not None:
+                return scaled
+        return None
+
+    # ------------------------------------------------------------------ files
+    def save(self, path: str | Path = LIBRARY_PATH) -> Path:
+        """Write the solutions with the controller's fingerprint and a checksum (``.npz``)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(
+            path,
+            Q=self.Q,
+            G=self.G,
+            gamma=self.gamma,
+            fingerprint=np.array(fingerprint(self.rmpc)),
+            checksum=np.array(_checksum(self.Q, self.G, self.gamma)),
+            format=np.array(_FORMAT),
+        )
+        return path
+
+    @classmethod
+    def load(cls, rmpc: RobustMPC, path: str | Path = LIBRARY_PATH, **kwargs: Any) -> SolutionLibrary | None:
+        """The library at ``path`` if it was built for ``rmpc`` (same :func:`fingerprint`), else None (also when
+        the file does not exist).  A file whose arrays do not match their checksum raises ``ValueError``."""
+        path = Path(path)
+        if not path.is_file():
+            return None
+        key = (str(path.resolve()), path.stat().st_mtime_ns, fingerprint(rmpc))
+        arrays = _LOADED.get(key)
+        if arrays is None:
+            with np.load(path, allow_pickle=False) as data:
+                if str(data["format"]) != _FORMAT:
+                    raise ValueError(f"{path}: not a solution library of format {_FORMAT!r}")
+                if str(data["fingerprint"]) != key[2]:
+                    return None
+                arrays = (data["Q"], data["G"], data["gamma"])
+                if str(data["checksum"]) != _checksum(*arrays):
+                    raise ValueError(f"{path}: the stored solutions do not match their checksum (damaged file)")
+            _LOADED[key] = arrays
+        return cls(rmpc, *arrays, **kwargs)
+
+
+_LOADED: dict[tuple[str, int, str], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+# ---------------------------------------------------------------------------------------------- building
+#: Episodes recorded by :func:`build`: (scenario, evader, first seed, episodes).  Seeds from 900000 on are used by
+#: nothing else (tests and benchmarks use small seeds and 1000-1049, 10000-10019).
+BUILD_EPISODES: tuple[tuple[str, str, int, int], ...] = (
+    ("paper", "jitter", 900000, 40),
+    ("paper", "random", 900100, 6),
+    ("paper", "waypoints", 900200, 6),
+    ("paper", "hide", 900300, 6),
+    ("paper", "flee", 900400, 6),
+    ("urban", "jitter", 900500, 10),
+    ("urban", "hide", 900600, 3),
+    ("open", "jitter", 900700, 10),
+)
+
+
+class JitterEvader:
+    """A uniformly random action every step (an untrained policy's motion), seeded by the env's reset."""
+
+    def reset(self, scenario: Any, rng: np.random.Generator) -> None:
+        self.rng = rng
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        return self.rng.uniform(-1.0, 1.0, 2).astype(np.float32)
+
+
+def build(episodes: tuple[tuple[str, str, int, int], ...] = BUILD_EPISODES, max_steps: int = 400) -> SolutionLibrary:
+    """Run the reference (certified mode, no library) on ``episodes`` and keep every feasible solve."""
+    import pursuit_env
+
+    from .reference import ReferencePursuers
+
+    Q, G, gamma = [], [], []
+    rmpc = None
+    for scenario, evader, seed, count in episodes:
+        policy = JitterEvader() if evader == "jitter" else evader
+        env = pursuit_env.parallel_env(scenario, evader_policy=policy, uncertainty="worst", max_steps=max_steps)
+        pursuers = ReferencePursuers(env, library=None)
+        rmpc = pursuers.rmpc
+        solve = rmpc.solve
+
+        def recording_solve(x: np.ndarray, ellipsoid: np.ndarray | None = None, solve: Any = solve) -> RMPCResult:
+            result = solve(x, ellipsoid)
+            if result.feasible:
+                Q.append(result.Q)
+                G.append(result.G)
+                gamma.append(result.gamma)
+            return result
+
+        rmpc.solve = recording_solve
+        for k in range(count):
+            observations, _ = env.reset(seed=seed + k)
+            pursuers.reset()
+            while env.agents:
+                observations, *_ = env.step(pursuers({a: observations[a] for a in env.unwrapped.pursuers}))
+        env.close()
+    if rmpc is None:
+        raise ValueError("episodes must not be empty")
+    del rmpc.solve
+    return SolutionLibrary(rmpc, np.array(Q), np.array(G), np.array(gamma))
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description="Rebuild the shipped RMPC solution library.")
+    parser.add_argument("--out", type=Path, default=LIBRARY_PATH)
+    args = parser.parse_args(argv)
+    start = time.perf_counter()
+    library = build()
+    path = library.save(args.out)
+    print(f"{len(library)} solutions -> {path} ({path.stat().st_size / 1024:.0f} KiB) in {time.perf_counter() - start:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
+
+__all__ = ["LIBRARY_PATH", "SolutionLibrary", "build", "fingerprint"]

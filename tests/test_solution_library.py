@@ -1,0 +1,144 @@
+"""The shipped RMPC solution library: every stored solution is certified, it is used only where it fits, a
+damaged file is refused, and what it returns keeps the guarantees of a solve."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+import pursuit_env
+from baselines.rmpc import RobustMPC, default_weights
+from baselines.solution_library import LIBRARY_PATH, SolutionLibrary, fingerprint
+from baselines.tracking import SafeTracker
+
+
+def _tracker(scenario: str = "paper", **kwargs) -> SafeTracker:
+    env = pursuit_env.parallel_env(scenario)
+    return SafeTracker(env.unwrapped.scenario, env.unwrapped.pursuer_uncertainty, **kwargs)
+
+
+@pytest.fixture(scope="module")
+def shipped() -> SolutionLibrary:
+    library = _tracker().library
+    assert library is not None, f"{LIBRARY_PATH} is missing or was built for another controller: rebuild it"
+    return library
+
+
+@pytest.mark.parametrize("scenario", ["paper", "open", "urban"])
+def test_the_shipped_library_fits_every_built_in_scenario(scenario):
+    tracker = _tracker(scenario)
+    assert tracker.library is not None and len(tracker.library) >= 500
+    assert _tracker(scenario, library=None).library is None
+
+
+def test_every_stored_solution_satisfies_theorem_1_at_every_vertex_and_the_input_limits(shipped):
+    rmpc = shipped.rmpc
+    n_x = rmpc.n_x
+    w, V = np.linalg.eigh(rmpc.state_weight)
+    Qh = (V * np.sqrt(w)) @ V.T
+    Rh = np.linalg.cholesky(rmpc.input_weight).T
+    vertices = []
+    for signs in itertools.product((-1.0, 1.0), repeat=rmpc.n_delta):
+        D = np.hstack([rmpc.A, rmpc.B])
+        for s, (i, j) in zip(signs, rmpc.entries, strict=True):
+            D[i, j] += s * rmpc.delta[i, j]
+        vertices.append(D)
+    worst = np.inf
+    for Q, G, gamma in zip(shipped.Q, shipped.G, shipped.gamma, strict=True):
+        Z = np.vstack([Q, G])
+        r_q, r_u = Qh.shape[0], Rh.shape[0]
+        for D in vertices:
+            M = np.zeros((2 * n_x + r_q + r_u,) * 2)
+            AQBG = D @ Z
+            blocks = {(0, 0): Q, (1, 0): AQBG, (1, 1): Q, (2, 0): Qh @ Q, (3, 0): Rh @ G}
+            offsets = [0, n_x, 2 * n_x, 2 * n_x + r_q, 2 * n_x + r_q + r_u]
+            for (r, c), block in blocks.items():
+                M[offsets[r] : offsets[r + 1], offsets[c] : offsets[c + 1]] = block
+                M[offsets[c] : offsets[c + 1], offsets[r] : offsets[r + 1]] = block.T
+            M[offsets[2] :, offsets[2] :] += gamma * np.eye(r_q + r_u)
+            worst = min(worst, float(np.linalg.eigvalsh(M)[0]) / max(1.0, float(np.abs(M).max())))
+    assert worst >= -1e-7  # Clarabel's tolerances are 1e-8
+    usage = np.array([rmpc.input_usage(r) for r in shipped.results])
+    assert usage.max() <= 1.0 + 1e-6
+
+
+def test_found_solutions_keep_the_state_in_E_and_the_safety_ellipse_under_vertex_models(shipped):
+    rmpc = shipped.rmpc
+    rng = np.random.default_rng(7)
+    found = 0
+    for _ in range(60):
+        x = np.concatenate([rng.uniform(-0.4, 0.4, 2), rng.uniform(-0.05, 0.05, 1), rng.uniform(-0.3, 0.3, 3)])
+        a, b = rng.uniform(0.35, 1.0, 2)
+        angle = rng.uniform(0, np.pi)
+        R = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+        ellipse = R @ np.diag([1 / a**2, 1 / b**2]) @ R.T
+        result = shipped.find(x, ellipse)
+        if result is None:
+            continue
+        found += 1
+        assert rmpc.certificate_holds(x, ellipse, result, tol=1e-6)
+        Qinv = np.linalg.inv(result.Q)
+        state = x.copy()
+        for _ in range(60):
+            D = np.hstack([rmpc.A, rmpc.B])
+            for i, j in rmpc.entries:
+                D[i, j] += rng.choice((-1.0, 1.0)) * rmpc.delta[i, j]
+            u = result.F @ state
+            assert np.all(np.abs(u) <= rmpc.input_limits * (1 + 1e-6))
+            state = D @ np.concatenate([state, u])
+            assert state @ Qinv @ state <= 1.0 + 1e-6
+            y = state[:2]
+            assert y @ ellipse @ y <= 1.0 + 1e-6
+    assert found >= 20
+
+
+def test_find_returns_none_when_nothing_fits(shipped):
+    far = np.array([50.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # 50 m off: no ellipsoid within the input limits holds it
+    assert shipped.find(far, np.eye(2)) is None
+
+
+def test_the_library_is_used_only_for_the_controller_it_was_built_for(shipped, tmp_path):
+    state_weight, input_weight = default_weights()
+    other = RobustMPC(shipped.rmpc.A, shipped.rmpc.B, shipped.rmpc.delta * 2, state_weight, input_weight, shipped.rmpc.input_limits)
+    assert fingerprint(other) != fingerprint(shipped.rmpc)
+    assert SolutionLibrary.load(other) is None
+    assert SolutionLibrary.load(shipped.rmpc, tmp_path / "missing.npz") is None
+    env = pursuit_env.parallel_env("paper")
+    with pytest.raises(ValueError, match="different controller"):
+        SafeTracker(env.unwrapped.scenario, env.unwrapped.pursuer_uncertainty, library=SolutionLibrary(other, *_arrays(shipped)))
+
+
+def test_a_damaged_file_is_refused(shipped, tmp_path):
+    path = shipped.save(tmp_path / "library.npz")
+    assert len(SolutionLibrary.load(shipped.rmpc, path)) == len(shipped)
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays["G"] = arrays["G"].copy()
+    arrays["G"][3, 0, 0] *= 1.5  # a changed gain would no longer be certified
+    np.savez(path, **arrays)
+    with pytest.raises(ValueError, match="checksum"):
+        SolutionLibrary.load(shipped.rmpc, path)
+
+
+def test_bad_arguments_name_themselves(shipped):
+    Q, G, gamma = _arrays(shipped)
+    with pytest.raises(ValueError, match="Q must have shape"):
+        SolutionLibrary(shipped.rmpc, Q[:, :3], G, gamma)
+    with pytest.raises(ValueError, match="G must have shape"):
+        SolutionLibrary(shipped.rmpc, Q, G[:, :2], gamma)
+    with pytest.raises(ValueError, match="gamma must have shape"):
+        SolutionLibrary(shipped.rmpc, Q, G, gamma[:-1])
+    with pytest.raises(ValueError, match="positive definite"):
+        SolutionLibrary(shipped.rmpc, -Q, G, gamma)
+    with pytest.raises(ValueError, match="finite"):
+        SolutionLibrary(shipped.rmpc, Q, G, np.full_like(gamma, np.nan))
+    with pytest.raises(ValueError, match="max_checks"):
+        SolutionLibrary(shipped.rmpc, Q, G, gamma, max_checks=0)
+    with pytest.raises(ValueError, match="library must be"):
+        _tracker(library="shipped")
+
+
+def _arrays(library: SolutionLibrary) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return library.Q.copy(), library.G.copy(), library.gamma.copy()
