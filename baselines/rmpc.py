@@ -210,6 +210,15 @@ def _check_symmetric(name: str, arr: np.ndarray, definite: bool) -> np.ndarray:
     return arr
 
 
+def _largest_eigenvalues(S: np.ndarray) -> np.ndarray:
+    """Largest eigenvalue of each symmetric matrix in the stack ``S`` (..., n, n); closed form for n = 2 (the
+    horizontal output), where LAPACK's per-matrix call costs more than the arithmetic."""
+    if S.shape[-1] != 2:
+        return np.linalg.eigvalsh(S)[..., -1]
+    a, b, c = S[..., 0, 0], S[..., 0, 1], S[..., 1, 1]
+    return 0.5 * (a + c) + np.hypot(0.5 * (a - c), b)
+
+
 def _psd_factor(M: np.ndarray) -> np.ndarray:
     """``S`` with ``S^T S = M`` and only the rows of non-zero eigenvalues (shape (rank, n))."""
     w, V = np.linalg.eigh(M)
@@ -662,7 +671,7 @@ class RobustMPC:
             Le = np.linalg.cholesky(0.5 * (E + E.T))
         except np.linalg.LinAlgError:
             Le = None
-        if Le is None or not np.allclose(E, E.T, rtol=0.0, atol=1e-8 * max(1.0, float(np.abs(E).max()))):
+        if Le is None or float(np.abs(E - E.T).max()) > 1e-8 * max(1.0, float(np.abs(E).max())):
             self._check_ellipsoid(E)  # raises the ValueError that solve() would
         LeC = Le.T @ self.C
         T0 = (LeC @ self._D) @ H  # Q_eps^1/2-weighted output map at the nominal model, shape (K, n_y, n_x)
@@ -674,4 +683,4 @@ class RobustMPC:
         if self._cert_signs is None:  # too many vertices: ||T0|| + sum_l ||dT_l|| bounds every model
             return (np.linalg.norm(T0, 2, axis=(1, 2)) + np.linalg.norm(dT, 2, axis=(2, 3)).sum(axis=1)) ** 2
         T = T0[:, None] + np.einsum("vm,kmyx->kvyx", self._cert_signs, dT)  # every vertex, (K, 2^m, n_y, n_x)
-        return np.linalg.eigvalsh(T @ np.swapaxes(T, -1, -2))[..., -1].max(axis=1)
+        return _largest_eigenvalues(T @ np.swapaxes(T, -1, -2)).max(axis=1)

@@ -38,6 +38,8 @@ from .rmpc import RMPCResult, RobustMPC
 LIBRARY_PATH = Path(__file__).with_name("data") / "rmpc_solutions.npz"
 #: Candidates given the full check per lookup, smallest needed scale first (after a batched pre-check).
 MAX_CHECKS = 8
+#: Solutions whose output condition is pre-checked together.
+_BATCH = 128
 _FORMAT = "pursuit-env rmpc solutions v1"
 
 
@@ -104,18 +106,25 @@ class SolutionLibrary:
     def find(self, x: np.ndarray, ellipsoid: np.ndarray | None) -> RMPCResult | None:
         """A stored solution rescaled to certify deviation ``x`` and ``ellipsoid`` (``RobustMPC.rescaled``), or None.
 
-        The scale each solution needs (``x^T Q^-1 x``), its input limits and (batched) its output condition are
-        computed for all solutions at once; the ``max_checks`` that pass with the smallest scale get the full
-        check, and the first to pass it is returned."""
+        The scale each solution needs (``x^T Q^-1 x``) and its input limits are computed for all solutions at
+        once; then, smallest scale first, the output condition in batches, and the full check for at most
+        ``max_checks`` that pass it; the first to pass that is returned."""
         v = self._inverse_factors @ np.asarray(x, dtype=float)
         alpha = np.einsum("ki,ki->k", v, v)
         fits = np.flatnonzero(alpha * self._usage <= 1.0)
-        if fits.size and ellipsoid is not None:
-            fits = fits[alpha[fits] * self.rmpc.output_gains(ellipsoid, self._H[fits]) <= 1.0]
-        for k in fits[np.argsort(alpha[fits], kind="stable")][: self.max_checks]:
-            scaled = self.rmpc.rescaled(x, ellipsoid, self.results[k])
-            if scaled is not None:
-                return scaled
+        fits = fits[np.argsort(alpha[fits], kind="stable")]
+        checked = 0
+        for start in range(0, fits.size, _BATCH):  # batches in order of scale: the first usually has a pass
+            batch = fits[start : start + _BATCH]
+            if ellipsoid is not None:
+                batch = batch[alpha[batch] * self.rmpc.output_gains(ellipsoid, self._H[batch]) <= 1.0]
+            for k in batch:
+                scaled = self.rmpc.rescaled(x, ellipsoid, self.results[k])
+                if scaled is not None:
+                    return scaled
+                checked += 1
+                if checked == self.max_checks:
+                    return None
         return None
 
     # ------------------------------------------------------------------ files

@@ -4,7 +4,9 @@
 
 Rows: the evader learning against each pursuer policy (``EvaderEnv`` copies in ``SubprocVecEnv`` workers, or one
 process), and the pursuers learning with parameter sharing (``SharedPursuersVecEnv``; a step there is one
-pursuer-step, so a world step counts n).  Torch runs one thread per process.
+pursuer-step, so a world step counts n).  Torch runs one thread per process.  Each row first learns for one rollout
+(not timed: worker start-up, the first compilation of the cvxpy problems), then times ``model.learn`` over the
+steps that follow (rollouts and updates, as in a long run).
 """
 
 from __future__ import annotations
@@ -27,10 +29,12 @@ def measure(side: str, opponent: str, n_envs: int, steps: int, action_mode: str 
         try:
             n_steps = max(16, min(256, steps // venv.num_envs))
             model = sb3.PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=64, seed=0, device="cpu", verbose=0)
+            model.learn(n_steps * venv.num_envs)  # warm-up, not timed
+            warm = model.num_timesteps
             start = time.perf_counter()
-            model.learn(steps)
+            model.learn(steps, reset_num_timesteps=False)
             elapsed = time.perf_counter() - start
-            return model.num_timesteps / elapsed
+            return (model.num_timesteps - warm) / elapsed
         finally:
             venv.close()
 
@@ -54,7 +58,7 @@ def main(argv: list[str] | None = None) -> None:
     print("| learner | opponent | worlds | processes | action mode | env steps/s |")
     print("|---|---|---|---|---|---|")
     for side, opponent, n_envs, mode, subprocess in rows:
-        budget = steps if opponent not in ("reference", "nominal_mpc") and mode == "direct" else max(256, steps // 4)
+        budget = steps if opponent != "nominal_mpc" and mode == "direct" else max(256, steps // 4)
         rate = measure(side, opponent, n_envs, budget, mode, subprocess)
         processes = n_envs if subprocess and side == "evader" and n_envs > 1 else 1
         print(f"| {side} | {opponent} | {n_envs} | {processes} | {mode} | {rate:,.0f} |")

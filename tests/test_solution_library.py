@@ -101,13 +101,13 @@ def test_find_returns_none_when_nothing_fits(shipped):
 
 def test_the_library_is_used_only_for_the_controller_it_was_built_for(shipped, tmp_path):
     state_weight, input_weight = default_weights()
-    other = RobustMPC(shipped.rmpc.A, shipped.rmpc.B, shipped.rmpc.delta * 2, state_weight, input_weight, shipped.rmpc.input_limits)
+    rmpc = shipped.rmpc
+    other = RobustMPC(rmpc.A, rmpc.B, rmpc.delta * 2, state_weight, input_weight, rmpc.input_limits)
     assert fingerprint(other) != fingerprint(shipped.rmpc)
     assert SolutionLibrary.load(other) is None
     assert SolutionLibrary.load(shipped.rmpc, tmp_path / "missing.npz") is None
-    env = pursuit_env.parallel_env("paper")
     with pytest.raises(ValueError, match="different controller"):
-        SafeTracker(env.unwrapped.scenario, env.unwrapped.pursuer_uncertainty, library=SolutionLibrary(other, *_arrays(shipped)))
+        _tracker(library=SolutionLibrary(other, *_arrays(shipped)))
 
 
 def test_a_damaged_file_is_refused(shipped, tmp_path):
