@@ -17,6 +17,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import numpy as np
+
 from train.evaluate import evaluate
 
 POLICIES = ("reference", "reference_paper", "entry_hover", "uniform_perimeter")
@@ -79,9 +81,32 @@ def main(argv: list[str] | None = None) -> dict:
             f"{_f(a['hidden_distance_ratio'], 3)} | {_f(a['mean_emergence_distance'], 3)} | {emergences} | "
             f"{_f(a['cost_of_capture'], 3)} | {a['fallbacks']} |"
         )
+    print(
+        "\nPaired by episode (seeds where both had an emergence): reference minus the other rule, mean emergence "
+        "distance per episode (m), mean +- standard error\n"
+    )
+    print("| evader | other | episodes | difference (m) | standard error (m) |")
+    print("|---|---|---|---|---|")
+    for evader in EVADERS:
+        mine = _by_seed(results.get((evader, "reference"), []))
+        for other in args.policies:
+            if other == "reference" or (evader, other) not in results:
+                continue
+            theirs = _by_seed(results[(evader, other)])
+            diff = np.array([mine[s] - theirs[s] for s in sorted(set(mine) & set(theirs))])
+            if diff.size > 1:
+                se = diff.std(ddof=1) / np.sqrt(diff.size)
+                paired = {"episodes": int(diff.size), "difference": float(diff.mean()), "se": float(se)}
+                table[f"{evader}/reference-{other}"] = paired
+                print(f"| {evader} | {other} | {diff.size} | {diff.mean():+.3f} | {se:.3f} |")
     if args.json is not None:
         args.json.write_text(json.dumps(table, indent=2))
     return table
+
+
+def _by_seed(episodes: list[dict]) -> dict[int, float]:
+    """Each episode's mean emergence distance by seed (episodes without an emergence left out)."""
+    return {e["seed"]: e["mean_emergence_distance"] for e in episodes if e["emergences"]}
 
 
 def _f(value: float | None, digits: int) -> str:
