@@ -24,7 +24,7 @@ level and mutated when re-solved (cvxpy Parameters): share them across threads o
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -33,7 +33,7 @@ import cvxpy as cp
 import numpy as np
 import shapely
 from scipy import sparse
-from shapely.geometry import LineString, Point, Polygon
+from shapely.geometry import Point, Polygon
 
 __all__ = [
     "DEFAULT_EPS",
@@ -72,7 +72,7 @@ def _point(name: str, value: object) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (2,):
         raise ValueError(f"{name} must have shape (2,), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name} must be finite")
     return arr
 
@@ -81,7 +81,7 @@ def _points(name: str, value: object) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (2,) and (arr.ndim != 2 or arr.shape[1] != 2):
         raise ValueError(f"{name} must have shape (2,) or (n, 2), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name} must be finite")
     return arr
 
@@ -148,23 +148,38 @@ def _los(a: np.ndarray, b: np.ndarray, zones: Sequence[Polygon]) -> np.ndarray:
         return visible
     degenerate = np.linalg.norm(a - b, axis=1) <= _POINT_LIKE
     proper = ~degenerate
-    if np.any(proper):
+    if proper.any():
         lines = shapely.linestrings(np.stack([a[proper], b[proper]], axis=1))
         blocked = np.zeros(len(lines), dtype=bool)
         for zone in zones:
             hit = shapely.intersects(zone, lines)
-            if np.any(hit):
+            if hit.any():
                 idx = np.flatnonzero(hit)
                 hit[idx] = ~shapely.touches(zone, lines[idx])
             blocked |= hit
         visible[proper] = ~blocked
-    if np.any(degenerate):
+    if degenerate.any():
         pts = a[degenerate]
         inside = np.zeros(len(pts), dtype=bool)
         for zone in zones:
             inside |= shapely.contains_xy(zone, pts[:, 0], pts[:, 1])
         visible[degenerate] = ~inside
     return visible
+
+
+def _los_pair(a: np.ndarray, b: np.ndarray, zones: Sequence[Polygon]) -> bool:
+    """``_los(a[None], b[None], zones)[0]`` for one segment, with the same shapely predicates on the same coordinates.
+
+    Why it is the same answer: the degeneracy test computes ``sqrt(dx^2 + dy^2)`` exactly as ``np.linalg.norm`` does
+    for a row of two (one rounded sum of the two rounded squares), the segment is built from the same float64
+    coordinates, and the zones are tried in the same order; stopping at the first blocking zone only skips terms of
+    an ``or``.  It saves the array bookkeeping of :func:`_los`, which dominates for a single segment.
+    """
+    dx, dy = float(a[0]) - float(b[0]), float(a[1]) - float(b[1])
+    if math.sqrt(dx * dx + dy * dy) <= _POINT_LIKE:
+        return not any(shapely.contains_xy(zone, a[0], a[1]) for zone in zones)
+    line = shapely.linestrings(np.array([a, b]))  # (2, 2) float64, as np.stack makes it, in a sixth of the time
+    return not any(shapely.intersects(zone, line) and not shapely.touches(zone, line) for zone in zones)
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -324,8 +339,15 @@ def _segmentized(zone: Polygon, spacing: float) -> np.ndarray:
     return coords[keep]
 
 
-def _nearest_boundary_point(zone: Polygon, point: np.ndarray) -> np.ndarray:
-    line = shapely.shortest_line(Point(point), zone.exterior if not zone.interiors else zone.boundary)
+def _zone_boundary(zone: Polygon) -> shapely.Geometry:
+    """What :func:`_nearest_boundary_point` measures against: the exterior ring, or the whole boundary with holes."""
+    return zone.exterior if not zone.interiors else zone.boundary
+
+
+def _nearest_boundary_point(zone: Polygon, point: np.ndarray, boundary: shapely.Geometry | None = None) -> np.ndarray:
+    """The point of ``zone``'s boundary nearest to ``point``; ``boundary``: ``_zone_boundary(zone)`` if already built
+    (a new geometry with the same coordinates, so the same answer, without copying the ring on every call)."""
+    line = shapely.shortest_line(shapely.points(point), _zone_boundary(zone) if boundary is None else boundary)
     return shapely.get_coordinates(line)[1]
 
 
@@ -352,14 +374,22 @@ def sample_boundary(
     return _samples_near(items, [_segmentized(z, step) for z in items], c, r)
 
 
-def _samples_near(zones: Sequence[Polygon], sampled: Sequence[np.ndarray], center: np.ndarray, radius: float) -> np.ndarray:
+def _samples_near(
+    zones: Sequence[Polygon],
+    sampled: Sequence[np.ndarray],
+    center: np.ndarray,
+    radius: float,
+    boundaries: Sequence[shapely.Geometry] | None = None,
+) -> np.ndarray:
+    """:func:`sample_boundary` with the zones' segmentized boundaries (and optionally their ``_zone_boundary``) given."""
     out = []
-    for zone, pts in zip(zones, sampled, strict=True):
-        if zone.distance(Point(center)) > radius:
+    point = shapely.points(center)
+    for k, (zone, pts) in enumerate(zip(zones, sampled, strict=True)):
+        if shapely.distance(zone, point) > radius:
             continue
         near = pts[np.einsum("ij,ij->i", pts - center, pts - center) <= radius**2]
         out.append(near)
-        nearest = _nearest_boundary_point(zone, center)
+        nearest = _nearest_boundary_point(zone, center, None if boundaries is None else boundaries[k])
         if np.linalg.norm(nearest - center) <= radius:
             out.append(nearest[None, :])
     return np.concatenate(out) if out else np.zeros((0, 2))
@@ -403,10 +433,35 @@ class SafetyEllipsoidSDP:
             Q - eye / self.r_max**2 >> 0,
             eye / self.r_min**2 - Q >> 0,
         ]
-        self.problem = cp.Problem(cp.Minimize(self._q[0] + self._q[2]), constraints)
-        if not self.problem.is_dcp(dpp=True):  # pragma: no cover - a static property of the formulation
+        self._problem = cp.Problem(cp.Minimize(self._q[0] + self._q[2]), constraints)
+        if not self._problem.is_dcp(dpp=True):  # pragma: no cover - a static property of the formulation
             raise RuntimeError("the safety-ellipsoid problem is not DPP")
         self._pad = _quad_rows(np.array([[2.0 * self.r_max, 0.0]]))[0]
+        self._data: tuple[np.ndarray, np.ndarray] | None = None  # (sample rows, pursuer row) of the last solve
+        self._stale = False  # whether the cvxpy Parameters still hold older data than self._data
+        # Clarabel's constant inputs: A q + s = b with s in [nonnegative (samples, pursuer), SOC(3), SOC(3)]
+        low, high = 1.0 / self.r_max**2, 1.0 / self.r_min**2
+        self._clarabel_b = np.concatenate(
+            [np.full(self.max_samples, -(1.0 + self.eps)), [1.0 - self.eps], [-2.0 * low, 0.0, 0.0], [2.0 * high, 0.0, 0.0]]
+        )
+        self._clarabel_cones = [
+            clarabel.NonnegativeConeT(self.max_samples + 1),
+            clarabel.SecondOrderConeT(3),
+            clarabel.SecondOrderConeT(3),
+        ]
+
+    @property
+    def problem(self) -> cp.Problem:
+        """The compiled cvxpy problem, its Parameters holding the data of the last :meth:`solve` that reached a solver.
+
+        The Parameters are set here, on first access after such a solve, rather than in :meth:`solve`: the direct
+        Clarabel path reads the same arrays without cvxpy, and cvxpy's validation of the two values costs a third of
+        that solve.  The values set are the arrays :meth:`solve` built, so the problem is the one it would have set.
+        """
+        if self._stale and self._data is not None:
+            self._rows.value, self._pursuer_row.value = self._data
+            self._stale = False
+        return self._problem
 
     def solve(self, evader: np.ndarray, pursuer: np.ndarray, boundary_points: np.ndarray) -> np.ndarray | None:
         """``Q_eps`` of equation (2), shape (2, 2), or None when (2) is infeasible or the solvers fail.
@@ -418,7 +473,7 @@ class SafetyEllipsoidSDP:
         """
         e, p = _point("evader", evader), _point("pursuer", pursuer)
         v = np.asarray(boundary_points, dtype=float).reshape(-1, 2) if np.size(boundary_points) else np.zeros((0, 2))
-        if not np.all(np.isfinite(v)):
+        if not np.isfinite(v).all():
             raise ValueError("boundary_points must be finite")
         d = v - e
         dist2 = np.einsum("ij,ij->i", d, d)
@@ -432,8 +487,7 @@ class SafetyEllipsoidSDP:
             return None
         rows = np.tile(self._pad, (self.max_samples, 1))
         rows[: len(d)] = _quad_rows(d)
-        self._rows.value = rows
-        self._pursuer_row.value = _quad_rows(dp[None, :])[0]
+        self._data, self._stale = (rows, _quad_rows(dp[None, :])[0]), True
         for solver in self.SOLVERS:
             try:
                 status, q = self._solve_problem(solver)
@@ -460,10 +514,11 @@ class SafetyEllipsoidSDP:
         """
         if solver == cp.CLARABEL:
             return self._solve_clarabel()
-        self.problem.solve(solver=solver, warm_start=False)  # no solver reuse: results depend on this call only
-        if self.problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self._q.value is not None:
-            return self.problem.status, np.array(self._q.value, dtype=float)
-        return self.problem.status, None
+        problem = self.problem  # brings the Parameters up to date
+        problem.solve(solver=solver, warm_start=False)  # no solver reuse: results depend on this call only
+        if problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self._q.value is not None:
+            return problem.status, np.array(self._q.value, dtype=float)
+        return problem.status, None
 
     def _solve_clarabel(self) -> tuple[str, np.ndarray | None]:
         """The same problem handed to Clarabel without cvxpy (its per-call overhead is ~10x this solve).
@@ -472,18 +527,12 @@ class SafetyEllipsoidSDP:
         second-order cones of dimension 3 and the problem is ``min q0 + q2`` over ``q`` in R^3 with the sample and
         pursuer rows as linear inequalities.  Clarabel's form: ``A q + s = b``, ``s`` in the cones.
         """
-        rows = np.asarray(self._rows.value, dtype=float)
-        pursuer = np.asarray(self._pursuer_row.value, dtype=float)
-        low, high = 1.0 / self.r_max**2, 1.0 / self.r_min**2
+        rows, pursuer = self._data
         A = np.vstack([-rows, pursuer[None, :], -_PSD2_AS_SOC, _PSD2_AS_SOC])
-        b = np.concatenate(
-            [np.full(len(rows), -(1.0 + self.eps)), [1.0 - self.eps], [-2.0 * low, 0.0, 0.0], [2.0 * high, 0.0, 0.0]]
-        )
-        cones = [clarabel.NonnegativeConeT(len(rows) + 1), clarabel.SecondOrderConeT(3), clarabel.SecondOrderConeT(3)]
         settings = clarabel.DefaultSettings()
         settings.verbose = False
         settings.max_threads = 1
-        solution = clarabel.DefaultSolver(_ZERO_P3, _TRACE, sparse.csc_matrix(A), b, cones, settings).solve()
+        solution = clarabel.DefaultSolver(_ZERO_P3, _TRACE, _csc(A), self._clarabel_b, self._clarabel_cones, settings).solve()
         status = _CLARABEL_STATUS.get(str(solution.status), "solver_error")
         if status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
             return status, np.array(solution.x, dtype=float)
@@ -492,7 +541,7 @@ class SafetyEllipsoidSDP:
     def _checked(self, q: np.ndarray, d: np.ndarray, dp: np.ndarray) -> np.ndarray | None:
         """Clip the solution's eigenvalues into the bounds and verify every constraint to ``_CHECK_TOL``."""
         q = np.asarray(q, dtype=float).reshape(-1)
-        if q.shape != (3,) or not np.all(np.isfinite(q)):
+        if q.shape != (3,) or not np.isfinite(q).all():
             return None
         values, vectors = np.linalg.eigh(np.array([[q[0], q[1]], [q[1], q[2]]]))
         values = np.clip(values, 1.0 / self.r_max**2, 1.0 / self.r_min**2)
@@ -503,6 +552,19 @@ class SafetyEllipsoidSDP:
         if float(dp @ Q @ dp) > (1.0 - self.eps) * (1.0 + _CHECK_TOL):
             return None
         return Q
+
+
+def _csc(A: np.ndarray) -> sparse.csc_matrix:
+    """``scipy.sparse.csc_matrix(A)`` for a dense 2-D float array, built directly (half the time).
+
+    The same arrays as scipy's conversion: entries ``!= 0`` only (so no ``0.0`` or ``-0.0`` is stored), column by
+    column with rows ascending, int32 indices; so the solver sees the same matrix, pattern included.
+    """
+    At = A.T
+    nonzero = At != 0
+    indptr = np.zeros(A.shape[1] + 1, dtype=np.int32)
+    np.cumsum(nonzero.sum(axis=1), out=indptr[1:])
+    return sparse.csc_matrix((At[nonzero], np.nonzero(nonzero)[1].astype(np.int32), indptr), shape=A.shape)
 
 
 _ZERO_P3 = sparse.csc_matrix((3, 3))
@@ -618,6 +680,38 @@ def _ring_distance(ring: _Ring, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.minimum(d, ring.length - d)
     same = ring.piece[a][:, None] == ring.piece[b][None, :]
     return np.where(same, d, np.inf)
+
+
+class _Memo:
+    """The last ``size`` results of a pure function, keyed by the exact bytes of its float64 inputs (FIFO).
+
+    Algorithm 1 asks the same geometric questions several times in one call (the line of sight of the same segment
+    at steps 8, 11 and before returning; the boundary samples of the same dummy evader for the reuse check and for
+    the SDP) and across the pursuers of one control step (the same evader as target).  A key is the exact float64
+    bytes of the inputs, so a hit returns precisely what the computation would return; a point that is equal but
+    differently represented (``-0.0`` for ``0.0``) is merely a miss.  Cached arrays are made read-only so that no
+    caller can alter a later answer.
+    """
+
+    __slots__ = ("_data", "_size")
+
+    def __init__(self, size: int):
+        self._size = size
+        self._data: dict[Any, Any] = {}
+
+    def get(self, key: Any, compute: Callable[[], Any]) -> Any:
+        """The cached value of ``key``, else ``compute()`` (stored, evicting the oldest entry when full)."""
+        try:
+            return self._data[key]
+        except KeyError:
+            pass
+        value = compute()
+        if isinstance(value, np.ndarray):
+            value.flags.writeable = False
+        if len(self._data) >= self._size:
+            del self._data[next(iter(self._data))]
+        self._data[key] = value
+        return value
 
 
 class Planner:
@@ -737,12 +831,21 @@ class Planner:
             free = shapely.distance(self._union, shapely.points(points)) >= self.clearance
             rings.append(_make_ring(points, free))
         self._rings = rings
+        self._ring_free = tuple(np.flatnonzero(ring.free) for ring in rings)
+        # what _nearest_boundary_point measures against, built once instead of per call (same coordinates)
+        self._boundaries = tuple(_zone_boundary(poly) for poly in polygons)
+        self._los_memo, self._zone_memo, self._samples_memo = _Memo(8), _Memo(8), _Memo(16)
+        self._close_memo, self._clear_memo = _Memo(8), _Memo(8)
 
     # --- small geometric queries -----------------------------------------------------------------------------
 
     def line_of_sight(self, p: np.ndarray, q: np.ndarray) -> bool:
         """``los(p, q)`` against the planner's zones (prepared)."""
-        return bool(_los(_point("p", p)[None], _point("q", q)[None], self.zones)[0])
+        return self._visible(_point("p", p), _point("q", q))
+
+    def _visible(self, p: np.ndarray, q: np.ndarray) -> bool:
+        """:meth:`line_of_sight` for checked float64 points, remembered (Algorithm 1 asks up to three times)."""
+        return self._los_memo.get(p.tobytes() + q.tobytes(), lambda: bool(_los_pair(p, q, self.zones)))
 
     def clearance_of(self, point: np.ndarray) -> float:
         """Distance from ``point`` to the nearest zone (0 inside a zone; inf without zones)."""
@@ -751,6 +854,10 @@ class Planner:
         return float(self._union.distance(Point(_point("point", point))))
 
     def _in_zone(self, point: np.ndarray) -> int | None:
+        """The first zone holding ``point`` (closed), or None; remembered (the dummy evader is tested twice)."""
+        return self._zone_memo.get(point.tobytes(), lambda: self._first_zone_holding(point))
+
+    def _first_zone_holding(self, point: np.ndarray) -> int | None:
         for k, zone in enumerate(self.zones):
             if shapely.intersects_xy(zone, point[0], point[1]):
                 return k
@@ -761,22 +868,52 @@ class Planner:
         starts, ends = np.broadcast_arrays(np.atleast_2d(starts), np.atleast_2d(ends))
         out = np.zeros(len(starts), dtype=bool)
         proper = np.linalg.norm(starts - ends, axis=1) > _POINT_LIKE
-        if np.any(proper):
-            lines = shapely.linestrings(np.stack([starts[proper], ends[proper]], axis=1))
-            out[proper] = ~shapely.dwithin(self._union, lines, self.clearance)
-        if np.any(~proper):
+        test = proper & ~self._surely_blocked(starts, ends)  # the others stay "not clear"
+        if test.any():
+            lines = shapely.linestrings(np.stack([starts[test], ends[test]], axis=1))
+            out[test] = ~shapely.dwithin(self._union, lines, self.clearance)
+        if not proper.all():
             pts = shapely.points(starts[~proper])
             out[~proper] = ~shapely.dwithin(self._union, pts, self.clearance)
         return out
 
+    def _surely_blocked(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+        """Segments (n,) that certainly come closer than ``clearance`` to a zone: their midpoint is in a closed zone.
+        For them :meth:`_clear` answers False without asking shapely's ``dwithin`` (the common case of a segment
+        crossing a zone: it halves the ``dwithin`` work of a detour search).
+
+        Why that is the answer ``dwithin`` gives: the computed midpoint is within ``2u (|s| + |e|)`` (``u`` the unit
+        round-off, ``s``, ``e`` the segment's ends) of the exact segment and ``intersects_xy`` is an exact predicate
+        (robust orientation tests), so the segment's distance to the zones is below ``1e-15 max(1, M)`` (``M`` the
+        largest coordinate); GEOS then reports an intersection or a distance of that order, far below ``clearance``.
+        Only used while ``clearance > 1e-6 max(1, M)``.
+        """
+        if len(starts) == 0 or not self.zones:
+            return np.zeros(len(starts), dtype=bool)
+        if self.clearance <= 1e-6 * max(1.0, float(np.abs(starts).max()), float(np.abs(ends).max())):
+            return np.zeros(len(starts), dtype=bool)
+        mid = starts + 0.5 * (ends - starts)
+        return shapely.intersects_xy(self._union, mid[:, 0], mid[:, 1])
+
+    def _clear_to(self, k: int, e: np.ndarray) -> np.ndarray:
+        """``_clear(free points of ring k, e)``, remembered per (k, e): the pursuers of a step share the evader."""
+        return self._clear_memo.get((k, e.tobytes()), lambda: self._clear(self._rings[k].points[self._ring_free[k]], e))
+
     def boundary_samples(self, center: np.ndarray) -> np.ndarray:
         """The samples ``v_kappa`` within ``r_max sqrt(1 + eps)`` of ``center``, shape (n, 2)."""
-        return _samples_near(self.zones, self._samples, _point("center", center), self.sample_radius)
+        return self._samples_at(_point("center", center)).copy()
+
+    def _samples_at(self, center: np.ndarray) -> np.ndarray:
+        """:meth:`boundary_samples` for a checked float64 point, remembered (read-only): the reuse check, the SDP and
+        the other pursuers' calls of a step often need the samples around the same point."""
+        return self._samples_memo.get(
+            center.tobytes(), lambda: _samples_near(self.zones, self._samples, center, self.sample_radius, self._boundaries)
+        )
 
     def ellipse_valid(self, Q: np.ndarray, evader: np.ndarray, pursuer: np.ndarray) -> bool:
         """Whether ``Q`` centred at ``evader`` satisfies the constraints of (2) for this planner's boundary samples
         and ``pursuer`` (the check :class:`SafetyEllipsoidSDP` applies to its own solutions)."""
-        samples = self.boundary_samples(evader)
+        samples = self._samples_at(_point("center", evader))
         d = samples - evader
         if len(d) and float(np.min(np.einsum("ij,jk,ik->i", d, Q, d))) < (1.0 + self.eps) * (1.0 - _CHECK_TOL):
             return False
@@ -785,7 +922,7 @@ class Planner:
 
     def safety_ellipsoid(self, evader: np.ndarray, pursuer: np.ndarray) -> np.ndarray | None:
         """The SDP (2) centred at ``evader`` with this planner's zones, radii and margin."""
-        samples = self.boundary_samples(evader)
+        samples = self._samples_at(_point("center", evader))
         return safety_ellipsoid(evader, pursuer, samples, self.r_min, self.r_max, self.eps)
 
     # --- Procedure 1 ---------------------------------------------------------------------------------------------
@@ -806,15 +943,22 @@ class Planner:
         return e if found is None else self._nearest_visible_ring_point(found[0], found[1], e)
 
     def _too_close(self, p: np.ndarray, e: np.ndarray) -> tuple[int, np.ndarray] | None:
-        """``(k, x_z)`` of Procedure 1's step 2 when ``line(p, e)`` is closer than ``clearance`` to zone k, else None."""
+        """``(k, x_z)`` of Procedure 1's step 2 when ``line(p, e)`` is closer than ``clearance`` to zone k, else None.
+
+        Remembered per (p, e): steps 8-10 and Procedure 1 after steps 11-16 often ask about the same segment."""
+        return self._close_memo.get(p.tobytes() + e.tobytes(), lambda: self._nearest_close_zone(p, e))
+
+    def _nearest_close_zone(self, p: np.ndarray, e: np.ndarray) -> tuple[int, np.ndarray] | None:
         if not self.zones:
             return None
-        seg = LineString([p, e]) if np.linalg.norm(p - e) > _POINT_LIKE else Point(p)
+        seg = shapely.linestrings(np.array([p, e])) if np.linalg.norm(p - e) > _POINT_LIKE else shapely.points(p)
         dist = shapely.distance(self._zone_array, seg)
         k = int(np.argmin(dist))
         if dist[k] >= self.clearance:
             return None
-        return k, shapely.get_coordinates(shapely.shortest_line(self.zones[k], seg))[0]
+        x = shapely.get_coordinates(shapely.shortest_line(self.zones[k], seg))[0]
+        x.flags.writeable = False  # remembered by _too_close
+        return k, x
 
     def _nearest_visible_ring_point(self, k: int, x: np.ndarray, default: np.ndarray) -> np.ndarray:
         """Step 6: the free point of ring ``k`` nearest to ``x`` with ``los(x, .)``; ``default`` if there is none."""
@@ -827,7 +971,7 @@ class Planner:
         order = candidates[np.argsort(np.linalg.norm(ring.points[candidates] - x, axis=1), kind="stable")]
         for chunk in np.array_split(order, max(1, math.ceil(len(order) / 16))):
             ok = _los(np.broadcast_to(x, (len(chunk), 2)), ring.points[chunk], self.zones)
-            if np.any(ok):
+            if ok.any():
                 return int(chunk[int(np.argmax(ok))])
         return None
 
@@ -835,11 +979,12 @@ class Planner:
 
     def _first_obstacle(self, p: np.ndarray, e: np.ndarray) -> int:
         """Step 12: the zone whose interior ``line(p, e)`` meets nearest to ``p``."""
-        seg = LineString([p, e])
+        seg = shapely.linestrings(np.array([p, e]))
+        start = shapely.points(p)
         best, best_d = 0, math.inf
         for k, zone in enumerate(self.zones):
             if zone.intersects(seg) and not zone.touches(seg):
-                d = Point(p).distance(zone.intersection(seg))
+                d = start.distance(zone.intersection(seg))
                 if d < best_d:
                     best, best_d = k, d
         return best
@@ -858,20 +1003,20 @@ class Planner:
         clear = np.zeros(len(order), dtype=bool)
         clear[visible] = self._clear(p, ring.points[order[visible]])
         for ok in (clear, visible):
-            if np.any(ok):
+            if ok.any():
                 return ring.points[order[int(np.argmax(ok))]].copy()
         return None
 
     def _route(self, p: np.ndarray, k: int, e: np.ndarray) -> np.ndarray | None:
         """The detour: first waypoint ``a`` of the shortest route ``p -> a -> (along ring k) -> g -> e``, or None."""
         ring = self._rings[k]
-        free = np.flatnonzero(ring.free)
+        free = self._ring_free[k]
         if len(free) == 0:
             return None
         start = free[self._clear(p, ring.points[free])]
         if len(start) == 0:
             return None
-        goal = free[self._clear(ring.points[free], e)]
+        goal = free[self._clear_to(k, e)]
         if len(goal) == 0:  # e is too close to the zone (a coverage target on its boundary): step 6's point
             g = self._nearest_visible_ring_index(k, e)
             goal = np.array([free[np.argmin(np.linalg.norm(ring.points[free] - e, axis=1))] if g is None else g])
@@ -905,13 +1050,13 @@ class Planner:
         for it in range(1, self.max_outer + 1):
             k = self._in_zone(e_star)
             if k is not None:  # steps 5-6
-                e_star = _nearest_boundary_point(self.zones[k], e_star)
-            if self.line_of_sight(p, e_star):  # steps 8-10
+                e_star = _nearest_boundary_point(self.zones[k], e_star, self._boundaries[k])
+            if self._visible(p, e_star):  # steps 8-10
                 found = self._too_close(p, e_star)
                 if found is not None:
                     waypoint = self._route(p, found[0], e_star) if self.detour else None
                     e_star = waypoint if waypoint is not None else self._nearest_visible_ring_point(*found, e_star)
-            if not self.line_of_sight(p, e_star):  # steps 11-16
+            if not self._visible(p, e_star):  # steps 11-16
                 r = self._first_obstacle(p, e_star)
                 x = self._route(p, r, e_star) if self.detour else None
                 x = self._arc_search(p, r, e_star) if x is None else x
@@ -923,7 +1068,7 @@ class Planner:
             for b in range(self.max_backoff + 1):  # steps 18-25
                 Q = reuse if reuse is not None and self.ellipse_valid(reuse, e_star, p) else self.safety_ellipsoid(e_star, p)
                 if Q is not None:
-                    if self._in_zone(e_star) is None and self.line_of_sight(p, e_star):
+                    if self._in_zone(e_star) is None and self._visible(p, e_star):
                         return PlanResult(e_star, Q, it, b)
                     break  # not expected (the points tried lie on a visible segment): fall back defensively
                 e_star = self.theta_p * p + (1.0 - self.theta_p) * e_star
