@@ -24,7 +24,8 @@ waiting ring (the zone dilated by the clearance), over its part next to ``dZ_j â
 built in).  Over the whole boundary it spreads the pursuers evenly; while ``R_j`` holds part of the boundary it
 concentrates them there.  Measured on ``paper`` with worst-case models, the area density left the pursuers
 farther from the emergence point than an even spread along the boundary; the boundary density is closer than the
-even spread against ``hide`` on every seed set tried, but not against ``waypoints`` (0.556 vs 0.530 m, 150 episodes).  ``lead``
+even spread against ``hide`` on every seed set tried, but not against ``waypoints`` (a tie within noise: it wins on
+seeds 0-49 and loses on 1000-1049; the README has the paired figures).  ``lead``
 (seconds, ours; default 0, the paper's ``R_j(t)``) covers the reachable set ``lead`` seconds ahead,
 ``B(e(tau), v_max (t - tau + lead))``; 2, 4 and 6 s were tried and did not help.
 """
