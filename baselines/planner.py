@@ -685,9 +685,9 @@ def _ring_distance(ring: _Ring, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 class _Memo:
     """The last ``size`` results of a pure function, keyed by the exact bytes of its float64 inputs (FIFO).
 
-    Algorithm 1 asks the same geometric questions several times in one call (the line of sight of the same segment
-    at steps 8, 11 and before returning; the boundary samples of the same dummy evader for the reuse check and for
-    the SDP) and across the pursuers of one control step (the same evader as target).  A key is the exact float64
+    Algorithm 1 asks the same costly geometric questions several times in one call (the boundary samples of the
+    same dummy evader for the reuse check and for the SDP) and across the pursuers of one control step (the clear
+    ring points towards the same evader).  A key is the exact float64
     bytes of the inputs, so a hit returns precisely what the computation would return; a point that is equal but
     differently represented (``-0.0`` for ``0.0``) is merely a miss.  Cached arrays are made read-only so that no
     caller can alter a later answer.
@@ -834,8 +834,8 @@ class Planner:
         self._ring_free = tuple(np.flatnonzero(ring.free) for ring in rings)
         # what _nearest_boundary_point measures against, built once instead of per call (same coordinates)
         self._boundaries = tuple(_zone_boundary(poly) for poly in polygons)
-        self._los_memo, self._zone_memo, self._samples_memo = _Memo(8), _Memo(8), _Memo(16)
-        self._close_memo, self._clear_memo = _Memo(8), _Memo(8)
+        # remembered answers where a hit saves real work (measured: ~0.2 and ~0.1 ms per env step of 3 pursuers)
+        self._samples_memo, self._clear_memo = _Memo(16), _Memo(8)
 
     # --- small geometric queries -----------------------------------------------------------------------------
 
@@ -844,8 +844,8 @@ class Planner:
         return self._visible(_point("p", p), _point("q", q))
 
     def _visible(self, p: np.ndarray, q: np.ndarray) -> bool:
-        """:meth:`line_of_sight` for checked float64 points, remembered (Algorithm 1 asks up to three times)."""
-        return self._los_memo.get(p.tobytes() + q.tobytes(), lambda: bool(_los_pair(p, q, self.zones)))
+        """:meth:`line_of_sight` for checked float64 points."""
+        return _los_pair(p, q, self.zones)
 
     def clearance_of(self, point: np.ndarray) -> float:
         """Distance from ``point`` to the nearest zone (0 inside a zone; inf without zones)."""
@@ -854,10 +854,7 @@ class Planner:
         return float(self._union.distance(Point(_point("point", point))))
 
     def _in_zone(self, point: np.ndarray) -> int | None:
-        """The first zone holding ``point`` (closed), or None; remembered (the dummy evader is tested twice)."""
-        return self._zone_memo.get(point.tobytes(), lambda: self._first_zone_holding(point))
-
-    def _first_zone_holding(self, point: np.ndarray) -> int | None:
+        """The first zone holding ``point`` (closed), or None."""
         for k, zone in enumerate(self.zones):
             if shapely.intersects_xy(zone, point[0], point[1]):
                 return k
@@ -943,12 +940,7 @@ class Planner:
         return e if found is None else self._nearest_visible_ring_point(found[0], found[1], e)
 
     def _too_close(self, p: np.ndarray, e: np.ndarray) -> tuple[int, np.ndarray] | None:
-        """``(k, x_z)`` of Procedure 1's step 2 when ``line(p, e)`` is closer than ``clearance`` to zone k, else None.
-
-        Remembered per (p, e): steps 8-10 and Procedure 1 after steps 11-16 often ask about the same segment."""
-        return self._close_memo.get(p.tobytes() + e.tobytes(), lambda: self._nearest_close_zone(p, e))
-
-    def _nearest_close_zone(self, p: np.ndarray, e: np.ndarray) -> tuple[int, np.ndarray] | None:
+        """``(k, x_z)`` of Procedure 1's step 2 when ``line(p, e)`` is closer than ``clearance`` to zone k, else None."""
         if not self.zones:
             return None
         seg = shapely.linestrings(np.array([p, e])) if np.linalg.norm(p - e) > _POINT_LIKE else shapely.points(p)
@@ -956,9 +948,7 @@ class Planner:
         k = int(np.argmin(dist))
         if dist[k] >= self.clearance:
             return None
-        x = shapely.get_coordinates(shapely.shortest_line(self.zones[k], seg))[0]
-        x.flags.writeable = False  # remembered by _too_close
-        return k, x
+        return k, shapely.get_coordinates(shapely.shortest_line(self.zones[k], seg))[0]
 
     def _nearest_visible_ring_point(self, k: int, x: np.ndarray, default: np.ndarray) -> np.ndarray:
         """Step 6: the free point of ring ``k`` nearest to ``x`` with ``los(x, .)``; ``default`` if there is none."""

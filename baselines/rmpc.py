@@ -210,6 +210,13 @@ def _check_symmetric(name: str, arr: np.ndarray, definite: bool) -> np.ndarray:
     return arr
 
 
+def scaled_result(result: RMPCResult, alpha: float) -> RMPCResult:
+    """``result`` with ``(alpha Q, alpha G, alpha gamma)``: the same gain on the scaled ellipsoid ``E(alpha Q)``
+    (see :meth:`RobustMPC.rescaled` for when that is certified)."""
+    G = None if result.G is None else alpha * result.G
+    return dataclasses.replace(result, Q=alpha * result.Q, G=G, gamma=alpha * result.gamma)
+
+
 def _largest_eigenvalues(S: np.ndarray) -> np.ndarray:
     """Largest eigenvalue of each symmetric matrix in the stack ``S`` (..., n, n); closed form for n = 2 (the
     horizontal output), where LAPACK's per-matrix call costs more than the arithmetic."""
@@ -620,9 +627,7 @@ class RobustMPC:
             return None
         if ellipsoid is not None and alpha * self._output_gain(ellipsoid, L, result.F) > 1.0 + tol:
             return None
-        return dataclasses.replace(
-            result, Q=alpha * result.Q, G=None if result.G is None else alpha * result.G, gamma=alpha * result.gamma
-        )
+        return scaled_result(result, alpha)
 
     def certificate_holds(self, x: np.ndarray, ellipsoid: np.ndarray | None, result: RMPCResult, tol: float = 1e-7) -> bool:
         """Whether an earlier feasible ``result`` still certifies the state ``x`` and the safety ellipsoid.

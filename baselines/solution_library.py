@@ -5,7 +5,8 @@ invariance and cost decrease (LMI (13) over the whole box (8)) and the input lim
 the safety ellipse, and they survive scaling: ``(alpha Q, alpha G, alpha gamma)`` satisfies them too, with the
 same gain ``F = G Q^-1``.  What depends on the step -- that ``E(alpha Q)`` holds the current deviation, that the
 inputs stay in their limits on it, and Proposition 2's output condition for the current safety ellipse -- is checked
-for the step by ``RobustMPC.rescaled``, exactly as for the tracker's own earlier solutions.  So a solution computed
+for the step with ``RobustMPC.rescaled``'s checks (:meth:`SolutionSet.find`), as for the tracker's pool of its own
+earlier solutions.  So a solution computed
 once, for any state, certifies any later state whose checks pass.  This library is a set of such solutions,
 recorded from solves on episodes that no test or benchmark uses (:func:`build`), and shipped with the package.
 
@@ -33,12 +34,10 @@ from typing import Any
 
 import numpy as np
 
-from .rmpc import RMPCResult, RobustMPC
+from .rmpc import RMPCResult, RobustMPC, scaled_result
 
 LIBRARY_PATH = Path(__file__).with_name("data") / "rmpc_solutions.npz"
-#: Candidates given the full check per lookup, smallest needed scale first (after a batched pre-check).
-MAX_CHECKS = 8
-#: Solutions whose output condition is pre-checked together.
+#: Solutions whose output condition is checked together.
 _BATCH = 128
 _FORMAT = "pursuit-env rmpc solutions v1"
 
@@ -62,17 +61,88 @@ def _checksum(Q: np.ndarray, G: np.ndarray, gamma: np.ndarray) -> str:
     return h.hexdigest()
 
 
-class SolutionLibrary:
-    """Feasible solutions of ``rmpc`` (shapes: ``Q`` (K, n_x, n_x), ``G`` (K, n_u, n_x), ``gamma`` (K,)).
+class SolutionSet:
+    """Feasible solutions of ``rmpc``, searched for one that certifies a step once rescaled.
+
+    Both the tracker's pool of the team's recent solves (``max_size`` of them, the newest kept) and the shipped
+    :class:`SolutionLibrary` are such sets.  :meth:`find` applies ``RobustMPC.rescaled``'s checks -- containment at
+    the scale ``alpha = x^T Q^-1 x``, the input limits and Proposition 2's output condition, each within ``tol`` --
+    to all stored solutions at once (the output condition in batches, smallest scale first).
+
+    :param rmpc: the controller the solutions are for.
+    :param max_size: keep at most this many (the newest; >= 0), or ``None`` for no limit.
+    """
+
+    def __init__(self, rmpc: RobustMPC, max_size: int | None = None) -> None:
+        if max_size is not None and (isinstance(max_size, bool) or not isinstance(max_size, int) or max_size < 0):
+            raise ValueError(f"max_size must be an integer >= 0 or None, got {max_size!r}")
+        n_x, n_u = rmpc.n_x, rmpc.n_u
+        self.rmpc = rmpc
+        self.max_size = max_size
+        self.results: list[RMPCResult] = []
+        self._inverse_factors = np.zeros((0, n_x, n_x))  # L^-1 with L L^T = Q: ||L^-1 x||^2 = x^T Q^-1 x
+        self._usage = np.zeros(0)  # RobustMPC.input_usage of each
+        self._H = np.zeros((0, n_x + n_u, n_x))  # [I; F] L of each (RobustMPC.output_gains)
+
+    def __len__(self) -> int:
+        return len(self.results)
+
+    def add(self, results: list[RMPCResult]) -> None:
+        """Store feasible ``results`` (those whose ``Q`` is not positive definite could never be certified: skipped)."""
+        kept, factors = [], []
+        for r in results:
+            try:
+                factors.append(np.linalg.cholesky(r.Q))
+            except (np.linalg.LinAlgError, TypeError, ValueError):  # no Q, or not positive definite
+                continue
+            kept.append(r)
+        if not kept or self.max_size == 0:
+            return
+        L = np.stack(factors)
+        F = np.stack([r.F for r in kept])
+        eye = np.broadcast_to(np.eye(self.rmpc.n_x), L.shape)
+        self.results += kept
+        self._inverse_factors = np.concatenate([self._inverse_factors, np.linalg.inv(L)])
+        self._usage = np.concatenate([self._usage, [self.rmpc.input_usage(r) for r in kept]])
+        self._H = np.concatenate([self._H, np.concatenate([eye, F], axis=1) @ L])
+        if self.max_size is not None and len(self.results) > self.max_size:
+            drop = len(self.results) - self.max_size
+            del self.results[:drop]
+            self._inverse_factors, self._usage, self._H = self._inverse_factors[drop:], self._usage[drop:], self._H[drop:]
+
+    def find(
+        self, x: np.ndarray, ellipsoid: np.ndarray | None, skip: RMPCResult | None = None, tol: float = 1e-7
+    ) -> RMPCResult | None:
+        """The stored solution that certifies deviation ``x`` and ``ellipsoid`` at the smallest scale, rescaled to it
+        (``RobustMPC.rescaled``'s result), or None.  ``skip``: a stored result not to consider (already tried)."""
+        x = self.rmpc._check_state(x)
+        v = self._inverse_factors @ x
+        alpha = np.maximum(np.einsum("ki,ki->k", v, v), 1e-12)
+        fits = np.flatnonzero(alpha * self._usage <= 1.0 + tol)
+        if skip is not None:
+            fits = np.array([k for k in fits if self.results[k] is not skip], dtype=int)
+        fits = fits[np.argsort(alpha[fits], kind="stable")]
+        for start in range(0, fits.size, _BATCH):  # in order of scale: the first batch usually has a pass
+            batch = fits[start : start + _BATCH]
+            if ellipsoid is not None:
+                batch = batch[alpha[batch] * self.rmpc.output_gains(ellipsoid, self._H[batch]) <= 1.0 + tol]
+            if batch.size:
+                return scaled_result(self.results[batch[0]], float(alpha[batch[0]]))
+        return None
+
+
+class SolutionLibrary(SolutionSet):
+    """A fixed :class:`SolutionSet` given as arrays (``Q`` (K, n_x, n_x), ``G`` (K, n_u, n_x), ``gamma`` (K,)), with
+    files.
 
     :param rmpc: the controller the solutions are for (its checks certify every use).
     :param Q: symmetric positive definite ``Q`` of each solution.
     :param G: ``G`` of each solution.
     :param gamma: ``gamma`` of each solution (finite, >= 0).
-    :param max_checks: candidates given the full check per lookup (>= 1).
     """
 
-    def __init__(self, rmpc: RobustMPC, Q: np.ndarray, G: np.ndarray, gamma: np.ndarray, max_checks: int = MAX_CHECKS) -> None:
+    def __init__(self, rmpc: RobustMPC, Q: np.ndarray, G: np.ndarray, gamma: np.ndarray) -> None:
+        super().__init__(rmpc)
         n_x, n_u = rmpc.n_x, rmpc.n_u
         Q, G, gamma = (np.asarray(a, dtype=float) for a in (Q, G, gamma))
         if Q.ndim != 3 or Q.shape[1:] != (n_x, n_x) or len(Q) == 0:
@@ -81,51 +151,17 @@ class SolutionLibrary:
             raise ValueError(f"G must have shape ({len(Q)}, {n_u}, {n_x}), got {G.shape}")
         if gamma.shape != (len(Q),):
             raise ValueError(f"gamma must have shape ({len(Q)},), got {gamma.shape}")
-        if not (np.all(np.isfinite(Q)) and np.all(np.isfinite(G)) and np.all(np.isfinite(gamma)) and np.all(gamma >= 0)):
+        if not (np.isfinite(Q).all() and np.isfinite(G).all() and np.isfinite(gamma).all() and (gamma >= 0).all()):
             raise ValueError("Q, G and gamma must be finite, gamma >= 0")
-        if not np.allclose(Q, np.swapaxes(Q, 1, 2), rtol=0.0, atol=1e-12 * max(1.0, float(np.abs(Q).max()))):
+        if float(np.abs(Q - np.swapaxes(Q, 1, 2)).max()) > 1e-12 * max(1.0, float(np.abs(Q).max())):
             raise ValueError("every Q must be symmetric")
-        if isinstance(max_checks, bool) or not isinstance(max_checks, int) or max_checks < 1:
-            raise ValueError(f"max_checks must be an integer >= 1, got {max_checks!r}")
         try:
-            L = np.linalg.cholesky(Q)
+            np.linalg.cholesky(Q)
         except np.linalg.LinAlgError:
             raise ValueError("every Q must be positive definite") from None
         F = np.swapaxes(np.linalg.solve(Q, np.swapaxes(G, 1, 2)), 1, 2)  # G Q^-1 (Q symmetric)
-        self.rmpc = rmpc
-        self.max_checks = max_checks
         self.Q, self.G, self.gamma = Q, G, gamma
-        self.results = [RMPCResult(F[k], float(gamma[k]), True, "library", 0.0, Q[k], G[k]) for k in range(len(Q))]
-        self._inverse_factors = np.linalg.inv(L)  # ||L^-1 x||^2 = x^T Q^-1 x
-        self._usage = np.array([rmpc.input_usage(r) for r in self.results])
-        self._H = np.concatenate([np.broadcast_to(np.eye(n_x), (len(Q), n_x, n_x)), F], axis=1) @ L
-
-    def __len__(self) -> int:
-        return len(self.results)
-
-    def find(self, x: np.ndarray, ellipsoid: np.ndarray | None) -> RMPCResult | None:
-        """A stored solution rescaled to certify deviation ``x`` and ``ellipsoid`` (``RobustMPC.rescaled``), or None.
-
-        The scale each solution needs (``x^T Q^-1 x``) and its input limits are computed for all solutions at
-        once; then, smallest scale first, the output condition in batches, and the full check for at most
-        ``max_checks`` that pass it; the first to pass that is returned."""
-        v = self._inverse_factors @ np.asarray(x, dtype=float)
-        alpha = np.einsum("ki,ki->k", v, v)
-        fits = np.flatnonzero(alpha * self._usage <= 1.0)
-        fits = fits[np.argsort(alpha[fits], kind="stable")]
-        checked = 0
-        for start in range(0, fits.size, _BATCH):  # batches in order of scale: the first usually has a pass
-            batch = fits[start : start + _BATCH]
-            if ellipsoid is not None:
-                batch = batch[alpha[batch] * self.rmpc.output_gains(ellipsoid, self._H[batch]) <= 1.0]
-            for k in batch:
-                scaled = self.rmpc.rescaled(x, ellipsoid, self.results[k])
-                if scaled is not None:
-                    return scaled
-                checked += 1
-                if checked == self.max_checks:
-                    return None
-        return None
+        self.add([RMPCResult(F[k], float(gamma[k]), True, "library", 0.0, Q[k], G[k]) for k in range(len(Q))])
 
     # ------------------------------------------------------------------ files
     def save(self, path: str | Path = LIBRARY_PATH) -> Path:
@@ -144,7 +180,7 @@ class SolutionLibrary:
         return path
 
     @classmethod
-    def load(cls, rmpc: RobustMPC, path: str | Path = LIBRARY_PATH, **kwargs: Any) -> SolutionLibrary | None:
+    def load(cls, rmpc: RobustMPC, path: str | Path = LIBRARY_PATH) -> SolutionLibrary | None:
         """The library at ``path`` if it was built for ``rmpc`` (same :func:`fingerprint`), else None (also when
         the file does not exist).  A file whose arrays do not match their checksum raises ``ValueError``."""
         path = Path(path)
@@ -162,7 +198,7 @@ class SolutionLibrary:
                 if str(data["checksum"]) != _checksum(*arrays):
                     raise ValueError(f"{path}: the stored solutions do not match their checksum (damaged file)")
             _LOADED[key] = arrays
-        return cls(rmpc, *arrays, **kwargs)
+        return cls(rmpc, *arrays)
 
 
 _LOADED: dict[tuple[str, int, str], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -223,9 +259,9 @@ def build(episodes: tuple[tuple[str, str, int, int], ...] = BUILD_EPISODES, max_
             while env.agents:
                 observations, *_ = env.step(pursuers({a: observations[a] for a in env.unwrapped.pursuers}))
         env.close()
+        del rmpc.solve  # back to the class's method
     if rmpc is None:
         raise ValueError("episodes must not be empty")
-    del rmpc.solve
     return SolutionLibrary(rmpc, np.array(Q), np.array(G), np.array(gamma))
 
 
@@ -242,4 +278,4 @@ def main(argv: list[str] | None = None) -> None:
 if __name__ == "__main__":
     main()
 
-__all__ = ["LIBRARY_PATH", "SolutionLibrary", "build", "fingerprint"]
+__all__ = ["LIBRARY_PATH", "SolutionLibrary", "SolutionSet", "build", "fingerprint"]

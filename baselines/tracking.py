@@ -38,10 +38,9 @@ from pursuit_env.scenario import Scenario
 from .common import discrete_lqr, input_limits
 from .planner import Planner, PlanResult
 from .rmpc import RMPCResult, RobustMPC, default_weights
-from .solution_library import SolutionLibrary, fingerprint
+from .solution_library import SolutionLibrary, SolutionSet, fingerprint
 
 RESOLVE_MODES = ("every_step", "certified")
-_POOL_CHECKS = 4  # full certificate checks of pooled solutions per pursuer and step (~0.1 ms each)
 FALLBACK_KINDS = ("planner", "previous_gain", "backoff", "hover")
 
 
@@ -161,9 +160,9 @@ class SafeTracker(Tracker):
             raise ValueError(f"max_backoffs must be an integer >= 0, got {max_backoffs!r}")
         self.resolve = resolve
         self.max_backoffs = max_backoffs
-        super().__init__(scenario, uncertainty, r_min, r_max, eps)
+        # built before Tracker.__init__ resets the episode state, which holds a pool of this controller's solutions
         self.rmpc = RobustMPC.from_uncertainty(
-            uncertainty, self.state_weight, self.input_weight, input_limits=self.limits, **(rmpc_options or {})
+            uncertainty, *default_weights(), input_limits=input_limits(scenario), **(rmpc_options or {})
         )
         if isinstance(library, str):
             if library != "default":
@@ -174,6 +173,7 @@ class SafeTracker(Tracker):
         elif library is not None and library.rmpc is not self.rmpc and fingerprint(library.rmpc) != fingerprint(self.rmpc):
             raise ValueError("library was built for a different controller (model, box, weights or limits)")
         self.library: SolutionLibrary | None = library
+        super().__init__(scenario, uncertainty, r_min, r_max, eps)
 
     fallback_kinds = FALLBACK_KINDS
 
@@ -181,9 +181,7 @@ class SafeTracker(Tracker):
         super().reset()
         self.previous: list[RMPCResult | None] = [None] * self.scenario.n_pursuers
         self.ellipses: list[np.ndarray | None] = [None] * self.scenario.n_pursuers
-        self.pool: list[RMPCResult] = []  # the team's most recent feasible solutions, oldest first
-        self._pool_factors: list[np.ndarray] = []  # L^-1 with L L^T = Q for each, so that ||L^-1 x||^2 = x^T Q^-1 x
-        self._pool_usage: list[float] = []  # RobustMPC.input_usage of each
+        self.pool = SolutionSet(self.rmpc, max_size=self.pool_size)  # the team's most recent feasible solves
         self.reused = 0
         self.library_hits = 0
 
@@ -263,52 +261,21 @@ class SafeTracker(Tracker):
         return self._hover(i, state), hover, None, False, seconds
 
     def _reuse(self, i: int, x: np.ndarray, ellipse: np.ndarray) -> RMPCResult | None:
-        """A certified solution for deviation ``x`` and ``ellipse`` without solving: the pursuer's last one, else
-        one of the team's pool (at most ``_POOL_CHECKS`` full checks, smallest scale first), each rescaled to
-        ``x`` (``RobustMPC.rescaled``)."""
+        """A certified solution for deviation ``x`` and ``ellipse`` without solving, rescaled to ``x``: the pursuer's
+        last one, else the team's pool, else the library (each at the smallest scale that certifies it)."""
         previous = self.previous[i]
-        if previous is not None:
-            scaled = self.rmpc.rescaled(x, ellipse, previous)
-            if scaled is not None:
-                self.previous[i] = scaled
-                return scaled
-        if self.pool:
-            found = self._from_pool(i, x, ellipse)
-            if found is not None:
-                return found
-        if self.library is not None:
+        found = None if previous is None else self.rmpc.rescaled(x, ellipse, previous)
+        if found is None:
+            found = self.pool.find(x, ellipse, skip=previous)
+            self.reused += found is not None
+        if found is None and self.library is not None:
             found = self.library.find(x, ellipse)
-            if found is not None:
-                self.previous[i] = found
-                self.library_hits += 1
-                return found
-        return None
-
-    def _from_pool(self, i: int, x: np.ndarray, ellipse: np.ndarray) -> RMPCResult | None:
-        """One of the team's pooled solutions other than pursuer ``i``'s last one, rescaled to ``x``, or None."""
-        previous = self.previous[i]
-        v = np.stack(self._pool_factors) @ x
-        alpha = np.einsum("ki,ki->k", v, v)  # the scale each pooled solution needs to hold x
-        fits = np.flatnonzero(alpha * np.array(self._pool_usage) <= 1.0)
-        for k in fits[np.argsort(alpha[fits], kind="stable")][:_POOL_CHECKS]:
-            if self.pool[k] is previous:
-                continue
-            scaled = self.rmpc.rescaled(x, ellipse, self.pool[k])
-            if scaled is not None:
-                self.previous[i] = scaled
-                self.reused += 1
-                return scaled
-        return None
+            self.library_hits += found is not None
+        if found is not None:
+            self.previous[i] = found
+        return found
 
     def _remember(self, i: int, result: RMPCResult) -> None:
         """Pursuer ``i``'s new feasible solution, also offered to the team (the pool keeps the newest)."""
         self.previous[i] = result
-        if self.pool_size:
-            try:
-                factor = np.linalg.inv(np.linalg.cholesky(result.Q))
-            except np.linalg.LinAlgError:  # not positive definite: its certificate could never hold
-                return
-            self.pool.append(result)
-            self._pool_factors.append(factor)
-            self._pool_usage.append(self.rmpc.input_usage(result))
-            del self.pool[: -self.pool_size], self._pool_factors[: -self.pool_size], self._pool_usage[: -self.pool_size]
+        self.pool.add([result])

@@ -171,7 +171,7 @@ def test_pooled_solutions_are_certified_for_the_state_they_are_used_at(library):
     assert tracker.reused > 0 if library is None else tracker.library_hits > 0  # teammates' / stored solutions were taken
     assert len(tracker.pool) <= tracker.pool_size
     controller.reset()
-    assert tracker.pool == [] and tracker.reused == 0 and tracker.library_hits == 0  # nothing carries over
+    assert len(tracker.pool) == 0 and tracker.reused == 0 and tracker.library_hits == 0  # nothing carries over
 
 
 def test_bad_arguments():

@@ -10,7 +10,7 @@ import pytest
 
 import pursuit_env
 from baselines.rmpc import RobustMPC, default_weights
-from baselines.solution_library import LIBRARY_PATH, SolutionLibrary, fingerprint
+from baselines.solution_library import LIBRARY_PATH, SolutionLibrary, SolutionSet, fingerprint
 from baselines.tracking import SafeTracker
 
 
@@ -94,6 +94,45 @@ def test_found_solutions_keep_the_state_in_E_and_the_safety_ellipse_under_vertex
     assert found >= 20
 
 
+def test_find_takes_the_smallest_scale_that_rescaled_certifies(shipped):
+    """``find`` is ``RobustMPC.rescaled`` over the whole set at once: its answer is the stored solution of smallest
+    scale that ``rescaled`` accepts, rescaled the same way (checked against a plain loop over 200 solutions)."""
+    rmpc = shipped.rmpc
+    subset = SolutionSet(rmpc)
+    subset.add(shipped.results[:200])
+    rng = np.random.default_rng(3)
+    found = 0
+    for _ in range(40):
+        x = np.concatenate([rng.uniform(-0.5, 0.5, 2), rng.uniform(-0.05, 0.05, 1), rng.uniform(-0.3, 0.3, 3)])
+        ellipse = np.diag(1 / rng.uniform(0.3, 1.0, 2) ** 2)
+        stored = enumerate(subset.results)
+        accepted = [(float(x @ np.linalg.solve(s.Q, x)), k) for k, s in stored if rmpc.rescaled(x, ellipse, s)]
+        got = subset.find(x, ellipse)
+        if not accepted:
+            assert got is None
+            continue
+        found += 1
+        alpha, k = min(accepted)
+        assert got.F is subset.results[k].F
+        np.testing.assert_allclose(got.Q, alpha * subset.results[k].Q, rtol=1e-9)
+    assert found >= 10
+
+
+def test_a_bounded_set_keeps_the_newest_and_skips_what_it_is_told(shipped):
+    pool = SolutionSet(shipped.rmpc, max_size=3)
+    pool.add(shipped.results[:2])
+    pool.add(shipped.results[2:5])
+    assert pool.results == shipped.results[2:5]
+    x = 0.01 * np.ones(6)
+    first = pool.find(x, None)
+    assert first is not None
+    second = pool.find(x, None, skip=next(r for r in pool.results if r.F is first.F))
+    assert second is not None and second.F is not first.F
+    empty = SolutionSet(shipped.rmpc, max_size=0)
+    empty.add(shipped.results[:3])
+    assert len(empty) == 0 and empty.find(x, None) is None
+
+
 def test_find_returns_none_when_nothing_fits(shipped):
     far = np.array([50.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # 50 m off: no ellipsoid within the input limits holds it
     assert shipped.find(far, np.eye(2)) is None
@@ -134,8 +173,8 @@ def test_bad_arguments_name_themselves(shipped):
         SolutionLibrary(shipped.rmpc, -Q, G, gamma)
     with pytest.raises(ValueError, match="finite"):
         SolutionLibrary(shipped.rmpc, Q, G, np.full_like(gamma, np.nan))
-    with pytest.raises(ValueError, match="max_checks"):
-        SolutionLibrary(shipped.rmpc, Q, G, gamma, max_checks=0)
+    with pytest.raises(ValueError, match="max_size"):
+        SolutionSet(shipped.rmpc, max_size=-1)
     with pytest.raises(ValueError, match="library must be"):
         _tracker(library="shipped")
 
