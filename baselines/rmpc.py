@@ -217,15 +217,6 @@ def scaled_result(result: RMPCResult, alpha: float) -> RMPCResult:
     return dataclasses.replace(result, Q=alpha * result.Q, G=G, gamma=alpha * result.gamma)
 
 
-def _largest_eigenvalues(S: np.ndarray) -> np.ndarray:
-    """Largest eigenvalue of each symmetric matrix in the stack ``S`` (..., n, n); closed form for n = 2 (the
-    horizontal output), where LAPACK's per-matrix call costs more than the arithmetic."""
-    if S.shape[-1] != 2:
-        return np.linalg.eigvalsh(S)[..., -1]
-    a, b, c = S[..., 0, 0], S[..., 0, 1], S[..., 1, 1]
-    return 0.5 * (a + c) + np.hypot(0.5 * (a - c), b)
-
-
 def _psd_factor(M: np.ndarray) -> np.ndarray:
     """``S`` with ``S^T S = M`` and only the rows of non-zero eigenvalues (shape (rank, n))."""
     w, V = np.linalg.eigh(M)
@@ -338,6 +329,14 @@ class RobustMPC:
         self._cert_signs = (
             np.array(list(itertools.product((-1.0, 1.0), repeat=len(out)))) if 2 ** len(out) <= _MAX_CERT_VERTICES else None
         )
+        # C [A_v | B_v] at each of those vertices, shape (V, n_y, n_x + n_u): the output maps of output_grams
+        self._vertex_outputs = None
+        if self._cert_signs is not None:
+            rows, cols, bounds = self._cert_terms
+            D = np.broadcast_to(self._D, (len(self._cert_signs), *self._D.shape)).copy()
+            for m, (i, j) in enumerate(zip(rows, cols, strict=True)):
+                D[:, i, j] += self._cert_signs[:, m] * bounds[m]
+            self._vertex_outputs = C @ D
 
     def __getstate__(self) -> dict:
         """Pickle without the compiled problems (they hold solver objects); they are rebuilt on the next solve."""
@@ -598,10 +597,16 @@ class RobustMPC:
     def input_usage(self, result: RMPCResult) -> float:
         """``max_j (F Q F^T)_jj / u_max_j^2``: the largest input over ``E(Q)`` relative to its limit, squared
         (0 without input limits).  A solve guarantees <= 1; it scales with ``Q``."""
-        if result.F is None or result.Q is None or self.input_limits is None or not self._limited.size:
+        if result.F is None or result.Q is None:
             return 0.0
-        F = result.F[self._limited]
-        return float(np.max(np.einsum("ij,jk,ik->i", F, result.Q, F) / self.input_limits[self._limited] ** 2))
+        return float(self.input_usages(result.F[None], result.Q[None])[0])
+
+    def input_usages(self, F: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        """:meth:`input_usage` of many solutions: gains ``F`` (K, n_u, n_x) and ``Q`` (K, n_x, n_x); shape (K,)."""
+        if self.input_limits is None or not self._limited.size:
+            return np.zeros(len(F))
+        Fl = F[:, self._limited]
+        return np.max(np.einsum("kij,kjl,kil->ki", Fl, Q, Fl) / self.input_limits[self._limited] ** 2, axis=1)
 
     def rescaled(
         self, x: np.ndarray, ellipsoid: np.ndarray | None, result: RMPCResult, tol: float = 1e-7
@@ -671,6 +676,48 @@ class RobustMPC:
     def output_gains(self, ellipsoid: np.ndarray, H: np.ndarray) -> np.ndarray:
         """:meth:`_output_gain` of many solutions at once: ``H[k] = [I; F_k] L_k`` (shape (K, n_x + n_u, n_x), so
         that ``[x; u] = H[k] v`` with ``||v|| <= 1`` sweeps ``E(Q_k)``); returns shape (K,)."""
+        grams = self.output_grams(H)
+        if grams is not None:
+            return self.gram_gains(ellipsoid, grams)
+        Le = self._ellipsoid_factor(ellipsoid)
+        LeC = Le.T @ self.C
+        T0 = (LeC @ self._D) @ H  # Q_eps^1/2-weighted output map at the nominal model, shape (K, n_y, n_x)
+        rows, cols, bounds = self._cert_terms
+        # too many vertices: ||T0|| + sum_l ||dT_l|| bounds every model; entry (i, j) of the box moves output
+        # row-block LeC[:, i] by row j of H
+        dT = bounds[None, :, None, None] * LeC[:, rows].T[None, :, :, None] * H[:, cols][:, :, None, :]
+        return (np.linalg.norm(T0, 2, axis=(1, 2)) + np.linalg.norm(dT, 2, axis=(2, 3)).sum(axis=1)) ** 2
+
+    def output_grams(self, H: np.ndarray) -> np.ndarray | None:
+        """The part of Proposition 2's check that does not depend on the safety ellipsoid, for solutions
+        ``H[k] = [I; F_k] L_k`` (shape (K, n_x + n_u, n_x)): ``W[k, v] = Y Y^T`` with ``Y = C [A_v | B_v] H[k]`` at
+        each vertex ``v`` of the entries with ``C e_i != 0``, shape (K, V, n_y, n_y); None when there are too many
+        vertices (:meth:`output_gains` then uses its triangle-inequality bound).
+
+        ``Y v`` with ``||v|| <= 1`` sweeps the next outputs from ``E(Q_k)`` under model ``v``, so the output gain of
+        :meth:`_output_gain` is ``max_v lambda_max(Le^T W[k, v] Le)`` (``Q_eps = Le Le^T``): :meth:`gram_gains`.
+        A set of stored solutions keeps ``W`` and pays only that per ellipsoid (what ``SolutionSet.find`` does)."""
+        if self._vertex_outputs is None:
+            return None
+        Y = self._vertex_outputs[None] @ H[:, None]  # (K, V, n_y, n_x)
+        return Y @ np.swapaxes(Y, -1, -2)
+
+    def gram_gains(self, ellipsoid: np.ndarray, grams: np.ndarray) -> np.ndarray:
+        """Output gains ``max_v lambda_max(Le^T W[k, v] Le)`` from :meth:`output_grams`' ``W`` (K, V, n_y, n_y) for
+        ``ellipsoid`` ``Q_eps = Le Le^T``; shape (K,).  For ``n_y = 2`` the congruence and the eigenvalue are written
+        out (``Le = [[p, 0], [q, r]]``), element-wise over the stack."""
+        Le = self._ellipsoid_factor(ellipsoid)
+        if self.n_y != 2:
+            return np.linalg.eigvalsh(Le.T @ grams @ Le)[..., -1].max(axis=-1)
+        (p, _), (q, r) = Le
+        a, b, c = grams[..., 0, 0], grams[..., 0, 1], grams[..., 1, 1]
+        s00 = p * p * a + 2.0 * p * q * b + q * q * c
+        s01 = (p * b + q * c) * r
+        s11 = r * r * c
+        return (0.5 * (s00 + s11) + np.hypot(0.5 * (s00 - s11), s01)).max(axis=-1)
+
+    def _ellipsoid_factor(self, ellipsoid: np.ndarray) -> np.ndarray:
+        """Lower Cholesky factor of a valid ``Q_eps`` (the ``ValueError`` of :meth:`solve` otherwise)."""
         E = _check_matrix("ellipsoid", ellipsoid, (self.n_y, self.n_y))
         try:
             Le = np.linalg.cholesky(0.5 * (E + E.T))
@@ -678,14 +725,4 @@ class RobustMPC:
             Le = None
         if Le is None or float(np.abs(E - E.T).max()) > 1e-8 * max(1.0, float(np.abs(E).max())):
             self._check_ellipsoid(E)  # raises the ValueError that solve() would
-        LeC = Le.T @ self.C
-        T0 = (LeC @ self._D) @ H  # Q_eps^1/2-weighted output map at the nominal model, shape (K, n_y, n_x)
-        rows, cols, bounds = self._cert_terms
-        if rows.size == 0:
-            return np.linalg.norm(T0, 2, axis=(1, 2)) ** 2
-        # the uncertain parts, (K, m, n_y, n_x): entry (i, j) of the box moves output row-block LeC[:, i] by row j of H
-        dT = bounds[None, :, None, None] * LeC[:, rows].T[None, :, :, None] * H[:, cols][:, :, None, :]
-        if self._cert_signs is None:  # too many vertices: ||T0|| + sum_l ||dT_l|| bounds every model
-            return (np.linalg.norm(T0, 2, axis=(1, 2)) + np.linalg.norm(dT, 2, axis=(2, 3)).sum(axis=1)) ** 2
-        T = T0[:, None] + np.einsum("vm,kmyx->kvyx", self._cert_signs, dT)  # every vertex, (K, 2^m, n_y, n_x)
-        return _largest_eigenvalues(T @ np.swapaxes(T, -1, -2)).max(axis=1)
+        return Le

@@ -434,3 +434,17 @@ def test_unlimited_inputs_may_be_marked_inf_and_zero_input_weight_is_allowed():
     reach = np.sqrt(np.einsum("ij,jk,ik->i", r.F, r.Q, r.F))
     assert np.all(reach[1:] <= 0.3 * (1 + 1e-6))
     assert c.problem(True).var_dict["X"].shape == (3, 3)
+
+
+def test_output_gains_from_gram_matrices_equal_the_largest_vertex_gain(fast):
+    """Proposition 2's gain from the stored Gram matrices (what solution sets keep) is the plain definition:
+    ``max over vertex models of ||Q_eps^1/2 C (A_v + B_v F) L||_2^2`` for ``Q = L L^T``."""
+    rng = np.random.default_rng(5)
+    results = [fast.solve(_start(*rng.uniform(0.1, 0.6, 2)), ELLIPSE) for _ in range(6)]
+    H = np.array([np.vstack([np.eye(6), r.F]) @ np.linalg.cholesky(r.Q) for r in results if r.feasible])
+    assert len(H) >= 4
+    for E in (ELLIPSE, np.diag([4.0, 1.0]), np.array([[2.0, 0.7], [0.7, 1.0]])):
+        Le = np.linalg.cholesky(E)
+        want = [max(np.linalg.norm(Le.T @ fast.C @ np.hstack([Av, Bv]) @ h, 2) ** 2 for Av, Bv in _vertex_models()) for h in H]
+        np.testing.assert_allclose(fast.output_gains(E, H), want, rtol=1e-10)
+        np.testing.assert_allclose(fast.gram_gains(E, fast.output_grams(H)), want, rtol=1e-10)

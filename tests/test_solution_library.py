@@ -10,7 +10,7 @@ import pytest
 
 import pursuit_env
 from baselines.rmpc import RobustMPC, default_weights
-from baselines.solution_library import LIBRARY_PATH, SolutionLibrary, SolutionSet, fingerprint
+from baselines.solution_library import LIBRARY_PATH, SolutionLibrary, SolutionSet, fingerprint, symmetries
 from baselines.tracking import SafeTracker
 
 
@@ -33,8 +33,9 @@ def test_the_shipped_library_fits_every_built_in_scenario(scenario):
     assert _tracker(scenario, library=None).library is None
 
 
-def test_every_stored_solution_satisfies_theorem_1_at_every_vertex_and_the_input_limits(shipped):
-    rmpc = shipped.rmpc
+def _theorem1_worst(rmpc: RobustMPC, Q: np.ndarray, G: np.ndarray, gamma: np.ndarray) -> float:
+    """Smallest eigenvalue (relative to the matrix size) of Theorem 1's LMI over every vertex of the box and every
+    solution ``(Q[k], G[k], gamma[k])``."""
     n_x = rmpc.n_x
     w, V = np.linalg.eigh(rmpc.state_weight)
     Qh = (V * np.sqrt(w)) @ V.T
@@ -45,23 +46,80 @@ def test_every_stored_solution_satisfies_theorem_1_at_every_vertex_and_the_input
         for s, (i, j) in zip(signs, rmpc.entries, strict=True):
             D[i, j] += s * rmpc.delta[i, j]
         vertices.append(D)
+    vertices = np.array(vertices)
+    r_q, r_u = Qh.shape[0], Rh.shape[0]
+    offsets = [0, n_x, 2 * n_x, 2 * n_x + r_q, 2 * n_x + r_q + r_u]
     worst = np.inf
-    for Q, G, gamma in zip(shipped.Q, shipped.G, shipped.gamma, strict=True):
-        Z = np.vstack([Q, G])
-        r_q, r_u = Qh.shape[0], Rh.shape[0]
-        for D in vertices:
-            M = np.zeros((2 * n_x + r_q + r_u,) * 2)
-            AQBG = D @ Z
-            blocks = {(0, 0): Q, (1, 0): AQBG, (1, 1): Q, (2, 0): Qh @ Q, (3, 0): Rh @ G}
-            offsets = [0, n_x, 2 * n_x, 2 * n_x + r_q, 2 * n_x + r_q + r_u]
-            for (r, c), block in blocks.items():
-                M[offsets[r] : offsets[r + 1], offsets[c] : offsets[c + 1]] = block
-                M[offsets[c] : offsets[c + 1], offsets[r] : offsets[r + 1]] = block.T
-            M[offsets[2] :, offsets[2] :] += gamma * np.eye(r_q + r_u)
-            worst = min(worst, float(np.linalg.eigvalsh(M)[0]) / max(1.0, float(np.abs(M).max())))
-    assert worst >= -1e-7  # Clarabel's tolerances are 1e-8
-    usage = np.array([rmpc.input_usage(r) for r in shipped.results])
-    assert usage.max() <= 1.0 + 1e-6
+    for Qk, Gk, gk in zip(Q, G, gamma, strict=True):
+        M = np.zeros((len(vertices), offsets[-1], offsets[-1]))
+        blocks = {(0, 0): Qk, (1, 0): vertices @ np.vstack([Qk, Gk]), (1, 1): Qk, (2, 0): Qh @ Qk, (3, 0): Rh @ Gk}
+        for (r, c), block in blocks.items():
+            M[..., offsets[r] : offsets[r + 1], offsets[c] : offsets[c + 1]] = block
+            M[..., offsets[c] : offsets[c + 1], offsets[r] : offsets[r + 1]] = np.swapaxes(block, -1, -2)
+        M[:, offsets[2] :, offsets[2] :] += gk * np.eye(r_q + r_u)
+        scale = np.maximum(1.0, np.abs(M).max(axis=(1, 2)))
+        worst = min(worst, float((np.linalg.eigvalsh(M)[:, 0] / scale).min()))
+    return worst
+
+
+def test_every_stored_solution_satisfies_theorem_1_at_every_vertex_and_the_input_limits(shipped):
+    assert _theorem1_worst(shipped.rmpc, shipped.Q, shipped.G, shipped.gamma) >= -1e-7  # Clarabel's tolerances: 1e-8
+    usage = np.array([shipped.rmpc.input_usage(r) for r in shipped.results])
+    assert usage.max() <= 1.0 + 1e-12  # build() stores solutions over the limits by solver accuracy scaled to them
+
+
+def test_the_quadrotor_problem_has_the_16_symmetries_of_the_square_times_the_altitude_flip(shipped):
+    rmpc = shipped.rmpc
+    maps = symmetries(rmpc)
+    assert len(maps) == 16
+    assert np.array_equal(maps[0].T, np.eye(6)) and np.array_equal(maps[0].S, np.eye(3))
+    for T, S, R in maps:
+        assert np.array_equal(T @ rmpc.A @ T.T, rmpc.A) and np.array_equal(T @ rmpc.B @ S.T, rmpc.B)
+        assert np.array_equal(np.abs(T) @ rmpc.delta @ np.abs(np.block([[T, 0 * rmpc.B], [0 * rmpc.B.T, S]])).T, rmpc.delta)
+        assert np.array_equal(rmpc.C @ T, R @ rmpc.C)
+    # a box that bounds roll's effect more loosely than pitch's breaks the x/y swap: the 4 axis flips x altitude flip
+    delta = rmpc.delta.copy()
+    delta[4, 6 + 1] *= 2.0
+    lopsided = RobustMPC(rmpc.A, rmpc.B, delta, *default_weights(), rmpc.input_limits)
+    assert len(symmetries(lopsided)) == 8
+
+
+def test_images_of_stored_solutions_satisfy_theorem_1_and_the_limits(shipped):
+    rmpc = shipped.rmpc
+    pick = np.arange(0, len(shipped), 25)
+    images = [shipped.image(int(k), s) for s in range(len(shipped.maps)) for k in pick]
+    Q, G, gamma = (np.array([getattr(r, name) for r in images]) for name in ("Q", "G", "gamma"))
+    assert _theorem1_worst(rmpc, Q, G, gamma) >= -1e-7
+    assert max(rmpc.input_usage(r) for r in images) <= 1.0 + 1e-12
+
+
+def test_searching_mirrored_steps_equals_searching_stored_images(shipped):
+    """``SolutionLibrary.find`` runs the originals on mirrored steps; a plain set holding every image explicitly
+    (in the same symmetry-major order) must choose the same solution at the same scale."""
+    rmpc = shipped.rmpc
+    originals = SolutionLibrary(rmpc, *(a[:60] for a in _arrays(shipped)))
+    explicit = SolutionSet(rmpc)
+    explicit.add([originals.image(k, s) for s in range(len(originals.maps)) for k in range(len(originals))])
+    plain = SolutionLibrary(rmpc, *(a[:60] for a in _arrays(shipped)), symmetric=False)
+    rng = np.random.default_rng(11)
+    found = images_chosen = 0
+    for _ in range(60):
+        x = np.concatenate([rng.uniform(-0.6, 0.6, 2), rng.uniform(-0.05, 0.05, 1), rng.uniform(-0.4, 0.4, 3)])
+        a, b = rng.uniform(0.3, 1.0, 2)
+        angle = rng.uniform(0, np.pi)
+        R = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+        ellipse = R @ np.diag([1 / a**2, 1 / b**2]) @ R.T
+        got, want, base = originals.find(x, ellipse), explicit.find(x, ellipse), plain.find(x, ellipse)
+        assert (got is None) == (want is None)
+        if got is None:
+            assert base is None
+            continue
+        found += 1
+        images_chosen += base is None or not np.array_equal(got.F, base.F)  # an image at a smaller scale
+        np.testing.assert_allclose(got.Q, want.Q, rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(got.F, want.F, rtol=1e-9, atol=1e-15)
+        assert rmpc.rescaled(x, ellipse, got, tol=1e-6) is not None
+    assert found >= 15 and images_chosen >= 5  # the images cover steps, or cover them tighter, than the originals
 
 
 def test_found_solutions_keep_the_state_in_E_and_the_safety_ellipse_under_vertex_models(shipped):
