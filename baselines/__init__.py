@@ -13,11 +13,18 @@ from typing import Any
 
 from .greedy import GreedyPursuers
 from .nominal_mpc import NominalMPCPursuers
-from .reference import EntryHoverPursuers, PaperReferencePursuers, ReferencePursuers, UniformPerimeterPursuers
+from .reference import (
+    EntryHoverPursuers,
+    LloydReferencePursuers,
+    PaperReferencePursuers,
+    ReferencePursuers,
+    UniformPerimeterPursuers,
+)
 
 PURSUER_POLICIES: dict[str, Callable[..., Any]] = {
     "reference": ReferencePursuers,
     "reference_paper": PaperReferencePursuers,
+    "reference_lloyd": LloydReferencePursuers,
     "nominal_mpc": NominalMPCPursuers,
     "greedy": GreedyPursuers,
     "entry_hover": EntryHoverPursuers,
@@ -36,6 +43,7 @@ __all__ = [
     "PURSUER_POLICIES",
     "EntryHoverPursuers",
     "GreedyPursuers",
+    "LloydReferencePursuers",
     "NominalMPCPursuers",
     "PaperReferencePursuers",
     "ReferencePursuers",

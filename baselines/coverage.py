@@ -53,6 +53,7 @@ __all__ = [
     "LloydStep",
     "assign_targets",
     "boundary_lloyd",
+    "boundary_minimax",
     "capture_cost",
     "centroidal_voronoi",
     "emergence_points",
@@ -668,3 +669,89 @@ def boundary_lloyd(
             break
     labels = np.argmin(np.abs(offsets(g)), axis=1)
     return shapely.get_coordinates(shapely.line_interpolate_point(ring, g)), labels
+
+
+def boundary_minimax(
+    ring: shapely.LinearRing,
+    exits: np.ndarray,
+    generators: np.ndarray,
+    spacing: float = 0.05,
+    max_iter: int = 100,
+    restart: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The circumcentre law of Cortes and Bullo (2005) on a closed curve: generators held on ``ring`` minimise the
+    largest distance from the points ``exits`` to their nearest generator -- the disk-covering (worst-case)
+    counterpart of Lloyd's mean-square cost of :func:`boundary_lloyd`.
+
+    Against an evader that picks where it comes out (``exits``: the zone-boundary points it can have reached, e.g.
+    from :func:`emergence_points` on the zone's own boundary), the largest distance is what the nearest pursuer is
+    away when it does.  Positions are ring samples every ``spacing`` metres of arc length (discrete, so each step is
+    exact).  Each step assigns every exit to its nearest generator (plane distance) and moves each generator to the
+    ring sample that minimises the largest distance to its cell (the cell's constrained circumcentre), only if that
+    is strictly smaller; a generator whose cell is empty is moved next to the exit farthest from every other
+    generator.  Neither move increases any exit's distance to its nearest generator, so the largest distance never
+    increases; the iteration stops when nothing moves.
+
+    The law is local: from generators far from the exits it can stop with some of them covering next to nothing.
+    So it also runs from Gonzalez's farthest-point placement (the 1-centre of all exits, then repeatedly the ring
+    sample nearest the exit farthest from those placed; within a factor 2 of the optimum) and returns that result
+    instead when its largest distance is smaller by more than ``spacing / 2`` (the discretisation), so that a
+    warm-started caller keeps its configuration otherwise (``restart=False``: the law alone).
+
+    :param ring: the closed curve the generators are held on, e.g. the boundary of the zone dilated by the
+        planner's clearance.
+    :param exits: the points to cover, shape (m, 2), m >= 1.
+    :param generators: starting positions, shape (n, 2), n >= 1 (moved to their nearest ring sample).
+    :param spacing: arc length between the ring samples, metres (> 0).
+    :param max_iter: maximum number of steps of each run (>= 1).
+    :param restart: also run from the farthest-point placement and keep the better result.
+    :returns: ``(targets, labels)``: final positions on the ring, shape (n, 2), and each exit's generator (m,).
+    """
+    points = _points("exits", exits, single=False)
+    if not len(points):
+        raise ValueError("exits must hold at least one point")
+    start = _points("generators", generators, single=False)
+    if not len(start):
+        raise ValueError("generators must hold at least one point")
+    if not (np.isfinite(spacing) and spacing > 0):
+        raise ValueError(f"spacing must be a finite number > 0, got {spacing!r}")
+    if int(max_iter) < 1:
+        raise ValueError(f"max_iter must be >= 1, got {max_iter!r}")
+    candidates, _ = _ring_samples(ring, float(spacing))
+    distance = np.linalg.norm(candidates[:, None, :] - points[None, :, :], axis=2)  # (candidates, exits)
+    nearest = np.argmin(np.linalg.norm(candidates[:, None] - start[None], axis=2), axis=0)
+    g = warm = _circumcentre_steps(distance, nearest, max_iter)
+    if restart:
+        placed = [int(np.argmin(distance.max(axis=1)))]
+        while len(placed) < len(start):
+            placed.append(int(np.argmin(distance[:, int(np.argmax(distance[placed].min(axis=0)))])))
+        fresh = _circumcentre_steps(distance, np.array(placed), max_iter)
+        if distance[fresh].min(axis=0).max() < distance[warm].min(axis=0).max() - spacing / 2:
+            g = fresh
+    return candidates[g].copy(), np.argmin(distance[g], axis=0)
+
+
+def _circumcentre_steps(distance: np.ndarray, g: np.ndarray, max_iter: int) -> np.ndarray:
+    """:func:`boundary_minimax`'s iteration on the candidate-to-exit ``distance`` matrix from candidate indices
+    ``g``; returns the final indices."""
+    n = len(g)
+    for _ in range(int(max_iter)):
+        labels = np.argmin(distance[g], axis=0)
+        nxt = g.copy()
+        for k in range(n):
+            own = labels == k
+            if not own.any():
+                continue
+            radii = distance[:, own].max(axis=1)
+            best = int(np.argmin(radii))
+            if radii[best] < radii[g[k]]:
+                nxt[k] = best
+        for k in np.flatnonzero(np.bincount(labels, minlength=n) == 0):  # one at a time, as in boundary_lloyd
+            others = np.delete(nxt, k)
+            if len(others):
+                farthest = int(np.argmax(distance[others].min(axis=0)))
+                nxt[k] = int(np.argmin(distance[:, farthest]))
+        if np.array_equal(nxt, g):
+            break
+        g = nxt
+    return g

@@ -15,19 +15,22 @@ Each step, from the pursuers' observations only:
 
 Re-solving, fallbacks and their counts are those of ``baselines.tracking.SafeTracker``.
 
-Coverage density (our decision; README "Reference vs the simpler coverage rules" has the measurements).  The
+Coverage rule (our decision; README "Reference vs the simpler coverage rules" has the measurements).  The
 paper's Algorithm 2 covers ``R_j`` with the uniform density (``coverage="area"``, registered as
-``reference_paper``).  The default, ``coverage="boundary"``, is Remark 1 with the density of the emergence point:
-capture can only happen after the evader crosses ``dZ_j``, so Lloyd's iteration runs in arc length along the
-waiting ring (the zone dilated by the clearance), over its part next to ``dZ_j ∩ R_j``
-(``baselines.coverage.boundary_lloyd``; its cells and centroids live on the ring, so Proposition 1's projection is
-built in).  Over the whole boundary it spreads the pursuers evenly; while ``R_j`` holds part of the boundary it
-concentrates them there.  Measured on ``paper`` with worst-case models, the area density left the pursuers
-farther from the emergence point than an even spread along the boundary; the boundary density is closer than the
-even spread against ``hide`` on every seed set tried, but not against ``waypoints`` (a tie within noise: it wins on
-seeds 0-49 and loses on 1000-1049; the README has the paired figures).  ``lead``
-(seconds, ours; default 0, the paper's ``R_j(t)``) covers the reachable set ``lead`` seconds ahead,
-``B(e(tau), v_max (t - tau + lead))``; 2, 4 and 6 s were tried and did not help.
+``reference_paper``), then projects the centroids to the boundary.  But capture can only happen after the evader
+crosses ``dZ_j``, and it chooses where: what matters is how far the nearest pursuer is from the point where it comes
+out.  The default, ``coverage="minimax"``, holds the pursuers on the waiting ring (the zone dilated by the
+clearance) where they minimise the largest distance from the reachable exit points ``dZ_j ∩ R_j`` to the nearest
+pursuer: the circumcentre law of Cortes and Bullo (2005), the worst-case counterpart of Lloyd's iteration
+(``baselines.coverage.boundary_minimax``, warm-started from the previous step).  ``coverage="boundary"``
+(registered as ``reference_lloyd``) is Lloyd's iteration in arc length along the ring over the same part of the
+boundary (Remark 1 with the density of the emergence point, ``baselines.coverage.boundary_lloyd``): over the
+whole boundary it spreads the pursuers evenly in arc length, which on the L-shaped zone of ``paper`` leaves the
+farthest boundary point 0.98-1.13 m from the nearest of three pursuers, depending on where the spread starts,
+against about 0.9 m for the minimax placement.  Measured on ``paper`` with worst-case models, the minimax rule
+brings the nearest pursuer closer at emergence than the even spread, the Lloyd rules and waiting at the entry,
+against both ``waypoints`` and ``hide``.  ``lead`` (seconds, ours; default 0, the paper's ``R_j(t)``) covers the
+reachable set ``lead`` seconds ahead, ``B(e(tau), v_max (t - tau + lead))``.
 """
 
 from __future__ import annotations
@@ -42,12 +45,16 @@ from .common import TeamKnowledge, inputs_to_action, pursuer_names, read_team
 from .coverage import (
     assign_targets,
     boundary_lloyd,
+    boundary_minimax,
     centroidal_voronoi,
     emergence_points,
     project_to_boundary,
     reachable_set,
 )
 from .tracking import SafeTracker
+
+#: The ``coverage`` rules of :class:`ReferencePursuers` (see the module docstring).
+COVERAGE_RULES = ("minimax", "boundary", "area")
 
 
 class ReferencePursuers:
@@ -62,8 +69,8 @@ class ReferencePursuers:
     :param max_backoffs: fallback back-off attempts per pursuer and step (>= 0).
     :param lloyd_iterations: cap on Lloyd iterations per step (>= 1).
     :param lloyd_tol: Lloyd convergence tolerance (m).
-    :param coverage: ``"boundary"`` (default: Remark 1's emergence density, see the module docstring) or ``"area"``
-        (the paper's uniform density on ``R_j``).
+    :param coverage: ``"minimax"`` (default: the worst-case exit point, see the module docstring), ``"boundary"``
+        (Lloyd on the emergence density) or ``"area"`` (the paper's uniform density on ``R_j``).
     :param lead: seconds ahead the reachable set is taken (>= 0; 0 is the paper's ``R_j(t)``).
     :param rmpc_options: extra keyword arguments of ``RobustMPC`` (e.g. ``formulation``, ``solver``).
     :param library: certified mode: the ``SolutionLibrary`` tried before a solve (``"default"``: the shipped one when
@@ -84,7 +91,7 @@ class ReferencePursuers:
         max_backoffs: int = 2,
         lloyd_iterations: int = 50,
         lloyd_tol: float = 1e-3,
-        coverage: str = "boundary",
+        coverage: str = "minimax",
         lead: float = 0.0,
         rmpc_options: dict[str, Any] | None = None,
         library: Any = "default",
@@ -94,8 +101,8 @@ class ReferencePursuers:
         self.scenario = s = env.unwrapped.scenario
         self.names = pursuer_names(env)
         self.zones = list(s.polygons)
-        if coverage not in ("boundary", "area"):
-            raise ValueError(f"coverage must be 'boundary' or 'area', got {coverage!r}")
+        if coverage not in COVERAGE_RULES:
+            raise ValueError(f"coverage must be one of {COVERAGE_RULES}, got {coverage!r}")
         if not (isinstance(lead, (int, float)) and np.isfinite(lead) and lead >= 0):
             raise ValueError(f"lead must be a finite number of seconds >= 0, got {lead!r}")
         if isinstance(lloyd_iterations, bool) or not isinstance(lloyd_iterations, int) or lloyd_iterations < 1:
@@ -115,6 +122,7 @@ class ReferencePursuers:
         self.margin = 1.02 * self.planner.clearance
         self.admissible = [zone.buffer(self.margin, quad_segs=8) for zone in self.zones]
         self.rings = [zone.exterior for zone in self.admissible]  # the waiting rings
+        self.exit_spacing = 0.05  # metres between the exit points and between the waiting spots of "minimax"
         self.reset()
 
     # ------------------------------------------------------------------ episode state
@@ -170,7 +178,11 @@ class ReferencePursuers:
         return targets, {"region": region, "zone_index": zone_index, **extra}
 
     def hiding_targets(self, team: TeamKnowledge, zone_index: int, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
-        """Algorithm 2 + Hungarian + Proposition 1 for the ``coverage`` density (override to change the rule).
+        """Algorithm 2 + Hungarian + Proposition 1 for the ``coverage`` rule (override to change the rule).
+
+        ``"minimax"``: :func:`~baselines.coverage.boundary_minimax` of the exit points, the points of the zone's
+        boundary within ``v_max (t - tau + lead)`` of the entry (:func:`~baselines.coverage.emergence_points` on
+        ``dZ_j``, every ``exit_spacing`` metres), with the pursuers' spots on the waiting ring (below).
 
         ``"area"``: Lloyd on ``region``, then Proposition 1 projects onto the boundary of
         ``self.admissible[zone_index]``, the zone dilated by the planner's clearance: the nearest points a pursuer
@@ -185,6 +197,13 @@ class ReferencePursuers:
         """
         positions = team.states[:, :2]
         start = self.generators if self.generators is not None else positions
+        if self.coverage == "minimax":
+            radius = self.scenario.evader_speed * (team.time_since_seen + self.lead)
+            exits, _ = emergence_points(self.zones[zone_index].exterior, team.evader, radius, spacing=self.exit_spacing)
+            spots, _ = boundary_minimax(self.rings[zone_index], exits, start, spacing=self.exit_spacing)
+            self.generators = spots
+            assignment = assign_targets(positions, spots)
+            return spots[assignment], {"cells": [], "centroids": spots[assignment], "samples": exits}
         if self.coverage == "boundary":
             ring = self.rings[zone_index]
             radius = self.scenario.evader_speed * (team.time_since_seen + self.lead) + self.margin
@@ -251,6 +270,17 @@ class UniformPerimeterPursuers(ReferencePursuers):
         spots = np.array([ring.interpolate((start + k * ring.length / n) % ring.length).coords[0] for k in range(n)])
         ordered = spots[assign_targets(team.states[:, :2], spots)]
         return ordered, {"cells": [], "centroids": None}
+
+
+class LloydReferencePursuers(ReferencePursuers):
+    """The reference with Lloyd's iteration along the waiting ring (``coverage="boundary"``), the rest as the
+    reference."""
+
+    name = "reference_lloyd"
+
+    def __init__(self, env: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("coverage", "boundary")
+        super().__init__(env, **kwargs)
 
 
 class PaperReferencePursuers(ReferencePursuers):

@@ -704,12 +704,18 @@ class RobustMPC:
 
     def gram_gains(self, ellipsoid: np.ndarray, grams: np.ndarray) -> np.ndarray:
         """Output gains ``max_v lambda_max(Le^T W[k, v] Le)`` from :meth:`output_grams`' ``W`` (K, V, n_y, n_y) for
-        ``ellipsoid`` ``Q_eps = Le Le^T``; shape (K,).  For ``n_y = 2`` the congruence and the eigenvalue are written
-        out (``Le = [[p, 0], [q, r]]``), element-wise over the stack."""
-        Le = self._ellipsoid_factor(ellipsoid)
+        ``ellipsoid`` ``Q_eps = Le Le^T``; shape (K,)."""
+        return self.factor_gains(self._ellipsoid_factor(ellipsoid), grams)
+
+    def factor_gains(self, Le: np.ndarray, grams: np.ndarray) -> np.ndarray:
+        """:meth:`gram_gains` for the lower Cholesky factor ``Le`` of a checked ellipsoid, shape (n_y, n_y), or one
+        factor per solution, shape (K, n_y, n_y).  For ``n_y = 2`` the congruence and the eigenvalue are written out
+        (``Le = [[p, 0], [q, r]]``), element-wise over the stack."""
+        Le = np.asarray(Le, dtype=float)
         if self.n_y != 2:
-            return np.linalg.eigvalsh(Le.T @ grams @ Le)[..., -1].max(axis=-1)
-        (p, _), (q, r) = Le
+            L = Le if Le.ndim == 2 else Le[:, None]
+            return np.linalg.eigvalsh(np.swapaxes(L, -1, -2) @ grams @ L)[..., -1].max(axis=-1)
+        p, q, r = (Le[..., i, j, None] if Le.ndim == 3 else Le[i, j] for i, j in ((0, 0), (1, 0), (1, 1)))
         a, b, c = grams[..., 0, 0], grams[..., 0, 1], grams[..., 1, 1]
         s00 = p * p * a + 2.0 * p * q * b + q * q * c
         s01 = (p * b + q * c) * r

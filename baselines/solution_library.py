@@ -276,6 +276,10 @@ class SolutionLibrary(SolutionSet):
         F = np.swapaxes(np.linalg.solve(Q, np.swapaxes(G, 1, 2)), 1, 2)  # G Q^-1 (Q symmetric)
         self.add([RMPCResult(F[k], float(gamma[k]), True, "library", 0.0, Q[k], G[k]) for k in range(len(Q))])
         self._mirrors = np.stack([m.T.transpose() for m in self.maps], axis=-1)  # (n_x, n_x, M): T^T of every map
+        self._stacked_inverse_factors = np.ascontiguousarray(self._inverse_factors.reshape(-1, n_x).T)  # (n_x, K n_x)
+        self._image_usage = np.tile(self._usage, len(self.maps))  # the same for every image
+        self._R = np.stack([m.R for m in self.maps])  # (M, n_y, n_y)
+        self._Rt = np.swapaxes(self._R, 1, 2)
 
     def image(self, index: int, symmetry: int) -> RMPCResult:
         """Stored solution ``index`` mapped by ``self.maps[symmetry]`` (the stored result itself for the identity)."""
@@ -295,19 +299,24 @@ class SolutionLibrary(SolutionSet):
             raise ValueError("skip is not supported by a SolutionLibrary")
         x = self.rmpc._check_state(x)
         n, n_x, m = len(self.results), self.rmpc.n_x, len(self.maps)
-        mirrored = np.einsum("ijm,j->im", self._mirrors, x)  # (n_x, M): T^T x for every map
-        v = (self._inverse_factors.reshape(-1, n_x) @ mirrored).reshape(n, n_x, m)  # one matrix product
-        alpha = np.maximum(np.einsum("kim,kim->mk", v, v), 1e-12).ravel()  # symmetry-major, like the stored order
-        usage = np.tile(self._usage, m)  # the same for every image
-        scale = np.where(alpha * usage <= 1.0 + tol, alpha, np.inf)
+        mirrored = np.einsum("ijm,j->mi", self._mirrors, x)  # (M, n_x): T^T x for every map
+        v = (mirrored @ self._stacked_inverse_factors).reshape(m, n, n_x)  # one matrix product: L^-1 T^T x
+        alpha = np.maximum(np.einsum("mki,mki->mk", v, v), 1e-12).ravel()  # symmetry-major, like the stored order
+        scale = np.where(alpha * self._image_usage <= 1.0 + tol, alpha, np.inf)
+        if ellipsoid is not None:  # Proposition 2 of an image: the original's at R^T Q_eps R
+            self.rmpc._ellipsoid_factor(ellipsoid)  # checks it (the error solve() would raise)
+            E = np.asarray(ellipsoid, dtype=float)
+            mirrored_ellipsoids = self._Rt @ (0.5 * (E + E.T)) @ self._R
         for chunk in self._chunks(scale):
             if ellipsoid is not None and chunk.size:
-                gains = np.empty(chunk.size)
                 maps, index = np.divmod(chunk, n)
-                for k in np.unique(maps):  # Proposition 2 of the image: the original's at R^T Q_eps R
-                    R = self.maps[k].R
-                    sel = maps == k
-                    gains[sel] = self._output_gains(R.T @ ellipsoid @ R, index[sel])
+                if self._grams is not None:
+                    gains = self.rmpc.factor_gains(np.linalg.cholesky(mirrored_ellipsoids)[maps], self._grams[index])
+                else:
+                    gains = np.empty(chunk.size)
+                    for k in np.unique(maps):
+                        sel = maps == k
+                        gains[sel] = self.rmpc.output_gains(mirrored_ellipsoids[k], self._H[index[sel]])
                 chunk = chunk[scale[chunk] * gains <= 1.0 + tol]
             if chunk.size:
                 k = int(chunk[np.argmin(scale[chunk])])

@@ -1,10 +1,10 @@
-"""The reference's coverage rule against the two simpler ones, on the same seeded episodes.
+"""The reference's coverage rule against the other rules, on the same seeded episodes.
 
     python benchmarks/coverage_comparison.py [--episodes 50] [--seed 0] [--max-steps 400] [--uncertainty worst]
-                                             [--workers 2] [--policies NAME ...]
+                                             [--workers 2] [--policies NAME ...] [--evaders NAME ...]
 
-For each evader (`waypoints`, `hide`) and each pursuer policy (`reference`, `reference_paper`, `entry_hover`,
-`uniform_perimeter`, which share the planner and the RMPC and differ only while the evader hides), runs
+For each evader (`waypoints`, `hide`) and each pursuer policy (`reference`, `reference_lloyd`, `reference_paper`,
+`entry_hover`, `uniform_perimeter`, which share the planner and the RMPC and differ only while the evader hides), runs
 ``--episodes`` episodes with seeds ``--seed``.. through ``train.evaluate`` and prints one markdown table of the
 aggregates.  Episodes run in ``--workers`` processes (the results do not depend on it).
 """
@@ -21,7 +21,7 @@ import numpy as np
 
 from train.evaluate import evaluate
 
-POLICIES = ("reference", "reference_paper", "entry_hover", "uniform_perimeter")
+POLICIES = ("reference", "reference_lloyd", "reference_paper", "entry_hover", "uniform_perimeter")
 EVADERS = ("waypoints", "hide")
 
 
@@ -41,12 +41,13 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--chunk", type=int, default=5, help="episodes per job")
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--policies", nargs="+", default=list(POLICIES), help="pursuer policies to compare")
+    parser.add_argument("--evaders", nargs="+", default=list(EVADERS), choices=EVADERS, help="scripted evaders to run")
     args = parser.parse_args(argv)
     from train.metrics import aggregate
 
     jobs = [
         (p, e, args.uncertainty, args.seed + s, min(args.chunk, args.episodes - s), args.max_steps)
-        for e in EVADERS
+        for e in args.evaders
         for p in args.policies
         for s in range(0, args.episodes, args.chunk)
     ]
@@ -87,7 +88,7 @@ def main(argv: list[str] | None = None) -> dict:
     )
     print("| evader | other | episodes | difference (m) | standard error (m) |")
     print("|---|---|---|---|---|")
-    for evader in EVADERS:
+    for evader in args.evaders:
         mine = _by_seed(results.get((evader, "reference"), []))
         for other in args.policies:
             if other == "reference" or (evader, other) not in results:

@@ -14,6 +14,7 @@ from shapely.geometry import MultiPolygon, Polygon
 from baselines.coverage import (
     assign_targets,
     boundary_lloyd,
+    boundary_minimax,
     capture_cost,
     centroidal_voronoi,
     emergence_points,
@@ -443,3 +444,78 @@ def test_emergence_points_fall_back_to_the_nearest_ring_point():
 def test_boundary_coverage_rejects_bad_input(call, match):
     with pytest.raises(ValueError, match=match):
         call(L_ZONE.exterior)
+
+
+# ------------------------------------------------------------------ the worst-case exit (coverage="minimax")
+
+
+def _largest_distance(exits, spots):
+    return float(np.min(np.linalg.norm(exits[:, None] - spots[None], axis=2), axis=1).max())
+
+
+@pytest.mark.parametrize("name", ["U", "L"])
+@pytest.mark.parametrize("n", [2, 3, 4])
+def test_boundary_minimax_never_increases_the_largest_distance_and_ends_at_every_cells_circumcentre(name, n):
+    zone = {"U": U_ZONE, "L": L_ZONE}[name]
+    ring = zone.buffer(0.15, quad_segs=8).exterior
+    exits, _ = emergence_points(zone.exterior, np.array([0.0, 0.0]), radius=100.0, spacing=0.05)
+    start = np.repeat(np.array(ring.coords[0])[None], n, axis=0)  # coincident: all but one cell empty at first
+    largest, g = [], start
+    for _ in range(100):  # one step at a time
+        g, labels = boundary_minimax(ring, exits, g, max_iter=1, restart=False)
+        largest.append(_largest_distance(exits, g))
+    assert all(b <= a + 1e-12 for a, b in itertools.pairwise(largest))
+    final, labels = boundary_minimax(ring, exits, g, restart=False)
+    assert np.array_equal(final, g)  # a fixed point was reached within the 100 steps
+    assert len(np.unique(labels)) == n  # every generator covers some exits
+    candidates = shapely.get_coordinates(shapely.line_interpolate_point(ring, np.linspace(0, 1, 400), normalized=True))
+    for k in range(n):  # no ring point (finer than the search's) covers a cell much better than its generator
+        own = exits[labels == k]
+        best = np.min(np.max(np.linalg.norm(candidates[:, None] - own[None], axis=2), axis=1))
+        assert _largest_distance(own, final[k : k + 1]) <= best + 0.05
+    assert np.allclose(shapely.distance(shapely.points(final), ring), 0, atol=1e-9)  # on the ring
+    assert largest[-1] < largest[0]
+
+
+def test_boundary_minimax_beats_the_even_spread_on_the_paper_zone():
+    """On the L-shaped zone of ``paper`` an even spread of three pursuers along the waiting ring leaves the farthest
+    exit 0.98-1.13 m away depending on its phase; from each of those spreads the circumcentre law gets closer."""
+    from pursuit_env.scenarios import PAPER_ZONE
+
+    zone = Polygon(PAPER_ZONE)
+    ring = zone.buffer(0.164, quad_segs=8).exterior
+    exits, _ = emergence_points(zone.exterior, np.array([0.1, -0.7]), radius=100.0, spacing=0.05)
+    for phase in np.linspace(0, ring.length / 3, 6, endpoint=False):
+        even = shapely.get_coordinates(shapely.line_interpolate_point(ring, phase + np.arange(3) * ring.length / 3))
+        spots, _ = boundary_minimax(ring, exits, even)
+        assert _largest_distance(exits, spots) <= min(0.97, _largest_distance(exits, even) - 0.02)
+
+
+def test_boundary_minimax_covers_a_partial_boundary_and_is_deterministic():
+    ring = L_ZONE.buffer(0.15, quad_segs=8).exterior
+    entry = np.array(L_ZONE.exterior.interpolate(0.3 * L_ZONE.exterior.length).coords[0])
+    exits, _ = emergence_points(L_ZONE.exterior, entry, radius=0.8, spacing=0.05)
+    start = np.array([[-2.0, -2.0], [2.0, 2.0], [2.0, -2.0]])
+    a, labels = boundary_minimax(ring, exits, start)
+    b, _ = boundary_minimax(ring, exits, start)
+    assert np.array_equal(a, b)
+    single, _ = boundary_minimax(ring, exits, start[:1])
+    assert _largest_distance(exits, a) < _largest_distance(exits, single)  # three share what one covers
+    # within 5 cm of the best placement of three on the same ring samples (brute force over those near the exits)
+    candidates = np.asarray(emergence_points(ring, entry, radius=100.0, spacing=0.05)[0])
+    near = candidates[np.linalg.norm(candidates[:, None] - exits[None], axis=2).min(axis=1) < 0.6]
+    best = min(_largest_distance(exits, near[list(t)]) for t in itertools.combinations(range(len(near)), 3))
+    assert _largest_distance(exits, a) <= best + 0.05
+
+
+def test_boundary_minimax_names_bad_arguments():
+    ring = L_ZONE.buffer(0.15).exterior
+    exits = np.array([[0.0, 0.0]])
+    with pytest.raises(ValueError, match="exits"):
+        boundary_minimax(ring, np.zeros((0, 2)), exits)
+    with pytest.raises(ValueError, match="spacing"):
+        boundary_minimax(ring, exits, exits, spacing=0.0)
+    with pytest.raises(ValueError, match="max_iter"):
+        boundary_minimax(ring, exits, exits, max_iter=0)
+    with pytest.raises(ValueError, match="generators"):
+        boundary_minimax(ring, exits, np.zeros(3))

@@ -37,7 +37,7 @@ class _Blindfold:
         self.env.unwrapped.ground_truth = self.saved
 
 
-@pytest.mark.parametrize("name", ["reference", "reference_paper", "entry_hover", "uniform_perimeter"])
+@pytest.mark.parametrize("name", ["reference", "reference_lloyd", "reference_paper", "entry_hover", "uniform_perimeter"])
 def test_coverage_variants_stay_out_of_zones_while_the_evader_hides(name):
     env = pursuit_env.parallel_env("paper", evader_policy="hide", uncertainty="worst")
     controller = baselines.make_pursuer_policy(name, env)
@@ -60,7 +60,7 @@ def test_coverage_variants_stay_out_of_zones_while_the_evader_hides(name):
     assert not env.unwrapped.sim.zones.inside(d["dummy_evaders"]).any()
 
 
-@pytest.mark.parametrize("coverage", ["boundary", "area"])
+@pytest.mark.parametrize("coverage", ["minimax", "boundary", "area"])
 def test_hiding_phase_targets_lie_on_the_admissible_boundary_and_cover_the_reachable_set(coverage):
     env = pursuit_env.parallel_env("paper", evader_policy="hide")
     controller = ReferencePursuers(env, coverage=coverage)
@@ -79,11 +79,20 @@ def test_hiding_phase_targets_lie_on_the_admissible_boundary_and_cover_the_reach
                 assert zone.distance(point) >= controller.planner.clearance
             if coverage == "area":
                 assert sum(c.area for c in d["cells"]) == pytest.approx(d["region"].area, rel=1e-6)
-            else:  # the density: the ring's points next to the reachable part of the boundary
+            elif coverage == "boundary":  # the density: the ring's points next to the reachable part of the boundary
                 team = baselines.common.read_team(env, obs)
                 radius = env.unwrapped.scenario.evader_speed * team.time_since_seen + controller.margin
                 assert len(d["samples"]) and np.all(np.linalg.norm(d["samples"] - team.evader, axis=1) <= radius + 1e-9)
                 assert np.allclose(shapely.distance(shapely.points(d["samples"]), boundary), 0.0, atol=1e-9)
+            else:  # the exits covered: the reachable points of the zone's own boundary
+                team = baselines.common.read_team(env, obs)
+                # (with none that near yet, the boundary point nearest the entry)
+                radius = max(
+                    env.unwrapped.scenario.evader_speed * team.time_since_seen,
+                    zone.exterior.distance(shapely.Point(team.evader)),
+                )
+                assert len(d["samples"]) and np.all(np.linalg.norm(d["samples"] - team.evader, axis=1) <= radius + 1e-9)
+                assert np.allclose(shapely.distance(shapely.points(d["samples"]), zone.exterior), 0.0, atol=1e-9)
             checked += 1
         obs, *_ = env.step(actions)
         if not env.agents:
@@ -182,7 +191,7 @@ def test_bad_arguments():
         ReferencePursuers(env, max_backoffs=-1)
     with pytest.raises(ValueError, match="pursuer policy must be one of"):
         baselines.make_pursuer_policy("telepathic", env)
-    with pytest.raises(ValueError, match="coverage must be 'boundary' or 'area'"):
+    with pytest.raises(ValueError, match=r"coverage must be one of \('minimax', 'boundary', 'area'\)"):
         ReferencePursuers(env, coverage="volume")
     with pytest.raises(ValueError, match="lead must be"):
         ReferencePursuers(env, lead=-1.0)
