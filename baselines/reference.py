@@ -15,7 +15,7 @@ Each step, from the pursuers' observations only:
 
 Re-solving, fallbacks and their counts are those of ``baselines.tracking.SafeTracker``.
 
-Coverage rule (our decision; README "Reference vs the simpler coverage rules" has the measurements).  The
+Coverage rule (our decision; README "Reference vs the other coverage rules" has the measurements).  The
 paper's Algorithm 2 covers ``R_j`` with the uniform density (``coverage="area"``, registered as
 ``reference_paper``), then projects the centroids to the boundary.  But capture can only happen after the evader
 crosses ``dZ_j``, and it chooses where: what matters is how far the nearest pursuer is from the point where it comes
@@ -27,10 +27,12 @@ pursuer: the circumcentre law of Cortes and Bullo (2005), the worst-case counter
 boundary (Remark 1 with the density of the emergence point, ``baselines.coverage.boundary_lloyd``): over the
 whole boundary it spreads the pursuers evenly in arc length, which on the L-shaped zone of ``paper`` leaves the
 farthest boundary point 0.98-1.13 m from the nearest of three pursuers, depending on where the spread starts,
-against about 0.9 m for the minimax placement.  Measured on ``paper`` with worst-case models, the minimax rule
-brings the nearest pursuer closer at emergence than the even spread, the Lloyd rules and waiting at the entry,
-against both ``waypoints`` and ``hide``.  ``lead`` (seconds, ours; default 0, the paper's ``R_j(t)``) covers the
-reachable set ``lead`` seconds ahead, ``B(e(tau), v_max (t - tau + lead))``.
+against about 0.9 m for the minimax placement.  Measured on ``paper`` with worst-case models: against ``hide``
+(which leaves where the pursuers are farthest) the minimax rule brings the nearest pursuer about 0.16 m closer at
+emergence than the even spread or Lloyd's rule along the ring, and far closer than waiting at the entry; against
+``waypoints`` (which leaves toward a random point) it ties with the even spread and with Lloyd's rule.
+``lead`` (seconds, ours; default 0, the paper's ``R_j(t)``) covers the reachable set ``lead`` seconds ahead,
+``B(e(tau), v_max (t - tau + lead))``.
 """
 
 from __future__ import annotations

@@ -1,17 +1,19 @@
 """PPO training speed against each opponent (env steps per second of ``model.learn``, rollouts and updates).
 
-    python benchmarks/training.py [--steps 2048] [--quick]
+    python benchmarks/training.py [--steps 2048] [--quick] [--repeats 1] [--opponents NAME ...]
 
 Rows: the evader learning against each pursuer policy (``EvaderEnv`` copies in ``SubprocVecEnv`` workers, or one
 process), and the pursuers learning with parameter sharing (``SharedPursuersVecEnv``; a step there is one
 pursuer-step, so a world step counts n).  Torch runs one thread per process.  Each row first learns for one rollout
 (not timed: worker start-up, the first compilation of the cvxpy problems), then times ``model.learn`` over the
-steps that follow (rollouts and updates, as in a long run).
+steps that follow (rollouts and updates, as in a long run).  With ``--repeats N`` each row is measured N times (a
+fresh model and fresh workers each time) and the median is printed, with the range.
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -43,7 +45,11 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=2048)
     parser.add_argument("--quick", action="store_true", help="a quarter of the steps")
+    parser.add_argument("--repeats", type=int, default=1, help="measurements per row (the median is printed)")
+    parser.add_argument("--opponents", nargs="+", default=None, help="only the rows against these opponents")
     args = parser.parse_args(argv)
+    if args.repeats < 1:
+        raise SystemExit(f"--repeats must be >= 1, got {args.repeats}")
     steps = args.steps // 4 if args.quick else args.steps
     rows = [
         ("evader", "greedy", 2, "direct", True),
@@ -55,13 +61,16 @@ def main(argv: list[str] | None = None) -> None:
         ("pursuers", "hide", 2, "waypoint", False),
     ]
     print(f"PPO (MlpPolicy, n_steps <= 256, batch 64), `paper`, about {steps} steps per row\n")
-    print("| learner | opponent | worlds | processes | action mode | env steps/s |")
-    print("|---|---|---|---|---|---|")
+    print("| learner | opponent | worlds | processes | action mode | env steps/s | range (runs) |")
+    print("|---|---|---|---|---|---|---|")
     for side, opponent, n_envs, mode, subprocess in rows:
+        if args.opponents is not None and opponent not in args.opponents:
+            continue
         budget = steps if opponent != "nominal_mpc" and mode == "direct" else max(256, steps // 4)
-        rate = measure(side, opponent, n_envs, budget, mode, subprocess)
+        rates = [measure(side, opponent, n_envs, budget, mode, subprocess) for _ in range(args.repeats)]
         processes = n_envs if subprocess and side == "evader" and n_envs > 1 else 1
-        print(f"| {side} | {opponent} | {n_envs} | {processes} | {mode} | {rate:,.0f} |")
+        spread = f"{min(rates):,.0f}-{max(rates):,.0f} ({len(rates)})"
+        print(f"| {side} | {opponent} | {n_envs} | {processes} | {mode} | {statistics.median(rates):,.0f} | {spread} |")
 
 
 if __name__ == "__main__":
