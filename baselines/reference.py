@@ -240,7 +240,7 @@ class ReferencePursuers:
                 if part.geom_type == "Polygon" and not part.is_empty:
                     xy = np.asarray(part.exterior.coords)
                     ax.plot(xy[:, 0], xy[:, 1], "-", color="tab:red", lw=0.6, alpha=0.7)
-        if d.get("samples") is not None:  # the reachable part of the waiting ring (coverage="boundary")
+        if d.get("samples") is not None:  # the reachable exits ("minimax") or ring points next to them ("boundary")
             ax.plot(d["samples"][:, 0], d["samples"][:, 1], ".", color="tab:red", ms=1, alpha=0.5)
         if d.get("centroids") is not None:
             ax.plot(d["centroids"][:, 0], d["centroids"][:, 1], "+", color="tab:red", ms=6)

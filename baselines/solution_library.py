@@ -307,11 +307,12 @@ class SolutionLibrary(SolutionSet):
             self.rmpc._ellipsoid_factor(ellipsoid)  # checks it (the error solve() would raise)
             E = np.asarray(ellipsoid, dtype=float)
             mirrored_ellipsoids = self._Rt @ (0.5 * (E + E.T)) @ self._R
+            mirrored_factors = np.linalg.cholesky(mirrored_ellipsoids)  # positive definite, as E is
         for chunk in self._chunks(scale):
             if ellipsoid is not None and chunk.size:
                 maps, index = np.divmod(chunk, n)
                 if self._grams is not None:
-                    gains = self.rmpc.factor_gains(np.linalg.cholesky(mirrored_ellipsoids)[maps], self._grams[index])
+                    gains = self.rmpc.factor_gains(mirrored_factors[maps], self._grams[index])
                 else:
                     gains = np.empty(chunk.size)
                     for k in np.unique(maps):
