@@ -689,12 +689,14 @@ def boundary_minimax(
     exact).  Each step assigns every exit to its nearest generator (plane distance) and moves each generator to the
     ring sample that minimises the largest distance to its cell (the cell's constrained circumcentre), only if that
     is strictly smaller; a generator whose cell is empty is moved next to the exit farthest from every other
-    generator.  Neither move increases any exit's distance to its nearest generator, so the largest distance never
-    increases; the iteration stops when nothing moves.
+    generator.  The first move keeps every exit of a cell within that cell's previous largest distance and the
+    second moves a generator that covered nothing, so the largest distance never increases; the iteration stops when
+    nothing moves.
 
     The law is local: from generators far from the exits it can stop with some of them covering next to nothing.
     So it also runs from Gonzalez's farthest-point placement (the 1-centre of all exits, then repeatedly the ring
-    sample nearest the exit farthest from those placed; within a factor 2 of the optimum) and returns that result
+    sample nearest the exit farthest from those placed: the classic heuristic that is within a factor 2 of the
+    optimum when the centres may sit on the points themselves) and returns that result
     instead when its largest distance is smaller by more than ``spacing / 2`` (the discretisation), so that a
     warm-started caller keeps its configuration otherwise (``restart=False``: the law alone).
 
