@@ -146,7 +146,7 @@ class SolutionSet:
     :param max_size: keep at most this many (the newest; >= 0), or ``None`` for no limit.
     """
 
-    #: :meth:`find` first checks the output condition of this many candidates of smallest cost bound (and ties).
+    #: :meth:`find` first checks the output condition of this many candidates of smallest scale (and ties).
     FIRST_CANDIDATES = 256
 
     def __init__(self, rmpc: RobustMPC, max_size: int | None = None) -> None:
@@ -158,7 +158,6 @@ class SolutionSet:
         self.results: list[RMPCResult] = []
         self._inverse_factors = np.zeros((0, n_x, n_x))  # L^-1 with L L^T = Q: ||L^-1 x||^2 = x^T Q^-1 x
         self._usage = np.zeros(0)  # RobustMPC.input_usage of each
-        self._gamma = np.zeros(0)  # gamma of each
         # Proposition 2's data of each: output Gram matrices, or [I; F] L when the box has too many vertices for them
         self._grams: np.ndarray | None = rmpc.output_grams(np.zeros((0, n_x + n_u, n_x)))
         self._H = None if self._grams is not None else np.zeros((0, n_x + n_u, n_x))
@@ -184,7 +183,6 @@ class SolutionSet:
         self.results += kept
         self._inverse_factors = np.concatenate([self._inverse_factors, np.linalg.inv(L)])
         self._usage = np.concatenate([self._usage, self.rmpc.input_usages(F, Q)])
-        self._gamma = np.concatenate([self._gamma, [r.gamma for r in kept]])
         if self._grams is not None:
             self._grams = np.concatenate([self._grams, self.rmpc.output_grams(H)])
         else:
@@ -192,23 +190,19 @@ class SolutionSet:
         if self.max_size is not None and len(self.results) > self.max_size:
             drop = len(self.results) - self.max_size
             del self.results[:drop]
-            self._inverse_factors, self._usage, self._gamma = (
-                self._inverse_factors[drop:],
-                self._usage[drop:],
-                self._gamma[drop:],
-            )
+            self._inverse_factors, self._usage = self._inverse_factors[drop:], self._usage[drop:]
             if self._grams is not None:
                 self._grams = self._grams[drop:]
             else:
                 self._H = self._H[drop:]
 
-    def _chunks(self, key: np.ndarray) -> list[np.ndarray]:
-        """Indices of the finite ``key`` entries in two groups: the ``FIRST_CANDIDATES`` smallest (ties included),
+    def _chunks(self, scale: np.ndarray) -> list[np.ndarray]:
+        """Indices of the finite ``scale`` entries in two groups: the ``FIRST_CANDIDATES`` smallest (ties included),
         where a pass usually is, then the rest; each in index order."""
-        if len(key) > self.FIRST_CANDIDATES:
-            threshold = np.partition(key, self.FIRST_CANDIDATES - 1)[self.FIRST_CANDIDATES - 1]
-            return [np.flatnonzero(key <= threshold), np.flatnonzero((key > threshold) & (key < np.inf))]
-        return [np.flatnonzero(key < np.inf)]
+        if len(scale) > self.FIRST_CANDIDATES:
+            threshold = np.partition(scale, self.FIRST_CANDIDATES - 1)[self.FIRST_CANDIDATES - 1]
+            return [np.flatnonzero(scale <= threshold), np.flatnonzero((scale > threshold) & (scale < np.inf))]
+        return [np.flatnonzero(scale < np.inf)]
 
     def _output_gains(self, ellipsoid: np.ndarray, index: np.ndarray) -> np.ndarray:
         if self._grams is not None:
@@ -218,26 +212,23 @@ class SolutionSet:
     def find(
         self, x: np.ndarray, ellipsoid: np.ndarray | None, skip: RMPCResult | None = None, tol: float = 1e-7
     ) -> RMPCResult | None:
-        """The stored solution that certifies deviation ``x`` and ``ellipsoid`` with the smallest cost bound
-        ``alpha gamma`` (the first stored of equal bounds), rescaled to the scale ``alpha`` that holds ``x``
-        (``RobustMPC.rescaled``'s result), or None.  ``skip``: a stored result not to consider (already tried).
-
-        ``alpha gamma = x^T P x`` bounds the worst-case cost ``J_inf`` from ``x`` under that solution's gain: the
-        quantity a solve minimises, so among the certified stored gains this takes the one a solve would prefer."""
+        """The stored solution that certifies deviation ``x`` and ``ellipsoid`` at the smallest scale (the first
+        stored of equal scales), rescaled to it (``RobustMPC.rescaled``'s result), or None.  ``skip``: a stored
+        result not to consider (already tried)."""
         x = self.rmpc._check_state(x)
         n = len(self.results)
         v = (self._inverse_factors.reshape(-1, self.rmpc.n_x) @ x).reshape(n, self.rmpc.n_x)  # one matrix-vector product
         alpha = np.maximum(np.einsum("ki,ki->k", v, v), 1e-12)
-        bound = np.where(alpha * self._usage <= 1.0 + tol, alpha * self._gamma, np.inf)  # inf: does not fit
+        scale = np.where(alpha * self._usage <= 1.0 + tol, alpha, np.inf)  # inf: does not fit
         if skip is not None:
             for k, r in enumerate(self.results):
                 if r is skip:
-                    bound[k] = np.inf
-        for chunk in self._chunks(bound):
+                    scale[k] = np.inf
+        for chunk in self._chunks(scale):
             if ellipsoid is not None and chunk.size:
-                chunk = chunk[alpha[chunk] * self._output_gains(ellipsoid, chunk) <= 1.0 + tol]
+                chunk = chunk[scale[chunk] * self._output_gains(ellipsoid, chunk) <= 1.0 + tol]
             if chunk.size:
-                k = chunk[np.argmin(bound[chunk])]
+                k = chunk[np.argmin(scale[chunk])]
                 return scaled_result(self.results[k], float(alpha[k]))
         return None
 
@@ -287,7 +278,6 @@ class SolutionLibrary(SolutionSet):
         self._mirrors = np.stack([m.T.transpose() for m in self.maps], axis=-1)  # (n_x, n_x, M): T^T of every map
         self._stacked_inverse_factors = np.ascontiguousarray(self._inverse_factors.reshape(-1, n_x).T)  # (n_x, K n_x)
         self._image_usage = np.tile(self._usage, len(self.maps))  # the same for every image
-        self._image_gamma = np.tile(self._gamma, len(self.maps))
         self._R = np.stack([m.R for m in self.maps])  # (M, n_y, n_y)
         self._Rt = np.swapaxes(self._R, 1, 2)
 
@@ -302,9 +292,9 @@ class SolutionLibrary(SolutionSet):
     def find(
         self, x: np.ndarray, ellipsoid: np.ndarray | None, skip: RMPCResult | None = None, tol: float = 1e-7
     ) -> RMPCResult | None:
-        """The stored solution or image that certifies ``x`` and ``ellipsoid`` with the smallest cost bound
-        ``alpha gamma`` (the first in (symmetry, stored) order of equal bounds), rescaled to it, or None.  ``skip``
-        is not supported (a library holds no earlier results of the caller's)."""
+        """The stored solution or image that certifies ``x`` and ``ellipsoid`` at the smallest scale (the first in
+        (symmetry, stored) order of equal scales), rescaled to it, or None.  ``skip`` is not supported (a library
+        holds no earlier results of the caller's)."""
         if skip is not None:
             raise ValueError("skip is not supported by a SolutionLibrary")
         x = self.rmpc._check_state(x)
@@ -312,13 +302,13 @@ class SolutionLibrary(SolutionSet):
         mirrored = np.einsum("ijm,j->mi", self._mirrors, x)  # (M, n_x): T^T x for every map
         v = (mirrored @ self._stacked_inverse_factors).reshape(m, n, n_x)  # one matrix product: L^-1 T^T x
         alpha = np.maximum(np.einsum("mki,mki->mk", v, v), 1e-12).ravel()  # symmetry-major, like the stored order
-        bound = np.where(alpha * self._image_usage <= 1.0 + tol, alpha * self._image_gamma, np.inf)
+        scale = np.where(alpha * self._image_usage <= 1.0 + tol, alpha, np.inf)
         if ellipsoid is not None:  # Proposition 2 of an image: the original's at R^T Q_eps R
             self.rmpc._ellipsoid_factor(ellipsoid)  # checks it (the error solve() would raise)
             E = np.asarray(ellipsoid, dtype=float)
             mirrored_ellipsoids = self._Rt @ (0.5 * (E + E.T)) @ self._R
             mirrored_factors = np.linalg.cholesky(mirrored_ellipsoids)  # positive definite, as E is
-        for chunk in self._chunks(bound):
+        for chunk in self._chunks(scale):
             if ellipsoid is not None and chunk.size:
                 maps, index = np.divmod(chunk, n)
                 if self._grams is not None:
@@ -328,9 +318,9 @@ class SolutionLibrary(SolutionSet):
                     for k in np.unique(maps):
                         sel = maps == k
                         gains[sel] = self.rmpc.output_gains(mirrored_ellipsoids[k], self._H[index[sel]])
-                chunk = chunk[alpha[chunk] * gains <= 1.0 + tol]
+                chunk = chunk[scale[chunk] * gains <= 1.0 + tol]
             if chunk.size:
-                k = int(chunk[np.argmin(bound[chunk])])
+                k = int(chunk[np.argmin(scale[chunk])])
                 return scaled_result(self.image(k % n, k // n), float(alpha[k]))
         return None
 

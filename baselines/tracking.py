@@ -262,8 +262,7 @@ class SafeTracker(Tracker):
 
     def _reuse(self, i: int, x: np.ndarray, ellipse: np.ndarray) -> RMPCResult | None:
         """A certified solution for deviation ``x`` and ``ellipse`` without solving, rescaled to ``x``: the pursuer's
-        last one, else the team's pool, else the library (the pool's and the library's certified solution of smallest
-        cost bound, each at the smallest scale that holds ``x``)."""
+        last one, else the team's pool, else the library (each at the smallest scale that certifies it)."""
         previous = self.previous[i]
         found = None if previous is None else self.rmpc.rescaled(x, ellipse, previous)
         if found is None:

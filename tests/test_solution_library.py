@@ -152,10 +152,9 @@ def test_found_solutions_keep_the_state_in_E_and_the_safety_ellipse_under_vertex
     assert found >= 20
 
 
-def test_find_takes_the_smallest_cost_bound_that_rescaled_certifies(shipped):
-    """``find`` is ``RobustMPC.rescaled`` over the whole set at once: its answer is the stored solution that
-    ``rescaled`` accepts with the smallest cost bound ``alpha gamma = x^T P x``, rescaled the same way (checked
-    against a plain loop over 200 solutions)."""
+def test_find_takes_the_smallest_scale_that_rescaled_certifies(shipped):
+    """``find`` is ``RobustMPC.rescaled`` over the whole set at once: its answer is the stored solution of smallest
+    scale that ``rescaled`` accepts, rescaled the same way (checked against a plain loop over 200 solutions)."""
     rmpc = shipped.rmpc
     subset = SolutionSet(rmpc)
     subset.add(shipped.results[:200])
@@ -171,7 +170,7 @@ def test_find_takes_the_smallest_cost_bound_that_rescaled_certifies(shipped):
             assert got is None
             continue
         found += 1
-        _, alpha, k = min((a * subset.results[k].gamma, a, k) for a, k in accepted)
+        alpha, k = min(accepted)
         assert got.F is subset.results[k].F
         np.testing.assert_allclose(got.Q, alpha * subset.results[k].Q, rtol=1e-9)
     assert found >= 10
