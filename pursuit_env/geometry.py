@@ -1,7 +1,8 @@
 """Batched geometry queries against the no-fly zones.
 
-Zones stay shapely polygons (prepared, so ``shapely.contains_xy`` answers many points at once); the queries shapely
-has no batched form for (nearest boundary point, ray casting, segment crossing) run in numpy over the zones' edges.
+Zones stay shapely polygons (prepared, so ``shapely.intersects_xy`` answers many points at once); the queries shapely
+has no batched form for run over the zones' edges: nearest boundary point and ray casting in the compiled kernels of
+``pursuit_env.kernels``, segment crossing in numpy.
 Every function takes points of shape (..., 2) and keeps the leading shape.
 """
 
@@ -13,8 +14,9 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
+from . import kernels
+
 _EPS = 1e-12
-_RAY_CHUNK = 1 << 16  # elements per (rays, edges, points) buffer in ray casting
 
 
 class ZoneMap:
@@ -42,14 +44,9 @@ class ZoneMap:
         self.edge_zone = np.concatenate(owner) if owner else np.zeros(0, dtype=int)
         self.edge_vec = self.edge_end - self.edge_start
         self.edge_len2 = np.maximum(np.einsum("ij,ij->i", self.edge_vec, self.edge_vec), _EPS)
-        self._edge_unit = self.edge_vec / self.edge_len2[:, None]  # e / |e|^2: projection onto an edge in one multiply
-        # the same split by coordinate into columns (E, 1), once: the hot loops work on (edges, points) arrays, points
-        # innermost, so that numpy's inner loops run over the (many) points rather than over the (few) edges
-        self._axc, self._ayc = self.edge_start[:, :1].copy(), self.edge_start[:, 1:].copy()
-        self._exc, self._eyc = self.edge_vec[:, :1].copy(), self.edge_vec[:, 1:].copy()
-        self._uxc, self._uyc = self._edge_unit[:, :1].copy(), self._edge_unit[:, 1:].copy()
-        self._ray_cache: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        self._ray_buffers: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
+        # the kernels' edge table (pursuit_env.kernels): start, vector, and vector / |e|^2 (projection in one multiply)
+        self.edges = np.ascontiguousarray(np.hstack([self.edge_start, self.edge_vec, self.edge_vec / self.edge_len2[:, None]]))
+        self._ray_cache: dict[bytes, np.ndarray] = {}
 
     @property
     def n_zones(self) -> int:
@@ -81,44 +78,11 @@ class ZoneMap:
         lead = points.shape[:-1]
         if not self.polygons:
             return np.zeros((*lead, 2)), np.full(lead, self.sensor_range)
-        flat = points.reshape(-1, 2)
-        rx, ry = self._relative(flat)
-        vector, distance = self._nearest(rx, ry)
-        if inside is None:
-            inside = self.inside(points)
-        return vector.reshape(*lead, 2), self._signed(distance, np.reshape(inside, -1)).reshape(lead)
-
-    def _relative(self, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Each edge start relative to each point, ``(rx, ry)`` of shape (E, P), for points (P, 2)."""
-        return self._axc - flat[:, 0], self._ayc - flat[:, 1]
-
-    def _nearest(self, rx: np.ndarray, ry: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """From ``_relative``: the vector to the nearest boundary point (P, 2) and the unsigned distance (P,)."""
-        t = rx * self._uxc
-        t += ry * self._uyc
-        np.negative(t, out=t)
-        np.maximum(t, 0.0, out=t)
-        np.minimum(t, 1.0, out=t)
-        dx = t * self._exc
-        dx += rx
-        dy = np.multiply(t, self._eyc, out=t)
-        dy += ry
-        d2 = dx * dx
-        d2 += dy * dy
-        n_points = rx.shape[1]
-        best = d2.argmin(axis=0)
-        best *= n_points
-        best += np.arange(n_points)
-        vector = np.empty((n_points, 2))
-        vector[:, 0] = dx.ravel()[best]
-        vector[:, 1] = dy.ravel()[best]
-        return vector, np.sqrt(d2.ravel()[best])
-
-    def _signed(self, distance: np.ndarray, inside: np.ndarray) -> np.ndarray:
-        """The unsigned ``distance`` made negative ``inside`` a zone and capped at ``sensor_range`` (in place)."""
-        np.negative(distance, out=distance, where=inside)
-        np.clip(distance, -self.sensor_range, self.sensor_range, out=distance)
-        return distance
+        flat = np.ascontiguousarray(points.reshape(-1, 2))
+        flags = self.inside(flat) if inside is None else np.ascontiguousarray(np.reshape(inside, -1), dtype=bool)
+        vector, distance = np.empty((len(flat), 2)), np.empty(len(flat))
+        kernels.nearest_boundary(flat, flags, self.edges, self.sensor_range, vector, distance)
+        return vector.reshape(*lead, 2), distance.reshape(lead)
 
     def ray_ranges(self, points: np.ndarray, directions: np.ndarray) -> np.ndarray:
         """Distance along each unit direction (K, 2) to the first zone edge, capped at ``sensor_range``; (..., K)."""
@@ -127,57 +91,21 @@ class ZoneMap:
         n_rays = len(directions)
         if not self.polygons or n_rays == 0:
             return np.full((*lead, n_rays), self.sensor_range)
-        rx, ry = self._relative(points.reshape(-1, 2))
-        return np.ascontiguousarray(self._ranges(rx, ry, directions).T).reshape(*lead, n_rays)
+        flat = np.ascontiguousarray(points.reshape(-1, 2))
+        ranges = np.empty((len(flat), n_rays))
+        directions = np.ascontiguousarray(directions, dtype=float)
+        kernels.ray_ranges(flat, self.edges, self.ray_inverse(directions), directions, self.sensor_range, ranges)
+        return ranges.reshape(*lead, n_rays)
 
-    def _ranges(self, rx: np.ndarray, ry: np.ndarray, directions: np.ndarray) -> np.ndarray:
-        """From ``_relative``: the range along each direction, shape (K, P) (zones present, K > 0).
-
-        Per ray, edge and point: ``s = (r x e) / (d x e)`` along the ray and ``t = (r x d) / (d x e)`` along the
-        edge; a hit needs ``s >= 0`` and ``0 <= t <= 1``.  The (K, E, P) work runs in chunks of points through
-        reused buffers, so it stays in cache and allocates nothing per call."""
-        inverse, dx, dy = self._rays(directions)  # (K, E, 1), (K, 1, 1), (K, 1, 1)
-        n_rays, n_edges = inverse.shape[:2]
-        n_points = rx.shape[1]
-        chunk = min(n_points, max(64, _RAY_CHUNK // (n_rays * n_edges)))
-        buffers = self._ray_buffers.get((n_rays, chunk))
-        if buffers is None:
-            shape = (n_rays, n_edges, chunk)
-            buffers = (np.empty(shape), np.empty(shape), np.empty(shape), np.empty(shape, bool), np.empty(shape, bool))
-            buffers += (np.empty((n_rays, chunk)),)
-            self._ray_buffers[(n_rays, chunk)] = buffers
-        out = np.empty((n_rays, n_points))
-        cross = rx * self._eyc
-        cross -= ry * self._exc  # r x e, (E, P): the same for every ray
-        for lo in range(0, n_points, chunk):
-            hi = min(lo + chunk, n_points)
-            m = hi - lo
-            s, t, tmp, hit, ok, nearest = (b[..., :m] for b in buffers)
-            cx, rxc, ryc = cross[:, lo:hi], rx[:, lo:hi], ry[:, lo:hi]
-            np.multiply(cx, inverse, out=s)
-            np.multiply(rxc, dy, out=t)
-            np.multiply(ryc, dx, out=tmp)
-            np.subtract(t, tmp, out=t)
-            np.multiply(t, inverse, out=t)
-            np.greater_equal(s, 0.0, out=hit)
-            np.greater_equal(t, 0.0, out=ok)
-            hit &= ok
-            np.less_equal(t, 1.0, out=ok)
-            hit &= ok
-            np.minimum.reduce(s, axis=1, initial=self.sensor_range, where=hit, out=nearest)
-            out[:, lo:hi] = nearest
-        return out
-
-    def _rays(self, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Per ray set, what does not depend on the origin: ``1 / (d x e)`` as (K, E, 1), NaN where the ray is
-        parallel to the edge (so that no comparison holds there), and the directions' x and y as (K, 1, 1)."""
+    def ray_inverse(self, directions: np.ndarray) -> np.ndarray:
+        """``1 / (d x e)`` per direction (K, 2) and edge, shape (K, E), NaN where the ray is parallel to the edge
+        (so that no comparison holds there); cached per direction set."""
         key = directions.tobytes()
         if key not in self._ray_cache:
             d = np.asarray(directions, dtype=float)
             denom = d[:, None, 0] * self.edge_vec[:, 1] - d[:, None, 1] * self.edge_vec[:, 0]
             valid = np.abs(denom) >= _EPS
-            inverse = np.where(valid, 1.0 / np.where(valid, denom, 1.0), np.nan)[:, :, None]
-            self._ray_cache[key] = (inverse, d[:, 0, None, None].copy(), d[:, 1, None, None].copy())
+            self._ray_cache[key] = np.ascontiguousarray(np.where(valid, 1.0 / np.where(valid, denom, 1.0), np.nan))
         return self._ray_cache[key]
 
     def _edge_crossings(self, origins: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -8,7 +8,6 @@ actions, never on how many worlds are stepped beside it.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -16,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from .dynamics import UncertaintySet, quadrotor_model
+from . import kernels
 from .actions import check_action
 from .geometry import ZoneMap, ray_directions
 from .observations import evader_layout, pursuer_layout, state_layout
@@ -23,7 +23,6 @@ from .scenario import Scenario
 
 _SPAWN_BATCH = 64
 _SPAWN_ROUNDS = 50
-_GATHER_WORLDS = 8  # up to this many worlds, observe assembles by one gather (fewer numpy calls)
 
 
 @dataclass(frozen=True)
@@ -71,11 +70,12 @@ class Simulation:
         self.uncertainty = UncertaintySet.relative(A, B, s.uncertainty_a, s.uncertainty_b)
         self.zones = ZoneMap(s.polygons, s.sensor_range)
         self.ray_directions = ray_directions(s.n_rays)
+        self._ray_inverse = self.zones.ray_inverse(self.ray_directions)  # (K, E)
         self.input_scale = np.array([s.max_thrust_deviation, s.max_tilt, s.max_tilt])
         self.altitudes = s.altitudes
         self.arena_low = np.array(s.arena[:2])
         self.arena_high = np.array(s.arena[2:])
-        self._arena = tuple(float(v) for v in s.arena)
+        self._arena = np.array(s.arena, dtype=float)
         self._evader_step = s.evader_speed * s.dt
         self.pursuer_layout = pursuer_layout(s)
         self.evader_layout = evader_layout(s)
@@ -183,26 +183,27 @@ class Simulation:
             for w in range(self.n_worlds):
                 self.zeta[w] = self.uncertainty.sample_zeta(self.rngs[w], (self.n_pursuers,))
             self.A, self.B = self.uncertainty.matrices(self.zeta)
-        u = np.minimum(np.maximum(pursuer_actions, -1.0), 1.0) * self.input_scale
-        x = self.pursuer_state
-        x_next = np.einsum("wnij,wnj->wni", self.A, x) + np.einsum("wnij,wnj->wni", self.B, u)
+        actions = np.ascontiguousarray(pursuer_actions, dtype=float)
+        if actions.shape != (self.n_worlds, self.n_pursuers, 3):
+            raise ValueError(f"pursuer_actions must have shape {(self.n_worlds, self.n_pursuers, 3)}, got {actions.shape}")
+        x_next = np.empty_like(self.pursuer_state)
+        kernels.pursuer_dynamics(self.A, self.B, self.pursuer_state, actions, self.input_scale, x_next)
         if s.disturbance > 0:
             for w in range(self.n_worlds):
                 x_next[w, :, 3:] += self.rngs[w].uniform(-s.disturbance, s.disturbance, size=(self.n_pursuers, 3))
         self.pursuer_state = x_next
 
-        a = np.asarray(evader_actions, dtype=float)
-        if self.n_worlds == 1 and s.observation_noise == 0 and a.shape == (1, 2):
-            return self._step_one(x_next, a)
-        norm = np.sqrt(a[:, :1] ** 2 + a[:, 1:] ** 2)
-        a = a / np.maximum(norm, 1.0)
-        moved = self.evader_position + (s.evader_speed * s.dt) * a
-        self.evader_position = np.minimum(np.maximum(moved, self.arena_low), self.arena_high)
+        moves = np.ascontiguousarray(evader_actions, dtype=float)
+        if moves.shape != (self.n_worlds, 2):
+            raise ValueError(f"evader_actions must have shape {(self.n_worlds, 2)}, got {moves.shape}")
+        evader = np.empty((self.n_worlds, 2))
+        kernels.move_evader(self.evader_position, moves, self._evader_step, self._arena, evader)
+        self.evader_position = evader
         self.step_count += 1
 
-        inside_all = self.zones.inside(np.concatenate([x_next[..., :2], self.evader_position[:, None, :]], axis=1))
-        visible = self._visible(x_next, self.evader_position, inside_all[:, -1])
-        observed = self.evader_position
+        inside_all = self.zones.inside(np.concatenate([x_next[..., :2], evader[:, None, :]], axis=1))
+        visible = self._visible(x_next, evader, inside_all[:, -1])
+        observed = evader
         if s.observation_noise > 0:
             noise = np.stack([rng.normal(0.0, s.observation_noise, size=2) for rng in self.rngs])
             observed = observed + noise
@@ -213,59 +214,15 @@ class Simulation:
         self._inside = inside_all
 
         inside = inside_all[:, :-1]
-        gap = x_next[..., :2] - self.evader_position[:, None, :]
-        min_distance = np.sqrt((gap[..., 0] ** 2 + gap[..., 1] ** 2).min(axis=-1))
-        captured = visible & (min_distance <= s.capture_radius)
-        reward = s.capture_reward * captured - (s.distance_weight * s.dt) * min_distance - s.zone_penalty * inside.sum(-1)
-        terminated = captured | (s.terminate_on_violation & inside.any(-1))
-        truncated = (self.step_count >= s.max_steps) & ~terminated
+        W = self.n_worlds
+        reward, min_distance = np.empty(W), np.empty(W)
+        captured, terminated, truncated = np.empty(W, bool), np.empty(W, bool), np.empty(W, bool)
+        kernels.step_outcome(
+            x_next, evader, visible, inside, self.step_count, s.max_steps, s.capture_radius, s.capture_reward,
+            s.distance_weight * s.dt, s.zone_penalty, s.terminate_on_violation,
+            reward, captured, terminated, truncated, min_distance,
+        )  # fmt: skip
         return StepOutcome(reward, captured, terminated, truncated, inside, visible, min_distance)
-
-    def _step_one(self, x_next: np.ndarray, evader_action: np.ndarray) -> StepOutcome:
-        """The rest of ``step`` for a single world, in Python floats: the same operations in the same order as the
-        array code (so the same bits), without the per-call cost of numpy on arrays of two or three numbers."""
-        s = self.scenario
-        ax, ay = evader_action[0].tolist()
-        scale = max(math.sqrt(ax * ax + ay * ay), 1.0)
-        ex, ey = self.evader_position[0].tolist()
-        ex += self._evader_step * (ax / scale)
-        ey += self._evader_step * (ay / scale)
-        ex = min(max(ex, self._arena[0]), self._arena[2])
-        ey = min(max(ey, self._arena[1]), self._arena[3])
-        self.evader_position = evader = np.array([[ex, ey]])
-        self.step_count += 1
-
-        xy = x_next[..., :2]
-        inside_all = self.zones.inside(np.concatenate([xy, evader[:, None, :]], axis=1))
-        visible = self._visible(x_next, evader, inside_all[:, -1])
-        seen = bool(visible[0])
-        step = int(self.step_count[0])
-        self.evader_visible = visible
-        if seen:
-            self.last_seen = evader.copy()
-            self.last_seen_step = self.step_count.copy()
-        self._observation_cache = None
-        self._inside = inside_all
-
-        inside = inside_all[:, :-1]
-        nearest = min((px - ex) * (px - ex) + (py - ey) * (py - ey) for px, py in xy[0].tolist())
-        distance = math.sqrt(nearest)
-        captured = seen and distance <= s.capture_radius
-        n_inside = int(np.count_nonzero(inside))
-        reward = (
-            s.capture_reward * (1.0 if captured else 0.0) - (s.distance_weight * s.dt) * distance - s.zone_penalty * n_inside
-        )
-        terminated = captured or (s.terminate_on_violation and n_inside > 0)
-        truncated = step >= s.max_steps and not terminated
-        return StepOutcome(
-            np.array([reward]),
-            np.array([captured]),
-            np.array([terminated]),
-            np.array([truncated]),
-            inside,
-            visible,
-            np.array([distance]),
-        )
 
     def _visible(self, pursuer_state: np.ndarray, evader_position: np.ndarray, evader_inside: np.ndarray) -> np.ndarray:
         visible = ~evader_inside
@@ -281,97 +238,24 @@ class Simulation:
         if self._observation_cache is not None:
             return self._observation_cache
         s, n, W = self.scenario, self.n_pursuers, self.n_worlds
-        x = self.pursuer_state
-        points = np.concatenate([x[..., :2], self.evader_position[:, None, :]], axis=1)  # (W, n + 1, 2)
         if self._inside is None:
+            points = np.concatenate([self.pursuer_state[..., :2], self.evader_position[:, None, :]], axis=1)
             self._inside = self.zones.inside(points)
-        zones = self.zones
-        if zones.polygons:
-            rx, ry = zones._relative(points.reshape(-1, 2))
-            vector, distance = zones._nearest(rx, ry)
-            zone_vector = vector.reshape(W, n + 1, 2)
-            zone_distance = zones._signed(distance, self._inside.reshape(-1)).reshape(W, n + 1)
-            ranges = zones._ranges(rx, ry, self.ray_directions).T.reshape(W, n + 1, -1) if s.n_rays else None
-        else:
-            zone_vector, zone_distance, ranges = None, None, None
-        if W <= _GATHER_WORLDS:
-            pursuer_obs, evader_obs = self._assemble_gather(zone_vector, zone_distance, ranges)
-        else:
-            pursuer_obs, evader_obs = self._assemble_slices(zone_vector, zone_distance, ranges)
+        pursuer_obs = np.empty((W, n, self.pursuer_layout.size), dtype=np.float32)
+        evader_obs = np.empty((W, self.evader_layout.size), dtype=np.float32)
+        kernels.observe(
+            self.pursuer_state, self.evader_position, self.last_seen, self.evader_visible,
+            (self.step_count - self.last_seen_step) * s.dt, self._inside, self.zones.edges, self._ray_inverse,
+            self.ray_directions, self.zones.sensor_range, s.evader_speed, self._source_offsets,
+            self._pursuer_gather, self._evader_gather, pursuer_obs, evader_obs,
+        )  # fmt: skip
         self._observation_cache = (pursuer_obs, evader_obs)
         return self._observation_cache
 
-    def _assemble_gather(self, zone_vector, zone_distance, ranges) -> tuple[np.ndarray, np.ndarray]:
-        """Few worlds: every value an observation holds, per world, in one float64 row; each observation entry is
-        then ``source[a] - source[b]`` (``b`` the row's zero where nothing is subtracted), cast to float32 as it is
-        stored.  A handful of numpy calls whatever the layout."""
-        s, n, W, o = self.scenario, self.n_pursuers, self.n_worlds, self._offsets
-        source = np.empty((W, o["size"]))
-        source[:, o["state"]] = self.pursuer_state.reshape(W, 6 * n)
-        source[:, o["evader"]] = self.evader_position
-        source[:, o["last_seen"]] = self.last_seen
-        source[:, o["visible"]] = self.evader_visible
-        time_since = np.multiply(self.step_count - self.last_seen_step, s.dt, out=source[:, o["time_since"]])
-        np.multiply(s.evader_speed, time_since, out=source[:, o["reach"]])
-        source[:, o["inside"]] = self._inside[:, -1]
-        source[:, o["zero"]] = 0.0
-        if zone_vector is not None:
-            source[:, o["zone_vector"]] = zone_vector.reshape(W, -1)
-            source[:, o["zone_distance"]] = zone_distance
-            if ranges is not None:
-                source[:, o["ranges"]].reshape(ranges.shape)[...] = ranges
-        else:
-            source[:, o["zone_vector"]] = 0.0
-            source[:, o["zone_distance"]] = self.zones.sensor_range
-            source[:, o["ranges"]] = self.zones.sensor_range
-        terms = source.take(self._pursuer_gather, axis=1)  # (W, 2, n, P)
-        pursuer_obs = np.subtract(terms[:, 0], terms[:, 1], out=np.empty((W, n, self.pursuer_layout.size), dtype=np.float32))
-        terms = source.take(self._evader_gather, axis=1)  # (W, 2, E)
-        evader_obs = np.subtract(terms[:, 0], terms[:, 1], out=np.empty((W, self.evader_layout.size), dtype=np.float32))
-        return pursuer_obs, evader_obs
-
-    def _assemble_slices(self, zone_vector, zone_distance, ranges) -> tuple[np.ndarray, np.ndarray]:
-        """Many worlds: each field written into its slice of the observations."""
-        s, n, W = self.scenario, self.n_pursuers, self.n_worlds
-        x = self.pursuer_state
-        time_since = (self.step_count - self.last_seen_step) * s.dt
-        if zone_vector is None:
-            zone_vector = np.zeros((W, n + 1, 2))
-            zone_distance = np.full((W, n + 1), self.zones.sensor_range)
-            ranges = np.full((W, n + 1, s.n_rays), self.zones.sensor_range)
-
-        field = self.pursuer_layout.slices
-        pursuer_obs = np.empty((W, n, self.pursuer_layout.size), dtype=np.float32)
-        pursuer_obs[..., field["own_state"]] = x
-        if "others" in field:
-            others = x[:, self._others]  # (W, n, n - 1, 6), a copy
-            others[..., :3] -= x[:, :, None, :3]
-            pursuer_obs[..., field["others"]] = others.reshape(W, n, 6 * (n - 1))
-        pursuer_obs[..., field["evader_relative"]] = self.last_seen[:, None, :] - x[..., :2]
-        pursuer_obs[..., field["evader_visible"]] = self.evader_visible[:, None, None]
-        pursuer_obs[..., field["time_since_seen"]] = time_since[:, None, None]
-        pursuer_obs[..., field["reachable_radius"]] = (s.evader_speed * time_since)[:, None, None]
-        pursuer_obs[..., field["zone_vector"]] = zone_vector[:, :n]
-        pursuer_obs[..., field["zone_distance"]] = zone_distance[:, :n, None]
-        if "ranges" in field:
-            pursuer_obs[..., field["ranges"]] = ranges[:, :n]
-
-        field = self.evader_layout.slices
-        evader_obs = np.empty((W, self.evader_layout.size), dtype=np.float32)
-        evader_obs[:, field["own_position"]] = self.evader_position
-        seen = x.copy()
-        seen[..., :2] -= self.evader_position[:, None, :]
-        evader_obs[:, field["pursuers"]] = seen.reshape(W, 6 * n)
-        evader_obs[:, field["inside_zone"]] = self._inside[:, -1:]
-        evader_obs[:, field["zone_vector"]] = zone_vector[:, n]
-        evader_obs[:, field["zone_distance"]] = zone_distance[:, n, None]
-        if "ranges" in field:
-            evader_obs[:, field["ranges"]] = ranges[:, n]
-        return pursuer_obs, evader_obs
-
     def _observation_gathers(self) -> None:
-        """The source row of ``observe`` (``_offsets``) and, per observation entry, the pair of source indices
-        whose difference it is (``_pursuer_gather`` (2, n, P), ``_evader_gather`` (2, E))."""
+        """The source row of ``kernels.observe`` (``_source_offsets``: where each field starts, then the row's
+        size) and, per observation entry, the pair of source indices whose difference it is (``_pursuer_gather``
+        (2, n, P), ``_evader_gather`` (2, E))."""
         n, k = self.n_pursuers, self.scenario.n_rays
         sizes = {
             "state": 6 * n, "evader": 2, "last_seen": 2, "visible": 1, "time_since": 1, "reach": 1, "inside": 1,
@@ -407,7 +291,7 @@ class Simulation:
         evader += [(first["zone_vector"] + 2 * n + c, zero) for c in range(2)]
         evader += [(first["zone_distance"] + n, zero)]
         evader += [(first["ranges"] + k * n + r, zero) for r in range(k)]
-        self._offsets = offsets
+        self._source_offsets = np.array([first[name] for name in sizes] + [start], dtype=np.int64)  # kernels.observe
         self._pursuer_gather = np.moveaxis(np.array(pursuers, dtype=np.intp).reshape(n, -1, 2), -1, 0).copy()
         self._evader_gather = np.array(evader, dtype=np.intp).T.copy()
         if (

@@ -1,8 +1,8 @@
-"""The fast paths give the same bits as the general ones.
+"""A world's numbers do not depend on the batch.
 
-``Simulation`` has a scalar step for one world and a gather-based observation for few worlds; ``ZoneMap`` casts rays
-in chunks of points.  A world's episode must not depend on which of these ran, i.e. on how many worlds were stepped
-beside it or how many points were queried together.
+``Simulation`` steps and observes every world count through the same compiled kernels (``pursuit_env.kernels``),
+and ``ZoneMap`` answers any number of points at once.  A world's episode must not depend on how many worlds were
+stepped beside it or how many points were queried together.
 """
 
 from __future__ import annotations

@@ -1,0 +1,218 @@
+"""Compiled kernels of the simulation core (numba, ``nopython``, cached on disk).
+
+Every world count runs through the same kernels: the PettingZoo env (one world) and the batched VecEnvs (many)
+share one implementation, loops over worlds and bodies, so a world's numbers cannot depend on how many were stepped
+beside it.  Each kernel spells out its floating-point operations in the order the docstring gives (no fast-math, so
+no reassociation or fused multiply-add), which is also the order of the NumPy code it replaced: the results are the
+same bits as before.
+
+Why compiled code: the arrays of one world hold two to six numbers, and NumPy's per-call overhead (about a
+microsecond) times the ~60 calls of a step was most of the step.  The kernels are shape-generic; the first call in
+a process loads the machine code numba cached next to this file (compiling it once, a few seconds, if there is
+none).
+
+Edge table (``ZoneMap.edges``, shape (E, 6)): per zone edge ``a + t e``, ``t in [0, 1]``, the columns
+``a_x, a_y, e_x, e_y, e_x / |e|^2, e_y / |e|^2``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# ----------------------------------------------------------------------------------------------------------------
+# zone geometry
+# ----------------------------------------------------------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _nearest_point(x, y, edges):  # pragma: no cover - compiled
+    """``(v_x, v_y, d^2)``: the vector from ``(x, y)`` to the nearest point of any edge, and its squared length.
+
+    Per edge, with ``r = a - (x, y)``: ``t = clip(-(r_x u_x + r_y u_y), 0, 1)``, ``v = (t e_x + r_x, t e_y + r_y)``,
+    ``d^2 = v_x v_x + v_y v_y``; the first edge with the smallest ``d^2`` wins."""
+    best, bx, by = np.inf, 0.0, 0.0
+    for e in range(edges.shape[0]):
+        rx = edges[e, 0] - x
+        ry = edges[e, 1] - y
+        t = rx * edges[e, 4]
+        t += ry * edges[e, 5]
+        t = min(max(-t, 0.0), 1.0)
+        vx = t * edges[e, 2] + rx
+        vy = t * edges[e, 3] + ry
+        d2 = vx * vx
+        d2 += vy * vy
+        if d2 < best:
+            best, bx, by = d2, vx, vy
+    return bx, by, best
+
+
+@njit(cache=True, inline="always")
+def _ray_range(x, y, k, edges, inverse, directions, sensor_range):  # pragma: no cover - compiled
+    """Distance from ``(x, y)`` along ``directions[k]`` to the first edge, at most ``sensor_range``.
+
+    Per edge, with ``r = a - (x, y)`` and ``inverse[k, e] = 1 / (d x e)`` (NaN for a parallel edge, so that no
+    comparison holds): ``s = (r_x e_y - r_y e_x) inverse`` along the ray, ``t = (r_x d_y - r_y d_x) inverse`` along
+    the edge; a hit needs ``s >= 0`` and ``0 <= t <= 1``; the range is the smallest ``s`` of a hit."""
+    dx, dy = directions[k, 0], directions[k, 1]
+    best = sensor_range
+    for e in range(edges.shape[0]):
+        rx = edges[e, 0] - x
+        ry = edges[e, 1] - y
+        s = (rx * edges[e, 3] - ry * edges[e, 2]) * inverse[k, e]
+        t = (rx * dy - ry * dx) * inverse[k, e]
+        if s >= 0.0 and t >= 0.0 and t <= 1.0 and s < best:
+            best = s
+    return best
+
+
+@njit(cache=True, inline="always")
+def _signed_distance(d2, inside, sensor_range):  # pragma: no cover - compiled
+    """``sqrt(d2)``, negative when ``inside``, clipped to ``[-sensor_range, sensor_range]``."""
+    d = math.sqrt(d2)
+    if inside:
+        d = -d
+    return min(max(d, -sensor_range), sensor_range)
+
+
+@njit(cache=True)
+def nearest_boundary(points, inside, edges, sensor_range, vector, distance):  # pragma: no cover - compiled
+    """For points (P, 2): the vector to the nearest zone-boundary point into ``vector`` (P, 2) and the signed,
+    capped distance into ``distance`` (P,).  No edges: vector 0, distance ``sensor_range``."""
+    for p in range(points.shape[0]):
+        if edges.shape[0] == 0:
+            vector[p, 0], vector[p, 1], distance[p] = 0.0, 0.0, sensor_range
+            continue
+        vx, vy, d2 = _nearest_point(points[p, 0], points[p, 1], edges)
+        vector[p, 0], vector[p, 1] = vx, vy
+        distance[p] = _signed_distance(d2, inside[p], sensor_range)
+
+
+@njit(cache=True)
+def ray_ranges(points, edges, inverse, directions, sensor_range, ranges):  # pragma: no cover - compiled
+    """Range along each of K directions for points (P, 2) into ``ranges`` (P, K)."""
+    for p in range(points.shape[0]):
+        for k in range(directions.shape[0]):
+            ranges[p, k] = _ray_range(points[p, 0], points[p, 1], k, edges, inverse, directions, sensor_range)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# one step of every world
+# ----------------------------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def pursuer_dynamics(A, B, x, actions, input_scale, x_next):  # pragma: no cover - compiled
+    """``x_next = A x + B u`` per world and pursuer, ``u = clip(action, -1, 1) * input_scale``.
+
+    Shapes: A (W, n, 6, 6), B (W, n, 6, m), x (W, n, 6), actions (W, n, m), x_next (W, n, 6).  Each row sums
+    ``A_ij x_j`` over j in order, then ``B_ij u_j`` over j in order, and adds the two sums."""
+    W, n, nx = x.shape
+    nu = actions.shape[2]
+    u = np.empty(nu)
+    for w in range(W):
+        for i in range(n):
+            for j in range(nu):
+                u[j] = min(max(actions[w, i, j], -1.0), 1.0) * input_scale[j]
+            for r in range(nx):
+                ax = 0.0
+                for j in range(nx):
+                    ax += A[w, i, r, j] * x[w, i, j]
+                bu = 0.0
+                for j in range(nu):
+                    bu += B[w, i, r, j] * u[j]
+                x_next[w, i, r] = ax + bu
+
+
+@njit(cache=True)
+def move_evader(position, actions, step_length, arena, moved):  # pragma: no cover - compiled
+    """The evader's move per world: the action's norm clipped to 1, times ``step_length``, then clamped to the
+    arena ``[xmin, ymin, xmax, ymax]``.  ``a / max(sqrt(a_x a_x + a_y a_y), 1)`` per coordinate."""
+    for w in range(position.shape[0]):
+        ax, ay = actions[w, 0], actions[w, 1]
+        scale = max(math.sqrt(ax * ax + ay * ay), 1.0)
+        x = position[w, 0] + step_length * (ax / scale)
+        y = position[w, 1] + step_length * (ay / scale)
+        moved[w, 0] = min(max(x, arena[0]), arena[2])
+        moved[w, 1] = min(max(y, arena[1]), arena[3])
+
+
+@njit(cache=True)
+def step_outcome(
+    pursuer_xy, evader, visible, inside, step_count, max_steps, capture_radius, capture_reward, distance_cost,
+    zone_penalty, terminate_on_violation, reward, captured, terminated, truncated, min_distance,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Per world: the nearest pursuer's horizontal distance (``sqrt`` of the smallest ``dx dx + dy dy``), capture
+    (visible and within ``capture_radius``), the team reward ``capture_reward [captured] - distance_cost d -
+    zone_penalty (pursuers inside)``, termination (capture, or a violation when ``terminate_on_violation``) and
+    truncation (``step_count >= max_steps`` and not terminated)."""
+    for w in range(evader.shape[0]):
+        nearest = np.inf
+        n_inside = 0
+        for i in range(pursuer_xy.shape[1]):
+            dx = pursuer_xy[w, i, 0] - evader[w, 0]
+            dy = pursuer_xy[w, i, 1] - evader[w, 1]
+            nearest = min(nearest, dx * dx + dy * dy)
+            n_inside += 1 if inside[w, i] else 0
+        d = math.sqrt(nearest)
+        caught = visible[w] and d <= capture_radius
+        min_distance[w] = d
+        captured[w] = caught
+        reward[w] = capture_reward * (1.0 if caught else 0.0) - distance_cost * d - zone_penalty * n_inside
+        terminated[w] = caught or (terminate_on_violation and n_inside > 0)
+        truncated[w] = step_count[w] >= max_steps and not terminated[w]
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# observations
+# ----------------------------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def observe(
+    pursuer_state, evader, last_seen, visible, time_since, inside, edges, inverse, directions, sensor_range,
+    evader_speed, offsets, pursuer_gather, evader_gather, pursuer_obs, evader_obs,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Every observation of every world.
+
+    Per world it writes one float64 source row (``Simulation._observation_gathers`` lays it out; ``offsets`` holds
+    the first index of: state, evader, last seen, visible, time since seen, reach, evader inside, zero, zone
+    vectors, zone distances, ranges), sensing the n pursuers and the evader (``inside`` (W, n + 1)) against the
+    zones, then each observation entry as ``float32(source[a] - source[b])`` for its gather pair ``(a, b)``.
+    """
+    W, n, _ = pursuer_state.shape
+    K = directions.shape[0]
+    no_zones = edges.shape[0] == 0
+    source = np.empty(offsets[-1])
+    o_state, o_evader, o_seen, o_visible, o_time, o_reach, o_inside, o_zero, o_vector, o_distance, o_ranges = offsets[:11]
+    for w in range(W):
+        for i in range(n):
+            for c in range(6):
+                source[o_state + 6 * i + c] = pursuer_state[w, i, c]
+        source[o_evader], source[o_evader + 1] = evader[w, 0], evader[w, 1]
+        source[o_seen], source[o_seen + 1] = last_seen[w, 0], last_seen[w, 1]
+        source[o_visible] = 1.0 if visible[w] else 0.0
+        source[o_time] = time_since[w]
+        source[o_reach] = evader_speed * time_since[w]
+        source[o_inside] = 1.0 if inside[w, n] else 0.0
+        source[o_zero] = 0.0
+        for b in range(n + 1):
+            x = pursuer_state[w, b, 0] if b < n else evader[w, 0]
+            y = pursuer_state[w, b, 1] if b < n else evader[w, 1]
+            if no_zones:
+                vx, vy, d = 0.0, 0.0, sensor_range
+            else:
+                vx, vy, d2 = _nearest_point(x, y, edges)
+                d = _signed_distance(d2, inside[w, b], sensor_range)
+            source[o_vector + 2 * b], source[o_vector + 2 * b + 1] = vx, vy
+            source[o_distance + b] = d
+            for k in range(K):
+                r = sensor_range if no_zones else _ray_range(x, y, k, edges, inverse, directions, sensor_range)
+                source[o_ranges + K * b + k] = r
+        for i in range(n):
+            for j in range(pursuer_gather.shape[2]):
+                pursuer_obs[w, i, j] = np.float32(source[pursuer_gather[0, i, j]] - source[pursuer_gather[1, i, j]])
+        for j in range(evader_gather.shape[1]):
+            evader_obs[w, j] = np.float32(source[evader_gather[0, j]] - source[evader_gather[1, j]])
