@@ -4,7 +4,9 @@
 
 Table 1: for each re-solve mode and evader, the controller's wall time per env step (3 pursuers) split into
 coverage (reachable set, Lloyd, Hungarian, projection), planning (Algorithm 1 without its SDPs), the safety-ellipsoid
-SDPs, and the RMPC; RMPC solves per step; and the real-time factor dt / (time per step).  Table 2 (from
+SDPs, and the RMPC; RMPC solves per step; the real-time factor dt / (time per step); pursuer-steps inside zones; and
+the episodes that ended in a capture, with the mean time to it.  Episode ``k`` uses seed ``k`` in every row, so the
+two re-solve modes meet the same worlds.  Table 2 (from
 ``benchmarks/rmpc.py``): the fast (scalar multiplier), paper and vertex formulations for n_delta = 2, 4, 6, 8.
 """
 
@@ -37,7 +39,7 @@ def profile(resolve: str, evader: str, episodes: int, steps: int) -> dict[str, f
     ctl.planner.safety_ellipsoid = timed_sdp
     totals = {"coverage": 0.0, "plan": 0.0, "rmpc": 0.0, "total": 0.0}
     n_steps = solves = violations = 0
-    per_step = []
+    per_step, capture_times = [], []
     for seed in range(episodes):
         obs, _ = env.reset(seed=seed)
         ctl.reset()
@@ -54,6 +56,8 @@ def profile(resolve: str, evader: str, episodes: int, steps: int) -> dict[str, f
             obs, _, _, _, info = env.step(actions)
             violations += info["pursuer_0"]["pursuers_in_zones"]
             n_steps += 1
+            if info["pursuer_0"]["captured"]:
+                capture_times.append(env.unwrapped.ground_truth()["time"])
         solves += ctl.solves
     sdp = sdp_seconds[0]
     dt = env.unwrapped.scenario.dt
@@ -69,6 +73,9 @@ def profile(resolve: str, evader: str, episodes: int, steps: int) -> dict[str, f
         "realtime": dt / mean,
         "violations": violations,
         "steps": n_steps,
+        "captures": len(capture_times),
+        "episodes": episodes,
+        "capture_time": float(np.mean(capture_times)) if capture_times else float("nan"),
     }
 
 
@@ -85,16 +92,16 @@ def main(argv: list[str] | None = None) -> None:
     )
     print(
         "| resolve | evader | coverage | planning | ellipse SDP | RMPC | total (mean) | total (p95) | RMPC solves/step |"
-        " real-time factor | pursuer-steps in zones |"
+        " real-time factor | pursuer-steps in zones | captures | mean time to capture (s) |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for resolve in ("every_step", "certified"):
         for evader in args.evaders:
             r = profile(resolve, evader, args.episodes, args.steps)
             print(
                 f"| {resolve} | {evader} | {r['coverage_ms']:.2f} | {r['plan_ms']:.2f} | {r['sdp_ms']:.2f} | "
                 f"{r['rmpc_ms']:.2f} | {r['total_ms']:.1f} | {r['p95_ms']:.1f} | {r['solves_per_step']:.2f} | "
-                f"{r['realtime']:.2f} | {r['violations']} |"
+                f"{r['realtime']:.2f} | {r['violations']} | {r['captures']}/{r['episodes']} | {r['capture_time']:.1f} |"
             )
     if not args.skip_formulations:
         print()

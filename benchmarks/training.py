@@ -3,8 +3,9 @@
     python benchmarks/training.py [--steps 2048] [--quick] [--repeats 1] [--opponents NAME ...]
 
 Rows: the evader learning against each pursuer policy (``EvaderEnv`` copies in ``SubprocVecEnv`` workers, or one
-process; against the reference also four workers on the two cores, which smooths the lock-step stalls), and the pursuers learning with parameter sharing (``SharedPursuersVecEnv``; a step there is one
-pursuer-step, so a world step counts n).  Torch runs one thread per process.  Each row first learns for one rollout
+process; against the reference also four workers on the two cores, which smooths the lock-step stalls), and the
+pursuers learning with parameter sharing (``SharedPursuersVecEnv``; a step there is one pursuer-step, so a world
+step counts n).  Torch runs one thread per process.  Each row first learns for one rollout
 (not timed: worker start-up, the first compilation of the cvxpy problems), then times ``model.learn`` over the
 steps that follow (rollouts and updates, as in a long run).  With ``--repeats N`` each row is measured N times (a
 fresh model and fresh workers each time) and the median is printed, with the range.
