@@ -105,7 +105,7 @@ class ReferencePursuers:
         self.zones = list(s.polygons)
         if coverage not in COVERAGE_RULES:
             raise ValueError(f"coverage must be one of {COVERAGE_RULES}, got {coverage!r}")
-        if not (isinstance(lead, (int, float)) and np.isfinite(lead) and lead >= 0):
+        if isinstance(lead, bool) or not (isinstance(lead, (int, float)) and np.isfinite(lead) and lead >= 0):
             raise ValueError(f"lead must be a finite number of seconds >= 0, got {lead!r}")
         if isinstance(lloyd_iterations, bool) or not isinstance(lloyd_iterations, int) or lloyd_iterations < 1:
             raise ValueError(f"lloyd_iterations must be an integer >= 1, got {lloyd_iterations!r}")

@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from .dynamics import UncertaintySet, quadrotor_model
 from . import kernels
 from .actions import check_action
+from .dynamics import UncertaintySet, quadrotor_model
 from .geometry import ZoneMap, ray_directions
 from .observations import evader_layout, pursuer_layout, state_layout
 from .scenario import Scenario

@@ -195,6 +195,8 @@ def test_bad_arguments():
         ReferencePursuers(env, coverage="volume")
     with pytest.raises(ValueError, match="lead must be"):
         ReferencePursuers(env, lead=-1.0)
+    with pytest.raises(ValueError, match="lead must be"):
+        ReferencePursuers(env, lead=True)
     with pytest.raises(ValueError, match="pool_size must be"):
         baselines.tracking.SafeTracker(env.unwrapped.scenario, env.unwrapped.pursuer_uncertainty, pool_size=-1)
     with pytest.raises(ValueError, match="lloyd_iterations must be"):
