@@ -1,4 +1,5 @@
-"""Single-side views for SB3: the checker, gymnasium.make, the batched VecEnvs against the ParallelEnv bit for bit."""
+"""Single-side views for SB3: the checker, gymnasium.make, the batched VecEnvs against the ParallelEnv bit for bit, and
+the Gymnasium vector env over them."""
 
 import gymnasium
 import numpy as np
@@ -6,7 +7,7 @@ import pytest
 from stable_baselines3.common.env_checker import check_env
 
 import pursuit_env
-from train.views import EvaderEnv, EvaderVecEnv, PursuersEnv, SharedPursuersVecEnv
+from train.views import EvaderEnv, EvaderVecEnv, GymnasiumVectorEnv, PursuersEnv, SharedPursuersVecEnv
 
 
 @pytest.mark.parametrize("opponent", ["greedy", "reference"])
@@ -142,3 +143,60 @@ def test_views_pickle_mid_episode_and_continue_identically():
     vec.step(np.zeros((6, 2)))
     copy = pickle.loads(pickle.dumps(vec))
     np.testing.assert_array_equal(vec.step(np.full((6, 2), 0.2))[0], copy.step(np.full((6, 2), 0.2))[0])
+
+
+def test_gymnasium_vector_env_gives_the_vec_envs_numbers_in_gymnasiums_api():
+    sb3 = SharedPursuersVecEnv("paper", n_envs=3, evader="flee", max_steps=25)
+    gym_vec = GymnasiumVectorEnv(SharedPursuersVecEnv("paper", n_envs=3, evader="flee", max_steps=25))
+    assert gym_vec.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.SAME_STEP
+    assert gym_vec.num_envs == 9 and gym_vec.observation_space.shape == (9, *sb3.observation_space.shape)
+    assert gym_vec.action_space.shape == (9, 3)
+    sb3.seed(11)
+    expected = sb3.reset()
+    observations, infos = gym_vec.reset(seed=11)
+    assert observations.tobytes() == expected.tobytes() and infos == {}
+    rng = np.random.default_rng(0)
+    ended_steps = 0
+    for _ in range(80):
+        actions = rng.uniform(-1, 1, (9, 3)).astype(np.float32)
+        expected, rewards, dones, slot_infos = sb3.step(actions)
+        observations, gym_rewards, terminations, truncations, infos = gym_vec.step(actions)
+        assert observations.tobytes() == expected.tobytes() and gym_rewards.tobytes() == rewards.tobytes()
+        np.testing.assert_array_equal(terminations | truncations, dones)
+        assert not (terminations & truncations).any()
+        np.testing.assert_array_equal(infos["captured"], [i["captured"] for i in slot_infos])
+        if dones.any():
+            ended_steps += 1
+            np.testing.assert_array_equal(infos["_final_obs"], dones)
+            np.testing.assert_array_equal(truncations, [i.get("TimeLimit.truncated", False) for i in slot_infos])
+            for k in np.flatnonzero(dones):
+                assert infos["final_obs"][k].tobytes() == slot_infos[k]["terminal_observation"].tobytes()
+                assert infos["final_info"]["episode"]["l"][k] == slot_infos[k]["episode"]["l"]
+        else:
+            assert "final_obs" not in infos
+    assert ended_steps >= 3  # 80 steps of 25-step episodes: every world was cut at least three times
+
+
+def test_gymnasium_vector_env_reports_captures_as_terminations():
+    gym_vec = GymnasiumVectorEnv(EvaderVecEnv("paper", n_envs=2, opponent="greedy", max_steps=300))
+    gym_vec.reset(seed=3)
+    captured = 0
+    for _ in range(300):
+        _, _, terminations, truncations, infos = gym_vec.step(np.zeros((2, 2), dtype=np.float32))  # a standing evader
+        if terminations.any():
+            assert infos["final_info"]["captured"][terminations].all() and not truncations[terminations].any()
+            captured += int(terminations.sum())
+    assert captured >= 2
+
+
+def test_gymnasium_vector_env_rejects_bad_arguments():
+    with pytest.raises(TypeError, match="venv must be"):
+        GymnasiumVectorEnv(object())
+    gym_vec = GymnasiumVectorEnv(EvaderVecEnv("paper", n_envs=1, opponent="greedy"))
+    with pytest.raises(ValueError, match="seed must be an int"):
+        gym_vec.reset(seed=[1, 2])
+    with pytest.raises(ValueError, match="options are not supported"):
+        gym_vec.reset(options={"anything": 1})
+    gym_vec.reset(seed=0)
+    with pytest.raises(ValueError, match="actions must have shape"):
+        gym_vec.step(np.zeros((1, 3)))

@@ -15,6 +15,9 @@ info of the slot that finished):
   PPO trains one network for every pursuer.  Slot ``w * n + i`` is pursuer ``i`` of world ``w``.
 - ``EvaderVecEnv``: one slot per world, an opponent controller per world.
 
+``GymnasiumVectorEnv(venv)`` exposes either of them as a ``gymnasium.vector.VectorEnv`` (the same worlds and
+numbers; Gymnasium's ``SAME_STEP`` auto-reset), for libraries that speak Gymnasium's vector API rather than SB3's.
+
 Both accept ``action_mode`` (pursuers only): ``"direct"`` (the env's ``[dU, roll, pitch]`` actions) or
 ``"waypoint"``: the action ``a`` in [-1, 1]^2 picks the target point ``arena_low + (a + 1) / 2 * arena_size`` and the
 reference's safe inner loop (Algorithm 1 + robust MPC, ``baselines.tracking.SafeTracker``) flies there, so a
@@ -28,11 +31,13 @@ reset, after which worlds continue their own streams through auto-resets; world 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
 from stable_baselines3.common.vec_env import VecEnv
 
 from baselines.common import inputs_to_action
@@ -372,6 +377,65 @@ class EvaderVecEnv(_BatchedVecEnv):
     def _reset_controllers(self, worlds: np.ndarray) -> None:
         for w in worlds:
             self.opponents[w].reset()
+
+
+class GymnasiumVectorEnv(VectorEnv):
+    """One of the batched VecEnvs (``SharedPursuersVecEnv`` or ``EvaderVecEnv``) as a Gymnasium vector env: the
+    same simulation core, worlds and numbers, Gymnasium's API.
+
+    - ``reset(seed=s)`` gives world ``w`` the seed ``s + w`` (Gymnasium's convention for an int seed; a slot of
+      ``SharedPursuersVecEnv`` belongs to world ``slot // n_pursuers``); ``seed=None`` lets every world go on with its
+      own stream.  Returns ``(observations, {})``.
+    - ``step(actions)`` returns ``(observations, rewards, terminations, truncations, infos)``, one row per sub-env.
+      Auto-reset is ``AutoresetMode.SAME_STEP`` (``metadata["autoreset_mode"]``): a sub-env whose episode ended
+      already returns the first observation of its next episode; the ended episode's last observation is in
+      ``infos["final_obs"]`` and its info in ``infos["final_info"]`` (with the masks ``infos["_final_obs"]`` and
+      ``infos["_final_info"]``).  ``truncations`` is the step limit, ``terminations`` capture (or a violation with
+      ``terminate_on_violation``).  Infos are dicts of arrays with a ``_key`` mask per key, as Gymnasium's vector
+      envs give them: ``captured``, ``evader_visible``, ``violation``, ``pursuers_in_zones``, ``cost``.
+
+    :param venv: a ``SharedPursuersVecEnv`` or an ``EvaderVecEnv``.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.SAME_STEP}
+
+    def __init__(self, venv: _BatchedVecEnv) -> None:
+        if not isinstance(venv, _BatchedVecEnv):
+            raise TypeError(f"venv must be a SharedPursuersVecEnv or an EvaderVecEnv, got {type(venv).__name__}")
+        self.venv = venv
+        self.num_envs = venv.num_envs
+        self.single_observation_space = venv.observation_space
+        self.single_action_space = venv.action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.render_mode = None
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        if options:
+            raise ValueError(f"options are not supported by this env, got {options!r}")
+        if seed is not None:
+            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+                raise ValueError(f"seed must be an int (world w gets seed + w) or None, got {seed!r}")
+            self.venv.seed(int(seed))
+        return self.venv.reset(), {}
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        observations, rewards, dones, slot_infos = self.venv.step(actions)
+        truncations = np.array([bool(info.get("TimeLimit.truncated", False)) for info in slot_infos]) & dones
+        terminations = dones & ~truncations
+        infos: dict[str, Any] = {}
+        for k, info in enumerate(slot_infos):
+            info = dict(info)
+            final_observation = info.pop("terminal_observation", None)
+            info.pop("TimeLimit.truncated", None)
+            episode = info.pop("episode", None)
+            if final_observation is not None:
+                infos = self._add_info(infos, {"final_obs": final_observation, "final_info": {**info, "episode": episode}}, k)
+            infos = self._add_info(infos, info, k)
+        return observations, rewards, terminations, truncations, infos
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self.venv.close()
 
 
 # ---------------------------------------------------------------------------------------------- policy specs
