@@ -1,8 +1,8 @@
 """Batched geometry queries against the no-fly zones.
 
-Zones stay shapely polygons (prepared, so ``shapely.intersects_xy`` answers many points at once); the queries shapely
-has no batched form for run over the zones' edges: nearest boundary point and ray casting in the compiled kernels of
-``pursuit_env.kernels``, segment crossing in numpy.
+Zones stay shapely polygons (prepared, so ``shapely.intersects_xy`` answers many points at once).  The queries shapely
+has no batched form for are computed over the zones' edges: the nearest boundary point and ray casting by the
+compiled kernels of ``pursuit_env.kernels``, segment crossing in numpy.
 Every function takes points of shape (..., 2) and keeps the leading shape.
 """
 
