@@ -59,3 +59,31 @@ def test_ray_ranges_do_not_depend_on_the_batch():
     one_vector, one_distance = zones.nearest_boundary(points[7])
     assert one_vector.shape == (2,) and one_distance.shape == ()
     assert vector[7].tobytes() == one_vector.tobytes() and distance[7].tobytes() == one_distance.tobytes()
+
+
+def test_zone_kernels_give_the_bits_of_the_plain_numpy_formulas():
+    """The kernels spell out the same floating-point operations as these array formulas (pursuit_env.kernels)."""
+    zones = Simulation(pursuit_env.load_scenario("urban")).zones
+    points = np.random.default_rng(3).uniform(-1.0, 11.0, (500, 2))
+    directions = ray_directions(8)
+    a, e, u = zones.edge_start, zones.edge_vec, zones.edge_vec / zones.edge_len2[:, None]
+    rx, ry = a[None, :, 0] - points[:, None, 0], a[None, :, 1] - points[:, None, 1]  # (P, E)
+    t = rx * u[:, 0]
+    t += ry * u[:, 1]
+    t = np.minimum(np.maximum(-t, 0.0), 1.0)
+    vx, vy = t * e[:, 0] + rx, t * e[:, 1] + ry
+    d2 = vx * vx
+    d2 += vy * vy
+    best = np.argmin(d2, axis=1)
+    rows = np.arange(len(points))
+    inside = zones.inside(points)
+    distance = np.clip(np.where(inside, -1.0, 1.0) * np.sqrt(d2[rows, best]), -zones.sensor_range, zones.sensor_range)
+    vector, signed = zones.nearest_boundary(points)
+    assert vector.tobytes() == np.stack([vx[rows, best], vy[rows, best]], axis=1).tobytes()
+    assert signed.tobytes() == distance.tobytes()
+    inverse = zones.ray_inverse(directions)  # (K, E)
+    s = (rx[:, None] * e[:, 1] - ry[:, None] * e[:, 0]) * inverse  # (P, K, E)
+    along = (rx[:, None] * directions[None, :, 1, None] - ry[:, None] * directions[None, :, 0, None]) * inverse
+    hit = (s >= 0) & (along >= 0) & (along <= 1)
+    expected = np.min(np.where(hit, s, zones.sensor_range), axis=2, initial=zones.sensor_range)
+    assert zones.ray_ranges(points, directions).tobytes() == expected.tobytes()
