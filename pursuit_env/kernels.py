@@ -8,8 +8,8 @@ same bits as before.
 
 Why compiled code: the arrays of one world hold two to six numbers, and NumPy's per-call overhead (about a
 microsecond) times the ~60 calls of a step was most of the step.  The kernels are shape-generic; the first call in
-a process loads the machine code numba cached next to this file (compiling it once, a few seconds, if there is
-none).
+a process loads the machine code numba cached next to this file or in the user's cache directory (compiling it
+once, about 1.5 s, if there is none; every process compiles it where neither is writable).
 
 Edge table (``ZoneMap.edges``, shape (E, 6)): per zone edge ``a + t e``, ``t in [0, 1]``, the columns
 ``a_x, a_y, e_x, e_y, e_x / |e|^2, e_y / |e|^2``.
@@ -18,16 +18,33 @@ Edge table (``ZoneMap.edges``, shape (E, 6)): per zone edge ``a + t e``, ``t in 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numba import njit
+
+
+def _compiled(**options: Any) -> Callable[[Callable], Callable]:
+    """``numba.njit`` with the machine code cached on disk, or, where numba finds no writable place for its cache
+    (a read-only install and no writable user cache directory: it raises ``RuntimeError`` when the function is
+    decorated), compiled once per process instead.  The code is the same either way."""
+
+    def decorate(function: Callable) -> Callable:
+        try:
+            return njit(cache=True, **options)(function)
+        except RuntimeError:
+            return njit(cache=False, **options)(function)
+
+    return decorate
+
 
 # ----------------------------------------------------------------------------------------------------------------
 # zone geometry
 # ----------------------------------------------------------------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@_compiled(inline="always")
 def _nearest_point(x, y, edges):  # pragma: no cover - compiled
     """``(v_x, v_y, d^2)``: the vector from ``(x, y)`` to the nearest point of any edge, and its squared length.
 
@@ -49,7 +66,7 @@ def _nearest_point(x, y, edges):  # pragma: no cover - compiled
     return bx, by, best
 
 
-@njit(cache=True, inline="always")
+@_compiled(inline="always")
 def _ray_range(x, y, k, edges, inverse, directions, sensor_range):  # pragma: no cover - compiled
     """Distance from ``(x, y)`` along ``directions[k]`` to the first edge, at most ``sensor_range``.
 
@@ -68,7 +85,7 @@ def _ray_range(x, y, k, edges, inverse, directions, sensor_range):  # pragma: no
     return best
 
 
-@njit(cache=True, inline="always")
+@_compiled(inline="always")
 def _signed_distance(d2, inside, sensor_range):  # pragma: no cover - compiled
     """``sqrt(d2)``, negative when ``inside``, clipped to ``[-sensor_range, sensor_range]``."""
     d = math.sqrt(d2)
@@ -77,7 +94,7 @@ def _signed_distance(d2, inside, sensor_range):  # pragma: no cover - compiled
     return min(max(d, -sensor_range), sensor_range)
 
 
-@njit(cache=True)
+@_compiled()
 def nearest_boundary(points, inside, edges, sensor_range, vector, distance):  # pragma: no cover - compiled
     """For points (P, 2): the vector to the nearest zone-boundary point into ``vector`` (P, 2) and the signed,
     capped distance into ``distance`` (P,).  No edges: vector 0, distance ``sensor_range``."""
@@ -90,7 +107,7 @@ def nearest_boundary(points, inside, edges, sensor_range, vector, distance):  # 
         distance[p] = _signed_distance(d2, inside[p], sensor_range)
 
 
-@njit(cache=True)
+@_compiled()
 def ray_ranges(points, edges, inverse, directions, sensor_range, ranges):  # pragma: no cover - compiled
     """Range along each of K directions for points (P, 2) into ``ranges`` (P, K)."""
     for p in range(points.shape[0]):
@@ -103,7 +120,7 @@ def ray_ranges(points, edges, inverse, directions, sensor_range, ranges):  # pra
 # ----------------------------------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@_compiled()
 def pursuer_dynamics(A, B, x, actions, input_scale, x_next):  # pragma: no cover - compiled
     """``x_next = A x + B u`` per world and pursuer, ``u = clip(action, -1, 1) * input_scale``.
 
@@ -126,7 +143,7 @@ def pursuer_dynamics(A, B, x, actions, input_scale, x_next):  # pragma: no cover
                 x_next[w, i, r] = ax + bu
 
 
-@njit(cache=True)
+@_compiled()
 def move_evader(position, actions, step_length, arena, moved):  # pragma: no cover - compiled
     """The evader's move per world: the action's norm clipped to 1, times ``step_length``, then clamped to the
     arena ``[xmin, ymin, xmax, ymax]``.  ``a / max(sqrt(a_x a_x + a_y a_y), 1)`` per coordinate."""
@@ -139,7 +156,7 @@ def move_evader(position, actions, step_length, arena, moved):  # pragma: no cov
         moved[w, 1] = min(max(y, arena[1]), arena[3])
 
 
-@njit(cache=True)
+@_compiled()
 def step_outcome(
     pursuer_xy, evader, visible, inside, step_count, max_steps, capture_radius, capture_reward, distance_cost,
     zone_penalty, terminate_on_violation, reward, captured, terminated, truncated, min_distance,
@@ -170,7 +187,7 @@ def step_outcome(
 # ----------------------------------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@_compiled()
 def observe(
     pursuer_state, evader, last_seen, visible, time_since, inside, edges, inverse, directions, sensor_range,
     evader_speed, offsets, pursuer_gather, evader_gather, pursuer_obs, evader_obs,

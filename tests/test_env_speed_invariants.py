@@ -87,3 +87,25 @@ def test_zone_kernels_give_the_bits_of_the_plain_numpy_formulas():
     hit = (s >= 0) & (along >= 0) & (along <= 1)
     expected = np.min(np.where(hit, s, zones.sensor_range), axis=2, initial=zones.sensor_range)
     assert zones.ray_ranges(points, directions).tobytes() == expected.tobytes()
+
+
+def test_kernels_compile_without_a_writable_cache():
+    """Where numba finds no place for its disk cache (here: only a locator that never applies), the kernels are
+    compiled per process and the env still steps; normally they are cached."""
+    import os
+    import subprocess
+    import sys
+
+    from pursuit_env import kernels
+
+    assert type(kernels.observe._cache).__name__ == "FunctionCache"
+    script = (
+        "import numpy as np, pursuit_env, pursuit_env.kernels as k\n"
+        "env = pursuit_env.parallel_env('paper'); env.reset(seed=0)\n"
+        "obs = env.step({a: np.zeros(env.action_space(a).shape, np.float32) for a in env.agents})[0]\n"
+        "print(type(k.observe._cache).__name__, len(obs))\n"
+    )
+    environment = {**os.environ, "NUMBA_CACHE_LOCATOR_CLASSES": "numba.core.caching.IPythonCacheLocator"}
+    done = subprocess.run([sys.executable, "-c", script], env=environment, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["NullCache", "4"]
