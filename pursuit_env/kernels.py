@@ -1,7 +1,7 @@
 """Compiled kernels of the simulation core (numba, ``nopython``, cached on disk).
 
 Every world count runs through the same kernels: the PettingZoo env (one world) and the batched VecEnvs (many)
-share one implementation, loops over worlds and bodies, so a world's numbers cannot depend on how many were stepped
+share one implementation, which loops over worlds and bodies, so a world's numbers cannot depend on how many were stepped
 beside it.  Each kernel spells out its floating-point operations in the order the docstring gives (no fast-math, so
 no reassociation or fused multiply-add), which is also the order of the NumPy code it replaced: the results are the
 same bits as before.
