@@ -50,6 +50,7 @@ Density = Callable[[np.ndarray], np.ndarray]
 
 __all__ = [
     "Density",
+    "ExitCover",
     "LloydStep",
     "assign_targets",
     "boundary_lloyd",
@@ -604,14 +605,32 @@ def emergence_points(
         shape (m,).  If no sample lies within the radius, the ring point nearest ``entry``.
     """
     centre = _points("entry", entry, single=True)
-    if not (np.isfinite(radius) and radius >= 0):
-        raise ValueError(f"radius must be a finite number >= 0, got {radius!r}")
-    if not (np.isfinite(spacing) and spacing > 0):
-        raise ValueError(f"spacing must be a finite number > 0, got {spacing!r}")
+    _check_radius(radius)
+    _check_spacing(spacing)
     points, arcs = _ring_samples(ring, float(spacing))
-    near = np.linalg.norm(points - centre, axis=1) <= radius
+    near = _within(points, centre, radius)
     if near.any():
         return points[near], arcs[near]
+    return _nearest_ring_point(ring, centre)
+
+
+def _check_radius(radius: float) -> None:
+    if not (np.isfinite(radius) and radius >= 0):
+        raise ValueError(f"radius must be a finite number >= 0, got {radius!r}")
+
+
+def _check_spacing(spacing: float) -> None:
+    if not (np.isfinite(spacing) and spacing > 0):
+        raise ValueError(f"spacing must be a finite number > 0, got {spacing!r}")
+
+
+def _within(points: np.ndarray, centre: np.ndarray, radius: float) -> np.ndarray:
+    """Which ``points`` lie within ``radius`` of ``centre`` (the selection of :func:`emergence_points`)."""
+    return np.linalg.norm(points - centre, axis=1) <= radius
+
+
+def _nearest_ring_point(ring: shapely.LinearRing, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`emergence_points`' answer when no sample is near: the ring point nearest ``centre`` and its arc."""
     arc = ring.project(shapely.Point(centre))
     return shapely.get_coordinates(shapely.line_interpolate_point(ring, arc)), np.array([arc])
 
@@ -712,16 +731,66 @@ def boundary_minimax(
     points = _points("exits", exits, single=False)
     if not len(points):
         raise ValueError("exits must hold at least one point")
+    _check_spacing(spacing)
+    candidates, _ = _ring_samples(ring, float(spacing))
+    distance = _distances(candidates, points)
+    g = _minimax(candidates, distance, generators, spacing, max_iter, restart)
+    return candidates[g].copy(), np.argmin(distance[g], axis=0)
+
+
+class ExitCover:
+    """:func:`boundary_minimax` of the reachable exits of one zone, with what does not change from call to call
+    computed once: the waiting spots (samples of ``ring``), the exit samples (of ``boundary``, the zone's own
+    boundary, as :func:`emergence_points` takes them) and the distance from every spot to every exit sample.
+
+    ``cover(entry, radius, generators)`` gives what ``boundary_minimax(ring, emergence_points(boundary, entry,
+    radius, spacing)[0], generators, spacing)`` gives (tested), without recomputing the distances at every call:
+    half of that call's time once the whole boundary is reachable.
+
+    :param ring: the closed curve the generators are held on (the waiting ring).
+    :param boundary: the closed curve the exits lie on (the zone's exterior).
+    :param spacing: arc length between the samples of both, metres (> 0).
+    """
+
+    def __init__(self, ring: shapely.LinearRing, boundary: shapely.LinearRing, spacing: float = 0.05) -> None:
+        _check_spacing(spacing)
+        self.ring, self.boundary, self.spacing = ring, boundary, float(spacing)
+        self.candidates, _ = _ring_samples(ring, self.spacing)
+        self.samples, _ = _ring_samples(boundary, self.spacing)
+        self.distance = _distances(self.candidates, self.samples)
+
+    def cover(
+        self, entry: np.ndarray, radius: float, generators: np.ndarray, max_iter: int = 100, restart: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(targets, exits)``: the spots on the ring, shape (n, 2), for the boundary samples within ``radius`` of
+        ``entry`` (or the boundary point nearest it, when none is), which are returned too, shape (m, 2)."""
+        centre = _points("entry", entry, single=True)
+        _check_radius(radius)
+        near = _within(self.samples, centre, radius)
+        if near.any():
+            exits, distance = self.samples[near], self.distance[:, near]
+        else:
+            exits = _nearest_ring_point(self.boundary, centre)[0]
+            distance = _distances(self.candidates, exits)
+        g = _minimax(self.candidates, distance, generators, self.spacing, max_iter, restart)
+        return self.candidates[g].copy(), exits
+
+
+def _distances(candidates: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Plane distance from every candidate to every point, shape (candidates, points)."""
+    return np.linalg.norm(candidates[:, None, :] - points[None, :, :], axis=2)
+
+
+def _minimax(
+    candidates: np.ndarray, distance: np.ndarray, generators: np.ndarray, spacing: float, max_iter: int, restart: bool
+) -> np.ndarray:
+    """:func:`boundary_minimax` on the candidate-to-exit ``distance`` matrix: the final candidate indices (n,)."""
     start = _points("generators", generators, single=False)
     if not len(start):
         raise ValueError("generators must hold at least one point")
-    if not (np.isfinite(spacing) and spacing > 0):
-        raise ValueError(f"spacing must be a finite number > 0, got {spacing!r}")
     if int(max_iter) < 1:
         raise ValueError(f"max_iter must be >= 1, got {max_iter!r}")
-    candidates, _ = _ring_samples(ring, float(spacing))
-    distance = np.linalg.norm(candidates[:, None, :] - points[None, :, :], axis=2)  # (candidates, exits)
-    nearest = np.argmin(np.linalg.norm(candidates[:, None] - start[None], axis=2), axis=0)
+    nearest = np.argmin(_distances(candidates, start), axis=0)
     g = warm = _circumcentre_steps(distance, nearest, max_iter)
     if restart:
         placed = [int(np.argmin(distance.max(axis=1)))]
@@ -730,7 +799,7 @@ def boundary_minimax(
         fresh = _circumcentre_steps(distance, np.array(placed), max_iter)
         if distance[fresh].min(axis=0).max() < distance[warm].min(axis=0).max() - spacing / 2:
             g = fresh
-    return candidates[g].copy(), np.argmin(distance[g], axis=0)
+    return g
 
 
 def _circumcentre_steps(distance: np.ndarray, g: np.ndarray, max_iter: int) -> np.ndarray:

@@ -45,9 +45,9 @@ import shapely
 
 from .common import TeamKnowledge, inputs_to_action, pursuer_names, read_team
 from .coverage import (
+    ExitCover,
     assign_targets,
     boundary_lloyd,
-    boundary_minimax,
     centroidal_voronoi,
     emergence_points,
     project_to_boundary,
@@ -124,7 +124,8 @@ class ReferencePursuers:
         self.margin = 1.02 * self.planner.clearance
         self.admissible = [zone.buffer(self.margin, quad_segs=8) for zone in self.zones]
         self.rings = [zone.exterior for zone in self.admissible]  # the waiting rings
-        self.exit_spacing = 0.05  # metres between the exit points and between the waiting spots of "minimax"
+        # "minimax": per zone, the waiting spots and exit points every 5 cm and the distances between them, once
+        self.exit_covers = [ExitCover(r, z.exterior, spacing=0.05) for r, z in zip(self.rings, self.zones, strict=True)]
         self.reset()
 
     # ------------------------------------------------------------------ episode state
@@ -184,7 +185,8 @@ class ReferencePursuers:
 
         ``"minimax"``: :func:`~baselines.coverage.boundary_minimax` of the exit points, the points of the zone's
         boundary within ``v_max (t - tau + lead)`` of the entry (:func:`~baselines.coverage.emergence_points` on
-        ``dZ_j``, every ``exit_spacing`` metres), with the pursuers' spots on the waiting ring (below).
+        ``dZ_j``, every 5 cm), with the pursuers' spots on the waiting ring (below), through the zone's
+        :class:`~baselines.coverage.ExitCover`.
 
         ``"area"``: Lloyd on ``region``, then Proposition 1 projects onto the boundary of
         ``self.admissible[zone_index]``, the zone dilated by the planner's clearance: the nearest points a pursuer
@@ -201,8 +203,7 @@ class ReferencePursuers:
         start = self.generators if self.generators is not None else positions
         if self.coverage == "minimax":
             radius = self.scenario.evader_speed * (team.time_since_seen + self.lead)
-            exits, _ = emergence_points(self.zones[zone_index].exterior, team.evader, radius, spacing=self.exit_spacing)
-            spots, _ = boundary_minimax(self.rings[zone_index], exits, start, spacing=self.exit_spacing)
+            spots, exits = self.exit_covers[zone_index].cover(team.evader, radius, start)
             self.generators = spots
             assignment = assign_targets(positions, spots)
             return spots[assignment], {"cells": [], "centroids": spots[assignment], "samples": exits}

@@ -12,6 +12,7 @@ from geometry_shapes import L_RECTS, L_ZONE, U_RECTS, U_ZONE, ZONES, random_poin
 from shapely.geometry import MultiPolygon, Polygon
 
 from baselines.coverage import (
+    ExitCover,
     assign_targets,
     boundary_lloyd,
     boundary_minimax,
@@ -506,6 +507,26 @@ def test_boundary_minimax_covers_a_partial_boundary_and_is_deterministic():
     near = candidates[np.linalg.norm(candidates[:, None] - exits[None], axis=2).min(axis=1) < 0.6]
     best = min(_largest_distance(exits, near[list(t)]) for t in itertools.combinations(range(len(near)), 3))
     assert _largest_distance(exits, a) <= best + 0.05
+
+
+def test_exit_cover_gives_what_boundary_minimax_gives_on_the_emergence_points():
+    """The per-zone cover keeps the spot-to-exit distances; its answers must be the plain function's, bit for bit,
+    from a growing reachable radius (the fallback to the nearest boundary point at radius 0 included), warm-started
+    like the reference does."""
+    ring = L_ZONE.buffer(0.15, quad_segs=8).exterior
+    cover = ExitCover(ring, L_ZONE.exterior, spacing=0.05)
+    entry = np.array(L_ZONE.exterior.interpolate(0.2 * L_ZONE.exterior.length).coords[0]) + 0.01
+    spots = np.repeat(entry[None], 3, axis=0)
+    for radius in (0.0, 0.1, 0.4, 0.9, 1.7, 3.0, 100.0):
+        want_exits, _ = emergence_points(L_ZONE.exterior, entry, radius, spacing=0.05)
+        want, _ = boundary_minimax(ring, want_exits, spots, spacing=0.05)
+        got, exits = cover.cover(entry, radius, spots)
+        assert got.tobytes() == want.tobytes() and exits.tobytes() == want_exits.tobytes()
+        spots = got
+    with pytest.raises(ValueError, match="radius"):
+        cover.cover(entry, -1.0, spots)
+    with pytest.raises(ValueError, match="spacing"):
+        ExitCover(ring, L_ZONE.exterior, spacing=0.0)
 
 
 def test_boundary_minimax_names_bad_arguments():
