@@ -97,11 +97,8 @@ def _signed_distance(d2, inside, sensor_range):  # pragma: no cover - compiled
 @_compiled()
 def nearest_boundary(points, inside, edges, sensor_range, vector, distance):  # pragma: no cover - compiled
     """For points (P, 2): the vector to the nearest zone-boundary point into ``vector`` (P, 2) and the signed,
-    capped distance into ``distance`` (P,).  No edges: vector 0, distance ``sensor_range``."""
+    capped distance into ``distance`` (P,).  No edges: vector 0 and ``d^2 = inf``, so distance ``sensor_range``."""
     for p in range(points.shape[0]):
-        if edges.shape[0] == 0:
-            vector[p, 0], vector[p, 1], distance[p] = 0.0, 0.0, sensor_range
-            continue
         vx, vy, d2 = _nearest_point(points[p, 0], points[p, 1], edges)
         vector[p, 0], vector[p, 1] = vx, vy
         distance[p] = _signed_distance(d2, inside[p], sensor_range)
@@ -201,7 +198,6 @@ def observe(
     """
     W, n, _ = pursuer_state.shape
     K = directions.shape[0]
-    no_zones = edges.shape[0] == 0
     source = np.empty(offsets[-1])
     o_state, o_evader, o_seen, o_visible, o_time, o_reach, o_inside, o_zero, o_vector, o_distance, o_ranges = offsets[:11]
     for w in range(W):
@@ -218,16 +214,11 @@ def observe(
         for b in range(n + 1):
             x = pursuer_state[w, b, 0] if b < n else evader[w, 0]
             y = pursuer_state[w, b, 1] if b < n else evader[w, 1]
-            if no_zones:
-                vx, vy, d = 0.0, 0.0, sensor_range
-            else:
-                vx, vy, d2 = _nearest_point(x, y, edges)
-                d = _signed_distance(d2, inside[w, b], sensor_range)
+            vx, vy, d2 = _nearest_point(x, y, edges)  # no zones: (0, 0, inf), so the distance is sensor_range
             source[o_vector + 2 * b], source[o_vector + 2 * b + 1] = vx, vy
-            source[o_distance + b] = d
+            source[o_distance + b] = _signed_distance(d2, inside[w, b], sensor_range)
             for k in range(K):
-                r = sensor_range if no_zones else _ray_range(x, y, k, edges, inverse, directions, sensor_range)
-                source[o_ranges + K * b + k] = r
+                source[o_ranges + K * b + k] = _ray_range(x, y, k, edges, inverse, directions, sensor_range)
         for i in range(n):
             for j in range(pursuer_gather.shape[2]):
                 pursuer_obs[w, i, j] = np.float32(source[pursuer_gather[0, i, j]] - source[pursuer_gather[1, i, j]])
