@@ -31,6 +31,7 @@ import hashlib
 import itertools
 import time
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -204,33 +205,47 @@ class SolutionSet:
             return [np.flatnonzero(scale <= threshold), np.flatnonzero((scale > threshold) & (scale < np.inf))]
         return [np.flatnonzero(scale < np.inf)]
 
-    def _output_gains(self, ellipsoid: np.ndarray, index: np.ndarray) -> np.ndarray:
-        if self._grams is not None:
-            return self.rmpc.gram_gains(ellipsoid, self._grams[index])
-        return self.rmpc.output_gains(ellipsoid, self._H[index])
-
     def find(
         self, x: np.ndarray, ellipsoid: np.ndarray | None, skip: RMPCResult | None = None, tol: float = 1e-7
     ) -> RMPCResult | None:
-        """The stored solution that certifies deviation ``x`` and ``ellipsoid`` at the smallest scale (the first
-        stored of equal scales), rescaled to it (``RobustMPC.rescaled``'s result), or None.  ``skip``: a stored
-        result not to consider (already tried)."""
+        """The candidate that certifies deviation ``x`` and ``ellipsoid`` at the smallest scale (the first of equal
+        scales), rescaled to it (``RobustMPC.rescaled``'s result), or None.  The candidates are the stored solutions
+        (a :class:`SolutionLibrary` adds their images).  ``skip``: a stored result not to consider (already tried)."""
         x = self.rmpc._check_state(x)
+        alpha, usage = self._scales(x)
+        scale = np.where(alpha * usage <= 1.0 + tol, alpha, np.inf)  # inf: does not fit
+        self._exclude(scale, skip)
+        gains = None if ellipsoid is None else self._gains(ellipsoid)
+        for chunk in self._chunks(scale):
+            if gains is not None and chunk.size:
+                chunk = chunk[scale[chunk] * gains(chunk) <= 1.0 + tol]
+            if chunk.size:
+                k = int(chunk[np.argmin(scale[chunk])])
+                return scaled_result(self._candidate(k), float(alpha[k]))
+        return None
+
+    # -- what find() asks of the candidates (SolutionLibrary overrides these to search the images too)
+    def _scales(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each candidate's scale ``alpha = x^T Q^-1 x`` (at least 1e-12) and its input usage on ``E(Q)``."""
         n = len(self.results)
         v = (self._inverse_factors.reshape(-1, self.rmpc.n_x) @ x).reshape(n, self.rmpc.n_x)  # one matrix-vector product
-        alpha = np.maximum(np.einsum("ki,ki->k", v, v), 1e-12)
-        scale = np.where(alpha * self._usage <= 1.0 + tol, alpha, np.inf)  # inf: does not fit
+        return np.maximum(np.einsum("ki,ki->k", v, v), 1e-12), self._usage
+
+    def _exclude(self, scale: np.ndarray, skip: RMPCResult | None) -> None:
         if skip is not None:
             for k, r in enumerate(self.results):
                 if r is skip:
                     scale[k] = np.inf
-        for chunk in self._chunks(scale):
-            if ellipsoid is not None and chunk.size:
-                chunk = chunk[scale[chunk] * self._output_gains(ellipsoid, chunk) <= 1.0 + tol]
-            if chunk.size:
-                k = chunk[np.argmin(scale[chunk])]
-                return scaled_result(self.results[k], float(alpha[k]))
-        return None
+
+    def _gains(self, ellipsoid: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+        """Proposition 2's output gain at ``ellipsoid`` of candidates ``index`` (the ellipsoid checked once)."""
+        if self._grams is not None:
+            Le = self.rmpc._ellipsoid_factor(ellipsoid)
+            return lambda index: self.rmpc.factor_gains(Le, self._grams[index])
+        return lambda index: self.rmpc.output_gains(ellipsoid, self._H[index])
+
+    def _candidate(self, k: int) -> RMPCResult:
+        return self.results[k]
 
 
 class SolutionLibrary(SolutionSet):
@@ -241,7 +256,9 @@ class SolutionLibrary(SolutionSet):
     :func:`symmetries` (16 for the quadrotor), so each solve recorded covers the mirrored and rotated situations
     too.  The images are not stored: the image under ``(T, S, R)`` certifies ``(x, Q_eps)`` exactly when the
     original certifies ``(T^T x, R^T Q_eps R)``, at the same scale, so the search runs on the originals with the
-    mirrored steps (one matrix product for all of them).  ``len()`` counts the stored solutions.
+    mirrored steps (one matrix product for all of them); of equal scales the first in (symmetry, stored) order
+    wins.  ``len()`` counts the stored solutions.  ``find``'s ``skip`` is not supported (a library holds no earlier
+    results of the caller's).
 
     :param rmpc: the controller the solutions are for (its checks certify every use).
     :param Q: symmetric positive definite ``Q`` of each solution.
@@ -289,40 +306,40 @@ class SolutionLibrary(SolutionSet):
         T, S, _ = self.maps[symmetry]
         return RMPCResult(S @ base.F @ T.T, base.gamma, True, "library", 0.0, T @ base.Q @ T.T, S @ base.G @ T.T)
 
-    def find(
-        self, x: np.ndarray, ellipsoid: np.ndarray | None, skip: RMPCResult | None = None, tol: float = 1e-7
-    ) -> RMPCResult | None:
-        """The stored solution or image that certifies ``x`` and ``ellipsoid`` at the smallest scale (the first in
-        (symmetry, stored) order of equal scales), rescaled to it, or None.  ``skip`` is not supported (a library
-        holds no earlier results of the caller's)."""
-        if skip is not None:
-            raise ValueError("skip is not supported by a SolutionLibrary")
-        x = self.rmpc._check_state(x)
+    # -- find() over the images: candidate k is the image of stored solution k % n under map k // n
+    def _scales(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n, n_x, m = len(self.results), self.rmpc.n_x, len(self.maps)
         mirrored = np.einsum("ijm,j->mi", self._mirrors, x)  # (M, n_x): T^T x for every map
         v = (mirrored @ self._stacked_inverse_factors).reshape(m, n, n_x)  # one matrix product: L^-1 T^T x
-        alpha = np.maximum(np.einsum("mki,mki->mk", v, v), 1e-12).ravel()  # symmetry-major, like the stored order
-        scale = np.where(alpha * self._image_usage <= 1.0 + tol, alpha, np.inf)
-        if ellipsoid is not None:  # Proposition 2 of an image: the original's at R^T Q_eps R
-            self.rmpc._ellipsoid_factor(ellipsoid)  # checks it (the error solve() would raise)
-            E = np.asarray(ellipsoid, dtype=float)
-            mirrored_ellipsoids = self._Rt @ (0.5 * (E + E.T)) @ self._R
-            mirrored_factors = np.linalg.cholesky(mirrored_ellipsoids)  # positive definite, as E is
-        for chunk in self._chunks(scale):
-            if ellipsoid is not None and chunk.size:
-                maps, index = np.divmod(chunk, n)
-                if self._grams is not None:
-                    gains = self.rmpc.factor_gains(mirrored_factors[maps], self._grams[index])
-                else:
-                    gains = np.empty(chunk.size)
-                    for k in np.unique(maps):
-                        sel = maps == k
-                        gains[sel] = self.rmpc.output_gains(mirrored_ellipsoids[k], self._H[index[sel]])
-                chunk = chunk[scale[chunk] * gains <= 1.0 + tol]
-            if chunk.size:
-                k = int(chunk[np.argmin(scale[chunk])])
-                return scaled_result(self.image(k % n, k // n), float(alpha[k]))
-        return None
+        return np.maximum(np.einsum("mki,mki->mk", v, v), 1e-12).ravel(), self._image_usage
+
+    def _exclude(self, scale: np.ndarray, skip: RMPCResult | None) -> None:
+        if skip is not None:
+            raise ValueError("skip is not supported by a SolutionLibrary")
+
+    def _gains(self, ellipsoid: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+        """Proposition 2 of an image under ``(T, S, R)`` is the original's at ``R^T Q_eps R``."""
+        self.rmpc._ellipsoid_factor(ellipsoid)  # checks it (the error solve() would raise)
+        E = np.asarray(ellipsoid, dtype=float)
+        mirrored_ellipsoids = self._Rt @ (0.5 * (E + E.T)) @ self._R
+        n = len(self.results)
+        if self._grams is not None:
+            factors = np.linalg.cholesky(mirrored_ellipsoids)  # positive definite, as E is
+            return lambda chunk: self.rmpc.factor_gains(factors[chunk // n], self._grams[chunk % n])
+
+        def gains(chunk: np.ndarray) -> np.ndarray:
+            maps, index = np.divmod(chunk, n)
+            out = np.empty(chunk.size)
+            for k in np.unique(maps):
+                sel = maps == k
+                out[sel] = self.rmpc.output_gains(mirrored_ellipsoids[k], self._H[index[sel]])
+            return out
+
+        return gains
+
+    def _candidate(self, k: int) -> RMPCResult:
+        n = len(self.results)
+        return self.image(k % n, k // n)
 
     # ------------------------------------------------------------------ files
     def save(self, path: str | Path = LIBRARY_PATH) -> Path:
