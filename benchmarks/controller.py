@@ -75,7 +75,7 @@ def profile(resolve: str, evader: str, episodes: int, steps: int) -> dict[str, f
         "steps": n_steps,
         "captures": len(capture_times),
         "episodes": episodes,
-        "capture_time": float(np.mean(capture_times)) if capture_times else float("nan"),
+        "capture_time": f"{np.mean(capture_times):.1f}" if capture_times else "n/a",
     }
 
 
@@ -101,7 +101,7 @@ def main(argv: list[str] | None = None) -> None:
             print(
                 f"| {resolve} | {evader} | {r['coverage_ms']:.2f} | {r['plan_ms']:.2f} | {r['sdp_ms']:.2f} | "
                 f"{r['rmpc_ms']:.2f} | {r['total_ms']:.1f} | {r['p95_ms']:.1f} | {r['solves_per_step']:.2f} | "
-                f"{r['realtime']:.2f} | {r['violations']} | {r['captures']}/{r['episodes']} | {r['capture_time']:.1f} |"
+                f"{r['realtime']:.2f} | {r['violations']} | {r['captures']}/{r['episodes']} | {r['capture_time']} |"
             )
     if not args.skip_formulations:
         print()
