@@ -758,6 +758,7 @@ class ExitCover:
         self.candidates, _ = _ring_samples(ring, self.spacing)
         self.samples, _ = _ring_samples(boundary, self.spacing)
         self.distance = _distances(self.candidates, self.samples)
+        self._placements: dict[tuple[int, int], np.ndarray] = {}
 
     def cover(
         self, entry: np.ndarray, radius: float, generators: np.ndarray, max_iter: int = 100, restart: bool = True
@@ -774,6 +775,40 @@ class ExitCover:
             distance = _distances(self.candidates, exits)
         g = _minimax(self.candidates, distance, generators, self.spacing, max_iter, restart)
         return self.candidates[g].copy(), exits
+
+    def placement(self, n: int, phases: int = 48) -> np.ndarray:
+        """The best placement of ``n`` spots for the whole boundary, shape (n, 2): the one the evader can reach
+        once it has hidden long enough, whatever its entry.
+
+        The circumcentre law is local, so it runs from ``phases`` even spreads of ``n`` spots along the ring
+        (rotated by ``1 / phases`` of the ring's length each).  The result with the smallest largest distance
+        wins.  Results within ``spacing / 2`` of it (the discretisation) tie, and the tie goes to the smallest mean
+        distance from the exit samples to their nearest spot: on the zone of ``paper`` several placements share
+        the worst case, and their means differ by several centimetres.  Computed once per ``n`` and kept.
+
+        :param n: number of spots (>= 1).
+        :param phases: number of even spreads to start from (>= 1).
+        """
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"n must be an integer >= 1, got {n!r}")
+        if isinstance(phases, bool) or not isinstance(phases, (int, np.integer)) or phases < 1:
+            raise ValueError(f"phases must be an integer >= 1, got {phases!r}")
+        key = (int(n), int(phases))
+        if key not in self._placements:
+            length = self.ring.length
+            starts = (np.arange(phases)[:, None] / phases + np.arange(n)[None, :] / n) * length
+            results = []
+            for arcs in starts:
+                spread = shapely.get_coordinates(shapely.line_interpolate_point(self.ring, arcs))
+                nearest = np.argmin(_distances(self.candidates, spread), axis=0)
+                results.append(_circumcentre_steps(self.distance, nearest, max_iter=100))
+            nearest_distance = np.array([self.distance[g].min(axis=0) for g in results])
+            largest, mean = nearest_distance.max(axis=1), nearest_distance.mean(axis=1)
+            tied = largest <= largest.min() + self.spacing / 2
+            best = results[int(np.argmin(np.where(tied, mean, np.inf)))]
+            self._placements[key] = self.candidates[best]
+            self._placements[key].flags.writeable = False
+        return self._placements[key].copy()
 
 
 def _distances(candidates: np.ndarray, points: np.ndarray) -> np.ndarray:

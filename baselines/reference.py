@@ -22,17 +22,25 @@ crosses ``dZ_j``, and it chooses where: what matters is how far the nearest purs
 out.  The default, ``coverage="minimax"``, holds the pursuers on the waiting ring (the zone dilated by the
 clearance) where they minimise the largest distance from the reachable exit points ``dZ_j ∩ R_j`` to the nearest
 pursuer: the circumcentre law of Cortes and Bullo (2005), the worst-case counterpart of Lloyd's iteration
-(``baselines.coverage.boundary_minimax``, warm-started from the previous step).  ``coverage="boundary"``
-(registered as ``reference_lloyd``) is Lloyd's iteration in arc length along the ring over the same part of the
-boundary (Remark 1 with the density of the emergence point, ``baselines.coverage.boundary_lloyd``): over the
-whole boundary it spreads the pursuers evenly in arc length, which on the L-shaped zone of ``paper`` leaves the
-farthest boundary point 0.98-1.13 m from the nearest of three pursuers, depending on where the spread starts,
-against about 0.9 m for the minimax placement.  Measured on ``paper`` with worst-case models: against ``hide``
-(which leaves where the pursuers are farthest) the minimax rule brings the nearest pursuer about 0.16 m closer at
-emergence than the even spread or Lloyd's rule along the ring, and far closer than waiting at the entry; against
-``waypoints`` (which leaves toward a random point) it ties with the even spread and with Lloyd's rule.
-``lead`` (seconds, ours; default 0, the paper's ``R_j(t)``) covers the reachable set ``lead`` seconds ahead,
-``B(e(tau), v_max (t - tau + lead))``.
+(``baselines.coverage.boundary_minimax``).  Two choices make it work with pursuers that take seconds to move:
+
+* Every step the law starts from the zone's whole-boundary placement (``ExitCover.placement``: the best worst case
+  over the whole boundary, ties to the smallest mean distance), not from the last step's spots.  So the spots
+  depend only on the entry point and the elapsed time, and once the whole boundary is reachable they are that
+  placement, whatever the history.  The law is local: warm-started from the last step it settles in an optimum
+  that depends on how the reachable set grew (from an even spread along the ring of ``paper`` it ends with the
+  farthest exit 0.93 m from the nearest pursuer on average over the entries, against 0.90 m for the placement).
+* ``lead`` (seconds, ours; default 2): the exits covered are those reachable ``lead`` seconds from now,
+  ``B(e(tau), v_max (t - tau + lead))``.  The spots move while the reachable set grows, and the pursuers follow
+  them about 0.5 m behind; 2 s ahead is about the time they need to get there.  ``lead=0`` is the paper's
+  ``R_j(t)``.
+
+Measured on ``paper`` with worst-case models, the nearest pursuer is closer at emergence than with the even spread
+along the boundary (``uniform_perimeter``) against both scripted evaders: ``hide`` (which leaves where the pursuers
+are farthest) and ``waypoints`` (which leaves toward a random point).
+``coverage="boundary"`` (registered as ``reference_lloyd``) is Lloyd's iteration in arc length along the ring over
+the same part of the boundary (Remark 1 with the density of the emergence point, ``baselines.coverage.boundary_lloyd``,
+warm-started from the last step): over the whole boundary it spreads the pursuers evenly in arc length.
 """
 
 from __future__ import annotations
@@ -73,7 +81,8 @@ class ReferencePursuers:
     :param lloyd_tol: Lloyd convergence tolerance (m).
     :param coverage: ``"minimax"`` (default: the worst-case exit point, see the module docstring), ``"boundary"``
         (Lloyd on the emergence density) or ``"area"`` (the paper's uniform density on ``R_j``).
-    :param lead: seconds ahead the reachable set is taken (>= 0; 0 is the paper's ``R_j(t)``).
+    :param lead: seconds ahead the reachable set is taken (>= 0; default 2, see the module docstring; 0 is the
+        paper's ``R_j(t)``).
     :param rmpc_options: extra keyword arguments of ``RobustMPC`` (e.g. ``formulation``, ``solver``).
     :param library: certified mode: the ``SolutionLibrary`` tried before a solve (``"default"``: the shipped one when
         it fits the controller; ``None``: none; see ``baselines.solution_library``).
@@ -94,7 +103,7 @@ class ReferencePursuers:
         lloyd_iterations: int = 50,
         lloyd_tol: float = 1e-3,
         coverage: str = "minimax",
-        lead: float = 0.0,
+        lead: float = 2.0,
         rmpc_options: dict[str, Any] | None = None,
         library: Any = "default",
         tracker: Any = None,
@@ -186,7 +195,8 @@ class ReferencePursuers:
         ``"minimax"``: :func:`~baselines.coverage.boundary_minimax` of the exit points, the points of the zone's
         boundary within ``v_max (t - tau + lead)`` of the entry (:func:`~baselines.coverage.emergence_points` on
         ``dZ_j``, every 5 cm), with the pursuers' spots on the waiting ring (below), through the zone's
-        :class:`~baselines.coverage.ExitCover`.
+        :class:`~baselines.coverage.ExitCover`, started from its whole-boundary ``placement`` (so the spots depend
+        on the entry and the elapsed time only).
 
         ``"area"``: Lloyd on ``region``, then Proposition 1 projects onto the boundary of
         ``self.admissible[zone_index]``, the zone dilated by the planner's clearance: the nearest points a pursuer
@@ -200,13 +210,13 @@ class ReferencePursuers:
         :param region: the reachable set ``R_j`` (``lead`` seconds ahead).
         """
         positions = team.states[:, :2]
-        start = self.generators if self.generators is not None else positions
         if self.coverage == "minimax":
             radius = self.scenario.evader_speed * (team.time_since_seen + self.lead)
-            spots, exits = self.exit_covers[zone_index].cover(team.evader, radius, start)
-            self.generators = spots
+            cover = self.exit_covers[zone_index]
+            spots, exits = cover.cover(team.evader, radius, cover.placement(len(self.names)), restart=False)
             assignment = assign_targets(positions, spots)
             return spots[assignment], {"cells": [], "centroids": spots[assignment], "samples": exits}
+        start = self.generators if self.generators is not None else positions
         if self.coverage == "boundary":
             ring = self.rings[zone_index]
             radius = self.scenario.evader_speed * (team.time_since_seen + self.lead) + self.margin
@@ -288,10 +298,11 @@ class LloydReferencePursuers(ReferencePursuers):
 
 class PaperReferencePursuers(ReferencePursuers):
     """The reference with the paper's coverage exactly: Algorithm 2 on the uniform density over ``R_j(t)``
-    (``coverage="area"``), the rest as the reference."""
+    (``coverage="area"``, ``lead=0``), the rest as the reference."""
 
     name = "reference_paper"
 
     def __init__(self, env: Any, **kwargs: Any) -> None:
         kwargs.setdefault("coverage", "area")
+        kwargs.setdefault("lead", 0.0)
         super().__init__(env, **kwargs)

@@ -81,14 +81,14 @@ def test_hiding_phase_targets_lie_on_the_admissible_boundary_and_cover_the_reach
                 assert sum(c.area for c in d["cells"]) == pytest.approx(d["region"].area, rel=1e-6)
             elif coverage == "boundary":  # the density: the ring's points next to the reachable part of the boundary
                 team = baselines.common.read_team(env, obs)
-                radius = env.unwrapped.scenario.evader_speed * team.time_since_seen + controller.margin
+                radius = env.unwrapped.scenario.evader_speed * (team.time_since_seen + controller.lead) + controller.margin
                 assert len(d["samples"]) and np.all(np.linalg.norm(d["samples"] - team.evader, axis=1) <= radius + 1e-9)
                 assert np.allclose(shapely.distance(shapely.points(d["samples"]), boundary), 0.0, atol=1e-9)
             else:  # the exits covered: the reachable points of the zone's own boundary
                 team = baselines.common.read_team(env, obs)
                 # (with none that near yet, the boundary point nearest the entry)
                 radius = max(
-                    env.unwrapped.scenario.evader_speed * team.time_since_seen,
+                    env.unwrapped.scenario.evader_speed * (team.time_since_seen + controller.lead),
                     zone.exterior.distance(shapely.Point(team.evader)),
                 )
                 assert len(d["samples"]) and np.all(np.linalg.norm(d["samples"] - team.evader, axis=1) <= radius + 1e-9)
