@@ -135,6 +135,9 @@ class ReferencePursuers:
         self.rings = [zone.exterior for zone in self.admissible]  # the waiting rings
         # "minimax": per zone, the waiting spots and exit points every 5 cm and the distances between them, once
         self.exit_covers = [ExitCover(r, z.exterior, spacing=0.05) for r, z in zip(self.rings, self.zones, strict=True)]
+        if coverage == "minimax":  # each zone's whole-boundary placement, where every step's law starts (kept)
+            for cover in self.exit_covers:
+                cover.placement(len(self.names))
         self.reset()
 
     # ------------------------------------------------------------------ episode state

@@ -529,6 +529,41 @@ def test_exit_cover_gives_what_boundary_minimax_gives_on_the_emergence_points():
         ExitCover(ring, L_ZONE.exterior, spacing=0.0)
 
 
+def test_exit_cover_placement_is_the_best_whole_boundary_worst_case():
+    """Three spots on the waiting ring of ``paper``'s zone: the placement's farthest exit is within the discretisation
+    of the brute-force optimum over every triple of ring samples, and no other starting spread does better."""
+    from pursuit_env.scenarios import PAPER_ZONE
+
+    zone = Polygon(PAPER_ZONE)
+    cover = ExitCover(zone.buffer(0.164, quad_segs=8).exterior, zone.exterior, spacing=0.05)
+    spots = cover.placement(3)
+    assert spots.shape == (3, 2)
+    largest = _largest_distance(cover.samples, spots)
+    nearest = np.min(cover.distance, axis=1)  # ring samples that cannot matter are kept: the brute force is exact
+    best = math.inf
+    for i in range(len(nearest)):  # every triple i < j < k, vectorised over (j, k)
+        pair = np.minimum(cover.distance[i][None, :], cover.distance[i + 1 :])  # (j, exits)
+        for j in range(len(pair)):
+            triple = np.minimum(pair[j][None, :], cover.distance[i + j + 2 :])
+            if len(triple):
+                best = min(best, float(triple.max(axis=1).min()))
+    assert largest <= best + cover.spacing / 2 + 1e-12
+    for phase in np.linspace(0, cover.ring.length / 3, 7, endpoint=False):  # and beats an even spread by far
+        even = shapely.get_coordinates(shapely.line_interpolate_point(cover.ring, phase + np.arange(3) * cover.ring.length / 3))
+        assert largest <= _largest_distance(cover.samples, even) - 0.05
+    # kept once computed, handed out as copies; a fixed point of the law on the whole boundary
+    again = cover.placement(3)
+    assert again.tobytes() == spots.tobytes() and again is not spots
+    again[:] = 0.0
+    assert cover.placement(3).tobytes() == spots.tobytes()
+    whole, _ = cover.cover(np.zeros(2), 100.0, spots, restart=False)
+    assert whole.tobytes() == spots.tobytes()
+    with pytest.raises(ValueError, match="n must be an integer >= 1"):
+        cover.placement(0)
+    with pytest.raises(ValueError, match="phases must be an integer >= 1"):
+        cover.placement(3, phases=0)
+
+
 def test_boundary_minimax_names_bad_arguments():
     ring = L_ZONE.buffer(0.15).exterior
     exits = np.array([[0.0, 0.0]])

@@ -1,5 +1,7 @@
 """The reference agent end to end on short episodes: safe, finite, in limits, blind to the ground truth."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import shapely
@@ -98,6 +100,33 @@ def test_hiding_phase_targets_lie_on_the_admissible_boundary_and_cover_the_reach
         if not env.agents:
             break
     assert checked > 10
+
+
+def test_minimax_spots_depend_on_the_entry_and_elapsed_time_only():
+    """The default rule starts every step from the zone's whole-boundary placement: the same entry and elapsed time
+    give the same spots whatever came before (other pursuer positions change only who goes where), and once the
+    whole boundary is reachable the spots are that placement."""
+    env = pursuit_env.parallel_env("paper", evader_policy="hide")
+    controller = ReferencePursuers(env)
+    obs, _ = env.reset(seed=3)
+    controller.reset()
+    team = baselines.common.read_team(env, obs)
+    zone = env.unwrapped.scenario.polygons[0]
+    entry = np.array(zone.exterior.interpolate(0.3 * zone.exterior.length).coords[0])
+    placement = controller.exit_covers[0].placement(3)
+    rng = np.random.default_rng(0)
+    for elapsed in (0.0, 0.5, 2.0, 5.0, 30.0):
+        answers = []
+        for _ in range(3):  # shuffled pursuer positions and a previous call from elsewhere
+            states = team.states.copy()
+            states[:, :2] = rng.uniform(-2.0, 2.0, size=(3, 2))
+            other = dataclasses.replace(team, states=states, evader=entry + 0.3, visible=False, time_since_seen=1.0)
+            controller.hiding_targets(other, 0, zone)
+            here = dataclasses.replace(team, states=states, evader=entry, visible=False, time_since_seen=elapsed)
+            spots, _ = controller.hiding_targets(here, 0, zone)
+            answers.append(np.sort(spots, axis=0))
+        assert all(a.tobytes() == answers[0].tobytes() for a in answers)
+    assert answers[0].tobytes() == np.sort(placement, axis=0).tobytes()  # 30 s: the whole boundary is reachable
 
 
 def test_failed_solves_fall_back_safely_and_are_counted(monkeypatch):
