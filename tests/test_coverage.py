@@ -539,9 +539,8 @@ def test_exit_cover_placement_is_the_best_whole_boundary_worst_case():
     spots = cover.placement(3)
     assert spots.shape == (3, 2)
     largest = _largest_distance(cover.samples, spots)
-    nearest = np.min(cover.distance, axis=1)  # ring samples that cannot matter are kept: the brute force is exact
     best = math.inf
-    for i in range(len(nearest)):  # every triple i < j < k, vectorised over (j, k)
+    for i in range(len(cover.candidates)):  # every triple of ring samples i < j < k, vectorised over k
         pair = np.minimum(cover.distance[i][None, :], cover.distance[i + 1 :])  # (j, exits)
         for j in range(len(pair)):
             triple = np.minimum(pair[j][None, :], cover.distance[i + j + 2 :])
@@ -549,7 +548,8 @@ def test_exit_cover_placement_is_the_best_whole_boundary_worst_case():
                 best = min(best, float(triple.max(axis=1).min()))
     assert largest <= best + cover.spacing / 2 + 1e-12
     for phase in np.linspace(0, cover.ring.length / 3, 7, endpoint=False):  # and beats an even spread by far
-        even = shapely.get_coordinates(shapely.line_interpolate_point(cover.ring, phase + np.arange(3) * cover.ring.length / 3))
+        arcs = phase + np.arange(3) * cover.ring.length / 3
+        even = shapely.get_coordinates(shapely.line_interpolate_point(cover.ring, arcs))
         assert largest <= _largest_distance(cover.samples, even) - 0.05
     # kept once computed, handed out as copies; a fixed point of the law on the whole boundary
     again = cover.placement(3)
