@@ -777,8 +777,8 @@ class ExitCover:
         return self.candidates[g].copy(), exits
 
     def placement(self, n: int, phases: int = 48) -> np.ndarray:
-        """The best placement of ``n`` spots for the whole boundary, shape (n, 2): the one the evader can reach
-        once it has hidden long enough, whatever its entry.
+        """The best placement of ``n`` spots against exits anywhere on the boundary, shape (n, 2): what an evader
+        that has hidden long enough can reach, whatever its entry.
 
         The circumcentre law is local, so it runs from ``phases`` even spreads of ``n`` spots along the ring
         (rotated by ``1 / phases`` of the ring's length each).  The result with the smallest largest distance

@@ -531,7 +531,7 @@ def test_exit_cover_gives_what_boundary_minimax_gives_on_the_emergence_points():
 
 def test_exit_cover_placement_is_the_best_whole_boundary_worst_case():
     """Three spots on the waiting ring of ``paper``'s zone: the placement's farthest exit is within the discretisation
-    of the brute-force optimum over every triple of ring samples, and no other starting spread does better."""
+    of the brute-force optimum over every triple of ring samples, and at least 5 cm nearer than any even spread."""
     from pursuit_env.scenarios import PAPER_ZONE
 
     zone = Polygon(PAPER_ZONE)
