@@ -758,7 +758,6 @@ class ExitCover:
         self.candidates, _ = _ring_samples(ring, self.spacing)
         self.samples, _ = _ring_samples(boundary, self.spacing)
         self.distance = _distances(self.candidates, self.samples)
-        self._placements: dict[tuple[int, int], np.ndarray] = {}
 
     def cover(
         self, entry: np.ndarray, radius: float, generators: np.ndarray, max_iter: int = 100, restart: bool = True
@@ -784,7 +783,8 @@ class ExitCover:
         (rotated by ``1 / phases`` of the ring's length each).  The result with the smallest largest distance
         wins.  Results within ``spacing / 2`` of it (the discretisation) tie, and the tie goes to the smallest mean
         distance from the exit samples to their nearest spot: on the zone of ``paper`` several placements share
-        the worst case, and their means differ by several centimetres.  Computed once per ``n`` and kept.
+        the worst case, and their means differ by several centimetres.  About 30 ms for three spots on ``paper``:
+        compute it once per zone.
 
         :param n: number of spots (>= 1).
         :param phases: number of even spreads to start from (>= 1).
@@ -793,22 +793,17 @@ class ExitCover:
             raise ValueError(f"n must be an integer >= 1, got {n!r}")
         if isinstance(phases, bool) or not isinstance(phases, (int, np.integer)) or phases < 1:
             raise ValueError(f"phases must be an integer >= 1, got {phases!r}")
-        key = (int(n), int(phases))
-        if key not in self._placements:
-            length = self.ring.length
-            starts = (np.arange(phases)[:, None] / phases + np.arange(n)[None, :] / n) * length
-            results = []
-            for arcs in starts:
-                spread = shapely.get_coordinates(shapely.line_interpolate_point(self.ring, arcs))
-                nearest = np.argmin(_distances(self.candidates, spread), axis=0)
-                results.append(_circumcentre_steps(self.distance, nearest, max_iter=100))
-            nearest_distance = np.array([self.distance[g].min(axis=0) for g in results])
-            largest, mean = nearest_distance.max(axis=1), nearest_distance.mean(axis=1)
-            tied = largest <= largest.min() + self.spacing / 2
-            best = results[int(np.argmin(np.where(tied, mean, np.inf)))]
-            self._placements[key] = self.candidates[best]
-            self._placements[key].flags.writeable = False
-        return self._placements[key].copy()
+        length = self.ring.length
+        starts = (np.arange(phases)[:, None] / phases + np.arange(n)[None, :] / n) * length
+        results = []
+        for arcs in starts:
+            spread = shapely.get_coordinates(shapely.line_interpolate_point(self.ring, arcs))
+            nearest = np.argmin(_distances(self.candidates, spread), axis=0)
+            results.append(_circumcentre_steps(self.distance, nearest, max_iter=100))
+        nearest_distance = np.array([self.distance[g].min(axis=0) for g in results])
+        largest, mean = nearest_distance.max(axis=1), nearest_distance.mean(axis=1)
+        tied = largest <= largest.min() + self.spacing / 2
+        return self.candidates[results[int(np.argmin(np.where(tied, mean, np.inf)))]]
 
 
 def _distances(candidates: np.ndarray, points: np.ndarray) -> np.ndarray:

@@ -135,9 +135,8 @@ class ReferencePursuers:
         self.rings = [zone.exterior for zone in self.admissible]  # the waiting rings
         # "minimax": per zone, the waiting spots and exit points every 5 cm and the distances between them, once
         self.exit_covers = [ExitCover(r, z.exterior, spacing=0.05) for r, z in zip(self.rings, self.zones, strict=True)]
-        if coverage == "minimax":  # each zone's whole-boundary placement, where every step's law starts (kept)
-            for cover in self.exit_covers:
-                cover.placement(len(self.names))
+        # "minimax": each zone's whole-boundary placement, where every step's law starts
+        self.placements = [cover.placement(len(self.names)) for cover in self.exit_covers] if coverage == "minimax" else []
         self.reset()
 
     # ------------------------------------------------------------------ episode state
@@ -198,8 +197,8 @@ class ReferencePursuers:
         ``"minimax"``: :func:`~baselines.coverage.boundary_minimax` of the exit points, the points of the zone's
         boundary within ``v_max (t - tau + lead)`` of the entry (:func:`~baselines.coverage.emergence_points` on
         ``dZ_j``, every 5 cm), with the pursuers' spots on the waiting ring (below), through the zone's
-        :class:`~baselines.coverage.ExitCover`, started from its whole-boundary ``placement`` (so the spots depend
-        on the entry and the elapsed time only).
+        :class:`~baselines.coverage.ExitCover`, started from its whole-boundary ``placement`` (``self.placements``,
+        computed once, so the spots depend on the entry and the elapsed time only).
 
         ``"area"``: Lloyd on ``region``, then Proposition 1 projects onto the boundary of
         ``self.admissible[zone_index]``, the zone dilated by the planner's clearance: the nearest points a pursuer
@@ -215,8 +214,8 @@ class ReferencePursuers:
         positions = team.states[:, :2]
         if self.coverage == "minimax":
             radius = self.scenario.evader_speed * (team.time_since_seen + self.lead)
-            cover = self.exit_covers[zone_index]
-            spots, exits = cover.cover(team.evader, radius, cover.placement(len(self.names)), restart=False)
+            start = self.placements[zone_index]
+            spots, exits = self.exit_covers[zone_index].cover(team.evader, radius, start, restart=False)
             assignment = assign_targets(positions, spots)
             return spots[assignment], {"cells": [], "centroids": spots[assignment], "samples": exits}
         start = self.generators if self.generators is not None else positions

@@ -113,7 +113,8 @@ def test_minimax_spots_depend_on_the_entry_and_elapsed_time_only():
     team = baselines.common.read_team(env, obs)
     zone = env.unwrapped.scenario.polygons[0]
     entry = np.array(zone.exterior.interpolate(0.3 * zone.exterior.length).coords[0])
-    placement = controller.exit_covers[0].placement(3)
+    placement = controller.placements[0]
+    assert placement.tobytes() == controller.exit_covers[0].placement(3).tobytes()
     rng = np.random.default_rng(0)
     for elapsed in (0.0, 0.5, 2.0, 5.0, 30.0):
         answers = []
