@@ -261,13 +261,11 @@ class Simulation:
             "state": 6 * n, "evader": 2, "last_seen": 2, "visible": 1, "time_since": 1, "reach": 1, "inside": 1,
             "zero": 1, "zone_vector": 2 * (n + 1), "zone_distance": n + 1, "ranges": k * (n + 1),
         }  # fmt: skip
-        offsets: dict[str, Any] = {}
+        first: dict[str, int] = {}  # where each field starts in the source row
         start = 0
         for name, size in sizes.items():
-            offsets[name] = slice(start, start + size) if name in ("state", "evader", "last_seen") or size != 1 else start
+            first[name] = start
             start += size
-        offsets["size"] = start
-        first = {name: (sl.start if isinstance(sl, slice) else sl) for name, sl in offsets.items() if name != "size"}
         zero = first["zero"]
 
         def state(i: int, c: int) -> int:
@@ -291,7 +289,7 @@ class Simulation:
         evader += [(first["zone_vector"] + 2 * n + c, zero) for c in range(2)]
         evader += [(first["zone_distance"] + n, zero)]
         evader += [(first["ranges"] + k * n + r, zero) for r in range(k)]
-        self._source_offsets = np.array([first[name] for name in sizes] + [start], dtype=np.int64)  # kernels.observe
+        self._source_offsets = np.array([*first.values(), start], dtype=np.int64)  # kernels.observe
         self._pursuer_gather = np.moveaxis(np.array(pursuers, dtype=np.intp).reshape(n, -1, 2), -1, 0).copy()
         self._evader_gather = np.array(evader, dtype=np.intp).T.copy()
         if (
