@@ -30,8 +30,8 @@ import argparse
 import hashlib
 import itertools
 import time
-from pathlib import Path
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np

@@ -428,9 +428,9 @@ class GymnasiumVectorEnv(VectorEnv):
             info = dict(info)
             final_observation = info.pop("terminal_observation", None)
             info.pop("TimeLimit.truncated", None)
-            episode = info.pop("episode", None)
+            episode = {"episode": info.pop("episode")} if "episode" in info else {}
             if final_observation is not None:
-                infos = self._add_info(infos, {"final_obs": final_observation, "final_info": {**info, "episode": episode}}, k)
+                infos = self._add_info(infos, {"final_obs": final_observation, "final_info": {**info, **episode}}, k)
             infos = self._add_info(infos, info, k)
         return observations, rewards, terminations, truncations, infos
 
