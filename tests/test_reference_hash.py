@@ -1,9 +1,9 @@
 """The reference's actions, hashed over fixed episodes: a refactoring that changes one bit of them fails here.
 
 Every built-in scenario, against the scripted ``hide`` and ``waypoints`` evaders, 200 steps each from seed 11
-(an episode that ends sooner is followed by the next seed's), with worst-case models.  The hash covers the exact bytes of every action the reference returned.  When a change
-is *meant* to change the reference's behaviour, the new hash is written here in that change's commit, with the
-reason in its message.
+(an episode that ends sooner is followed by the next seed's), with worst-case models.  The hash covers the exact
+bytes of every action returned.  When a change is *meant* to change the behaviour, the new hash is written here in
+that change's commit, with the reason in its message.
 """
 
 from __future__ import annotations
