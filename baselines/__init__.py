@@ -1,9 +1,10 @@
 """Reference (robust MPC + Voronoi coverage) and comparison pursuer controllers.
 
-Every controller is built as ``Controller(env)`` and used as ``actions = controller(observations)``, with
-``controller.reset()`` at the start of each episode.  It reads only what the pursuers know (their observations,
-the scenario's map, the nominal model and its uncertainty set), exposes ``diagnostics`` for the last step and
-counts solver ``fallback_count`` for the current episode.
+Every controller is built from a team spec, ``Controller(spec)`` with ``spec = pursuit_env.TeamSpec.from_scenario(
+"paper")`` (or ``Controller(env)``, which takes ``env.unwrapped.team_spec``), and used as
+``actions = controller(observations)``, with ``controller.reset()`` at the start of each episode.  It reads only the
+spec (the map, limits, names, observation layout, nominal model and uncertainty set) and the observations, exposes
+``diagnostics`` for the last step and counts solver ``fallback_count`` for the current episode.
 """
 
 from __future__ import annotations
@@ -32,11 +33,11 @@ PURSUER_POLICIES: dict[str, Callable[..., Any]] = {
 }
 
 
-def make_pursuer_policy(name: str, env: Any, **kwargs: Any) -> Any:
-    """The pursuer controller called ``name`` for ``env``."""
+def make_pursuer_policy(name: str, spec: Any, **kwargs: Any) -> Any:
+    """The pursuer controller called ``name`` for ``spec`` (a ``TeamSpec``, or anything ``TeamSpec.of`` takes)."""
     if name not in PURSUER_POLICIES:
         raise ValueError(f"pursuer policy must be one of {sorted(PURSUER_POLICIES)} or a saved SB3 model (.zip), got {name!r}")
-    return PURSUER_POLICIES[name](env, **kwargs)
+    return PURSUER_POLICIES[name](spec, **kwargs)
 
 
 __all__ = [

@@ -1,19 +1,19 @@
 """What every pursuer controller shares: reading the pursuers' observations and turning inputs into actions.
 
-Controllers only read what the pursuers know: their observations (own states, the evader when visible, the
-entry point and the time since it was seen while it hides), the map (the scenario's zones) and the nominal model
-with its uncertainty set.  They never call ``env.ground_truth()``.
+Controllers are built from a :class:`~pursuit_env.team.TeamSpec` (the map, limits, names, observation layout and
+the nominal model with its uncertainty set) and read nothing else but the pursuers' observations (own states, the
+evader when visible, the entry point and the time since it was seen while it hides).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
-
 import numpy as np
 import scipy.linalg as sla
 
 from pursuit_env.scenario import Scenario
+from pursuit_env.team import TeamSpec
+from pursuit_env.team import input_limits as input_limits
 
 
 @dataclass(frozen=True)
@@ -24,28 +24,22 @@ class TeamKnowledge:
     :ivar evader: (2,) last known evader position (the current one while visible, the entry point while hidden).
     :ivar visible: whether the evader is seen this step.
     :ivar time_since_seen: ``t - tau`` in seconds.
-    :ivar reachable_radius: ``evader_speed * (t - tau)``.
+    :ivar fields: every pursuer's observation split into its named fields, arrays of shape (n, size).
     """
 
     states: np.ndarray
     evader: np.ndarray
     visible: bool
     time_since_seen: float
-    reachable_radius: float
+    fields: dict[str, np.ndarray]
 
 
-def pursuer_names(env: Any) -> list[str]:
-    return list(env.unwrapped.pursuers)
-
-
-def read_team(env: Any, observations: dict[str, np.ndarray]) -> TeamKnowledge:
+def read_team(spec: TeamSpec, observations: dict[str, np.ndarray]) -> TeamKnowledge:
     """Parse the pursuers' observations (all pursuers must be present)."""
-    names = pursuer_names(env)
-    missing = [a for a in names if a not in observations]
+    missing = [a for a in spec.names if a not in observations]
     if missing:
         raise ValueError(f"observations must hold every pursuer; missing {missing}")
-    layout = env.unwrapped.observation_layout(names[0])
-    fields = layout.split(np.stack([np.asarray(observations[a], dtype=float) for a in names]))
+    fields = spec.layout.split(np.stack([np.asarray(observations[a], dtype=float) for a in spec.names]))
     states = fields["own_state"]
     evader = fields["evader_relative"][0] + states[0, :2]
     return TeamKnowledge(
@@ -53,13 +47,8 @@ def read_team(env: Any, observations: dict[str, np.ndarray]) -> TeamKnowledge:
         evader=evader,
         visible=bool(fields["evader_visible"][0, 0] > 0.5),
         time_since_seen=float(fields["time_since_seen"][0, 0]),
-        reachable_radius=float(fields["reachable_radius"][0, 0]),
+        fields=fields,
     )
-
-
-def input_limits(scenario: Scenario) -> np.ndarray:
-    """``[max dU, max roll, max pitch]``: the inputs that actions of +-1 map to."""
-    return np.array([scenario.max_thrust_deviation, scenario.max_tilt, scenario.max_tilt])
 
 
 def inputs_to_action(u: np.ndarray, scenario: Scenario) -> np.ndarray:

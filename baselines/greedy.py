@@ -11,7 +11,10 @@ from typing import Any
 
 import numpy as np
 
-from .common import acceleration_to_inputs, inputs_to_action, pursuer_names, read_team
+from pursuit_env.checks import number
+from pursuit_env.team import TeamSpec
+
+from .common import acceleration_to_inputs, inputs_to_action, read_team
 
 
 class GreedyPursuers:
@@ -20,7 +23,8 @@ class GreedyPursuers:
     ``v_des = sat(k_p (e - p), v_max)`` (projected away from zones within ``margin``), ``a = k_v (v_des - v)``
     saturated to what the tilt limit gives, altitude held by a PD loop; then eq. (6) inverted to inputs.
 
-    :param env: the env (only its scenario, agent names and observation layout are read).
+    :param spec: the team's ``TeamSpec`` (or what ``TeamSpec.of`` takes); only the scenario, names and observation
+        layout are used.
     :param gain: k_p in 1/s.
     :param max_speed: v_max in m/s.
     :param velocity_gain: k_v in 1/s.
@@ -29,14 +33,14 @@ class GreedyPursuers:
 
     name = "greedy"
 
-    def __init__(self, env: Any, gain: float = 1.2, max_speed: float = 0.8, velocity_gain: float = 2.5, margin: float = 0.3):
-        for arg, value in (("gain", gain), ("max_speed", max_speed), ("velocity_gain", velocity_gain), ("margin", margin)):
-            if not np.isfinite(value) or value <= 0:
-                raise ValueError(f"{arg} must be a finite number > 0, got {value!r}")
-        self.env = env
-        self.scenario = env.unwrapped.scenario
-        self.names = pursuer_names(env)
-        self.layout = env.unwrapped.observation_layout(self.names[0])
+    def __init__(self, spec: Any, gain: float = 1.2, max_speed: float = 0.8, velocity_gain: float = 2.5, margin: float = 0.3):
+        gain, max_speed, velocity_gain, margin = (
+            number(arg, value, low=0.0, low_open=True)
+            for arg, value in (("gain", gain), ("max_speed", max_speed), ("velocity_gain", velocity_gain), ("margin", margin))
+        )
+        self.spec = TeamSpec.of(spec)
+        self.scenario = self.spec.scenario
+        self.names = list(self.spec.names)
         self.altitudes = self.scenario.altitudes
         self.gain, self.max_speed, self.velocity_gain, self.margin = gain, max_speed, velocity_gain, margin
         self.max_acceleration = self.scenario.g * np.tan(self.scenario.max_tilt)
@@ -47,8 +51,8 @@ class GreedyPursuers:
         self.fallback_count = 0
 
     def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        team = read_team(self.env, observations)
-        fields = self.layout.split(np.stack([np.asarray(observations[a], dtype=float) for a in self.names]))
+        team = read_team(self.spec, observations)
+        fields = team.fields
         p, v = team.states[:, :2], team.states[:, 3:5]
         v_des = _saturate(self.gain * (team.evader - p), self.max_speed)
 

@@ -19,8 +19,10 @@ import osqp
 import scipy.linalg as sla
 import scipy.sparse as sp
 
+from pursuit_env.checks import integer
 from pursuit_env.dynamics import UncertaintySet
 from pursuit_env.scenario import Scenario
+from pursuit_env.team import TeamSpec
 
 from .reference import ReferencePursuers
 from .tracking import Tracker
@@ -43,8 +45,7 @@ class NominalMPCTracker(Tracker):
         r_max: float = 1.0,
         eps: float = 0.05,
     ) -> None:
-        if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
-            raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
+        horizon = integer("horizon", horizon, low=1)
         super().__init__(scenario, uncertainty, r_min, r_max, eps)
         A, B = uncertainty.A, uncertainty.B
         n_x, n_u = B.shape
@@ -109,6 +110,7 @@ class NominalMPCPursuers(ReferencePursuers):
 
     name = "nominal_mpc"
 
-    def __init__(self, env: Any, horizon: int = 20, lloyd_iterations: int = 50, lloyd_tol: float = 1e-3) -> None:
-        tracker = NominalMPCTracker(env.unwrapped.scenario, env.unwrapped.pursuer_uncertainty, horizon=horizon)
-        super().__init__(env, lloyd_iterations=lloyd_iterations, lloyd_tol=lloyd_tol, tracker=tracker)
+    def __init__(self, spec: Any, horizon: int = 20, lloyd_iterations: int = 50, lloyd_tol: float = 1e-3) -> None:
+        spec = TeamSpec.of(spec)
+        tracker = NominalMPCTracker(spec.scenario, spec.uncertainty, horizon=horizon)
+        super().__init__(spec, lloyd_iterations=lloyd_iterations, lloyd_tol=lloyd_tol, tracker=tracker)

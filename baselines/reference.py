@@ -51,7 +51,10 @@ from typing import Any
 import numpy as np
 import shapely
 
-from .common import TeamKnowledge, inputs_to_action, pursuer_names, read_team
+from pursuit_env.checks import choice, integer, number
+from pursuit_env.team import TeamSpec
+
+from .common import TeamKnowledge, inputs_to_action, read_team
 from .coverage import (
     ExitCover,
     assign_targets,
@@ -68,10 +71,10 @@ COVERAGE_RULES = ("minimax", "boundary", "area")
 
 
 class ReferencePursuers:
-    """The paper's reference strategy for all pursuers of ``env``.
+    """The paper's reference strategy for a pursuer team.
 
-    :param env: the env; read are its scenario (map, altitudes, limits), agent names, observation layout and
-        ``pursuer_uncertainty`` (nominal model and interval set) -- never its ground truth.
+    :param spec: the team's :class:`~pursuit_env.team.TeamSpec` (or anything ``TeamSpec.of`` takes: a scenario,
+        its name, an env): map, altitudes, limits, agent names, observation layout, nominal model and interval set.
     :param resolve: ``"every_step"`` (the paper) or ``"certified"`` (re-solve only when the certificate fails).
     :param r_min: planner's lower semi-axis bound (m).
     :param r_max: planner's upper semi-axis bound (m).
@@ -94,7 +97,7 @@ class ReferencePursuers:
 
     def __init__(
         self,
-        env: Any,
+        spec: Any,
         resolve: str = "certified",
         r_min: float = 0.15,
         r_max: float = 1.0,
@@ -108,26 +111,16 @@ class ReferencePursuers:
         library: Any = "default",
         tracker: Any = None,
     ) -> None:
-        self.env = env
-        self.scenario = s = env.unwrapped.scenario
-        self.names = pursuer_names(env)
-        self.zones = list(s.polygons)
-        if coverage not in COVERAGE_RULES:
-            raise ValueError(f"coverage must be one of {COVERAGE_RULES}, got {coverage!r}")
-        if isinstance(lead, bool) or not (isinstance(lead, (int, float)) and np.isfinite(lead) and lead >= 0):
-            raise ValueError(f"lead must be a finite number of seconds >= 0, got {lead!r}")
-        if isinstance(lloyd_iterations, bool) or not isinstance(lloyd_iterations, int) or lloyd_iterations < 1:
-            raise ValueError(f"lloyd_iterations must be an integer >= 1, got {lloyd_iterations!r}")
-        if not (isinstance(lloyd_tol, (int, float)) and np.isfinite(lloyd_tol) and lloyd_tol > 0):
-            raise ValueError(f"lloyd_tol must be a finite number > 0, got {lloyd_tol!r}")
-        self.coverage = coverage
-        self.lead = float(lead)
-        self.lloyd_iterations = lloyd_iterations
-        self.lloyd_tol = lloyd_tol
+        self.spec = spec = TeamSpec.of(spec)
+        self.scenario = s = spec.scenario
+        self.names = list(spec.names)
+        self.zones = list(spec.zones)
+        self.coverage = choice("coverage", coverage, COVERAGE_RULES)
+        self.lead = number("lead", lead, low=0.0)
+        self.lloyd_iterations = integer("lloyd_iterations", lloyd_iterations, low=1)
+        self.lloyd_tol = number("lloyd_tol", lloyd_tol, low=0.0, low_open=True)
         if tracker is None:
-            tracker = SafeTracker(
-                s, env.unwrapped.pursuer_uncertainty, resolve, r_min, r_max, eps, max_backoffs, rmpc_options, library=library
-            )
+            tracker = SafeTracker(s, spec.uncertainty, resolve, r_min, r_max, eps, max_backoffs, rmpc_options, library=library)
         self.tracker = tracker
         # Where a pursuer may wait: outside each zone dilated by the planner's clearance (Procedure 1's threshold).
         self.margin = 1.02 * self.planner.clearance
@@ -167,7 +160,7 @@ class ReferencePursuers:
 
     # ------------------------------------------------------------------ one step
     def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        team = read_team(self.env, observations)
+        team = read_team(self.spec, observations)
         start = time.perf_counter()
         targets, coverage = self.targets(team)
         coverage_seconds = time.perf_counter() - start
@@ -293,9 +286,9 @@ class LloydReferencePursuers(ReferencePursuers):
 
     name = "reference_lloyd"
 
-    def __init__(self, env: Any, **kwargs: Any) -> None:
+    def __init__(self, spec: Any, **kwargs: Any) -> None:
         kwargs.setdefault("coverage", "boundary")
-        super().__init__(env, **kwargs)
+        super().__init__(spec, **kwargs)
 
 
 class PaperReferencePursuers(ReferencePursuers):
@@ -304,7 +297,7 @@ class PaperReferencePursuers(ReferencePursuers):
 
     name = "reference_paper"
 
-    def __init__(self, env: Any, **kwargs: Any) -> None:
+    def __init__(self, spec: Any, **kwargs: Any) -> None:
         kwargs.setdefault("coverage", "area")
         kwargs.setdefault("lead", 0.0)
-        super().__init__(env, **kwargs)
+        super().__init__(spec, **kwargs)

@@ -6,11 +6,12 @@
 """
 
 from .dynamics import UncertaintySet, quadrotor_model
-from .environment import EVADER, PursuitEvasionEnv, env, parallel_env
+from .environment import PursuitEvasionEnv, env, parallel_env
 from .evaders import EVADER_POLICIES, make_evader_policy
 from .scenario import Scenario
 from .scenarios import load_scenario, scenario_names
 from .simulator import Simulation
+from .team import EVADER, TeamSpec
 
 
 def _register() -> None:
@@ -30,6 +31,7 @@ __all__ = [
     "PursuitEvasionEnv",
     "Scenario",
     "Simulation",
+    "TeamSpec",
     "UncertaintySet",
     "env",
     "load_scenario",

@@ -17,8 +17,7 @@ from .evaders import EvaderPolicy, make_evader_policy
 from .scenario import Scenario
 from .scenarios import load_scenario
 from .simulator import Simulation, StepOutcome
-
-EVADER = "evader"
+from .team import EVADER, TeamSpec
 
 
 class PursuitEvasionEnv(ParallelEnv):
@@ -117,15 +116,15 @@ class PursuitEvasionEnv(ParallelEnv):
         evader_policy: str | EvaderPolicy | None = None,
         **scenario_overrides: Any,
     ) -> None:
-        base = load_scenario(scenario)
-        self.scenario = base.replace(**scenario_overrides) if scenario_overrides else base
+        self.scenario = load_scenario(scenario, **scenario_overrides)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode
         self.evader_policy = make_evader_policy(evader_policy) if evader_policy is not None else None
         policies = [self.evader_policy] if self.evader_policy is not None else None
         self.sim = Simulation(self.scenario, n_worlds=1, evader_policies=policies)
-        self.pursuers = [f"pursuer_{i}" for i in range(self.scenario.n_pursuers)]
+        self.team_spec = TeamSpec.from_scenario(self.scenario)
+        self.pursuers = list(self.team_spec.names)
         self.possible_agents = self.pursuers + ([] if self.evader_policy is not None else [EVADER])
         self.agents: list[str] = []
         self._pursuer_space = self.sim.pursuer_layout.space()
@@ -134,11 +133,9 @@ class PursuitEvasionEnv(ParallelEnv):
         self._evader_action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         self.state_space = self.sim.state_layout.space()
         self._has_reset = False
-        self._closed = False
         self._renderer = None
         self._overlay: Callable[[Any], None] | None = None
         self.trail: list[np.ndarray] = []
-        self.last_outcome: StepOutcome | None = None
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: str) -> spaces.Box:
@@ -166,7 +163,6 @@ class PursuitEvasionEnv(ParallelEnv):
         self.agents = self.possible_agents[:]
         self.trail = [self.sim.pursuer_state[0, :, :2].copy()]
         self._evader_trail = [self.sim.evader_position[0].copy()]
-        self.last_outcome = None
         return self._observations(), self._infos(None)
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
@@ -199,7 +195,6 @@ class PursuitEvasionEnv(ParallelEnv):
             evader_actions = None if self.evader_policy is not None else check_action(EVADER, actions[EVADER], 2)[None]
 
         outcome = self.sim.step(pursuer_actions, evader_actions)
-        self.last_outcome = outcome
         if self.render_mode is not None:
             self.trail.append(self.sim.pursuer_state[0, :, :2].copy())
             self._evader_trail.append(self.sim.evader_position[0].copy())
@@ -229,15 +224,8 @@ class PursuitEvasionEnv(ParallelEnv):
 
     def _infos(self, outcome: StepOutcome | None) -> dict[str, dict[str, Any]]:
         """Every live agent's info: the shared fields plus its own ``cost``."""
-        inside = outcome.inside[0] if outcome is not None else self.sim.zones.inside(self.sim.pursuer_state[0, :, :2])
-        flags = inside.tolist()
-        shared = {
-            "captured": bool(outcome.captured[0]) if outcome is not None else False,
-            "evader_visible": bool(self.sim.evader_visible[0]),
-            "violation": any(flags),
-            "pursuers_in_zones": sum(flags),
-        }
-        costs = dict(zip(self.pursuers, (1.0 if flag else 0.0 for flag in flags), strict=True))
+        shared, cost = self.sim.step_info(0, outcome)
+        costs = dict(zip(self.pursuers, cost, strict=True))
         return {a: {"cost": costs.get(a, 0.0), **shared} for a in self.agents}
 
     def state(self) -> np.ndarray:
@@ -251,7 +239,7 @@ class PursuitEvasionEnv(ParallelEnv):
     @property
     def pursuer_uncertainty(self):
         """The ``UncertaintySet`` the true models are drawn from (what a robust controller may know)."""
-        return self.sim.uncertainty
+        return self.team_spec.uncertainty
 
     # ------------------------------------------------------------------ rendering
     def set_overlay(self, draw: Callable[[Any], None] | None) -> None:
@@ -275,7 +263,6 @@ class PursuitEvasionEnv(ParallelEnv):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
-        self._closed = True
 
 
 def parallel_env(

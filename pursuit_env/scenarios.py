@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import shapely
@@ -132,8 +133,14 @@ def scenario_names() -> list[str]:
     return sorted(BUILTIN_SCENARIOS)
 
 
-def load_scenario(scenario: str | Path | Scenario = "paper") -> Scenario:
-    """A scenario from a built-in name, a TOML file path, or a ``Scenario`` (returned as is)."""
+def load_scenario(scenario: str | Path | Scenario = "paper", **overrides: Any) -> Scenario:
+    """A scenario from a built-in name, a TOML file path, or a ``Scenario``, with ``overrides`` (scenario fields;
+    unknown names raise ValueError) applied."""
+    base = _load(scenario)
+    return base.replace(**overrides) if overrides else base
+
+
+def _load(scenario: str | Path | Scenario) -> Scenario:
     if isinstance(scenario, Scenario):
         return scenario
     if isinstance(scenario, Path) or (isinstance(scenario, str) and scenario.endswith(".toml")):

@@ -16,10 +16,11 @@ import numpy as np
 
 from . import kernels
 from .actions import check_action
-from .dynamics import UncertaintySet, quadrotor_model
+from .checks import integer
 from .geometry import ZoneMap, ray_directions
 from .observations import evader_layout, pursuer_layout, state_layout
 from .scenario import Scenario
+from .team import input_limits, model_set
 
 _SPAWN_BATCH = 64
 _SPAWN_ROUNDS = 50
@@ -58,20 +59,18 @@ class Simulation:
     """
 
     def __init__(self, scenario: Scenario, n_worlds: int = 1, evader_policies: Sequence[Any] | None = None) -> None:
-        if isinstance(n_worlds, bool) or not isinstance(n_worlds, (int, np.integer)) or n_worlds < 1:
-            raise ValueError(f"n_worlds must be an integer >= 1, got {n_worlds!r}")
+        n_worlds = integer("n_worlds", n_worlds, low=1)
         if evader_policies is not None and len(evader_policies) != n_worlds:
             raise ValueError(f"evader_policies must hold one policy per world ({n_worlds}), got {len(evader_policies)}")
         self.evader_policies = list(evader_policies) if evader_policies is not None else None
         s = self.scenario = scenario
-        self.n_worlds = W = int(n_worlds)
+        self.n_worlds = W = n_worlds
         self.n_pursuers = n = s.n_pursuers
-        A, B = quadrotor_model(s.dt, s.g, s.hover_thrust)
-        self.uncertainty = UncertaintySet.relative(A, B, s.uncertainty_a, s.uncertainty_b)
+        self.uncertainty = model_set(s)
         self.zones = ZoneMap(s.polygons, s.sensor_range)
         self.ray_directions = ray_directions(s.n_rays)
         self._ray_inverse = self.zones.ray_inverse(self.ray_directions)  # (K, E)
-        self.input_scale = np.array([s.max_thrust_deviation, s.max_tilt, s.max_tilt])
+        self.input_scale = input_limits(s)
         self.altitudes = s.altitudes
         self.arena_low = np.array(s.arena[:2])
         self.arena_high = np.array(s.arena[2:])
@@ -230,6 +229,23 @@ class Simulation:
             clear = self.zones.segment_clear(pursuer_state[..., :2], evader_position[:, None, :])
             visible &= clear.any(axis=-1)
         return visible
+
+    def step_info(self, w: int, outcome: StepOutcome | None = None) -> tuple[dict[str, Any], list[float]]:
+        """World ``w``'s per-step info, shared by its agents (``captured``, ``evader_visible``, ``violation``,
+        ``pursuers_in_zones``), and each pursuer's ``cost`` (1.0 inside a zone, else 0.0), after ``outcome``
+        (``None``: at reset).  Every env and VecEnv builds its infos from this."""
+        if outcome is None:
+            inside, captured, visible = self.zones.inside(self.pursuer_state[w, :, :2]), False, self.evader_visible[w]
+        else:
+            inside, captured, visible = outcome.inside[w], outcome.captured[w], outcome.evader_visible[w]
+        flags = inside.tolist()
+        shared = {
+            "captured": bool(captured),
+            "evader_visible": bool(visible),
+            "violation": any(flags),
+            "pursuers_in_zones": sum(flags),
+        }
+        return shared, [1.0 if flag else 0.0 for flag in flags]
 
     # ------------------------------------------------------------------ sensing
     def observe(self) -> tuple[np.ndarray, np.ndarray]:

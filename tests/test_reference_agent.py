@@ -82,12 +82,12 @@ def test_hiding_phase_targets_lie_on_the_admissible_boundary_and_cover_the_reach
             if coverage == "area":
                 assert sum(c.area for c in d["cells"]) == pytest.approx(d["region"].area, rel=1e-6)
             elif coverage == "boundary":  # the density: the ring's points next to the reachable part of the boundary
-                team = baselines.common.read_team(env, obs)
+                team = baselines.common.read_team(env.unwrapped.team_spec, obs)
                 radius = env.unwrapped.scenario.evader_speed * (team.time_since_seen + controller.lead) + controller.margin
                 assert len(d["samples"]) and np.all(np.linalg.norm(d["samples"] - team.evader, axis=1) <= radius + 1e-9)
                 assert np.allclose(shapely.distance(shapely.points(d["samples"]), boundary), 0.0, atol=1e-9)
             else:  # the exits covered: the reachable points of the zone's own boundary
-                team = baselines.common.read_team(env, obs)
+                team = baselines.common.read_team(env.unwrapped.team_spec, obs)
                 # (with none that near yet, the boundary point nearest the entry)
                 radius = max(
                     env.unwrapped.scenario.evader_speed * (team.time_since_seen + controller.lead),
@@ -110,7 +110,7 @@ def test_minimax_spots_depend_on_the_entry_and_elapsed_time_only():
     controller = ReferencePursuers(env)
     obs, _ = env.reset(seed=3)
     controller.reset()
-    team = baselines.common.read_team(env, obs)
+    team = baselines.common.read_team(env.unwrapped.team_spec, obs)
     zone = env.unwrapped.scenario.polygons[0]
     entry = np.array(zone.exterior.interpolate(0.3 * zone.exterior.length).coords[0])
     placement = controller.placements[0]
@@ -190,7 +190,7 @@ def test_pooled_solutions_are_certified_for_the_state_they_are_used_at(library):
     controller.reset()
     checked = 0
     for _ in range(200):
-        states = baselines.common.read_team(env, obs).states
+        states = baselines.common.read_team(env.unwrapped.team_spec, obs).states
         actions = controller(obs)
         d = controller.diagnostics
         for i in range(3):
@@ -221,7 +221,7 @@ def test_bad_arguments():
         ReferencePursuers(env, max_backoffs=-1)
     with pytest.raises(ValueError, match="pursuer policy must be one of"):
         baselines.make_pursuer_policy("telepathic", env)
-    with pytest.raises(ValueError, match=r"coverage must be one of \('minimax', 'boundary', 'area'\)"):
+    with pytest.raises(ValueError, match=r"coverage must be one of \['minimax', 'boundary', 'area'\], got 'volume'"):
         ReferencePursuers(env, coverage="volume")
     with pytest.raises(ValueError, match="lead must be"):
         ReferencePursuers(env, lead=-1.0)
