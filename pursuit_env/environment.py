@@ -170,30 +170,7 @@ class PursuitEvasionEnv(ParallelEnv):
             raise RuntimeError("step() called before reset(); call env.reset(seed=...) first")
         if not self.agents:
             raise RuntimeError("step() called after the episode ended; call env.reset() first")
-        for agent in actions:
-            if agent not in self.agents:
-                raise ValueError(f"action given for agent {agent!r}, which is not live; live agents: {self.agents}")
-        missing = [a for a in self.agents if a not in actions]
-        if missing:
-            raise ValueError(f"no action for live agent {missing[0]!r}")
-        try:  # fast path: every action well formed; otherwise check each to name the culprit
-            pursuer_actions = np.array([actions[a] for a in self.pursuers], dtype=float)[None]
-            ok = pursuer_actions.shape == (1, len(self.pursuers), 3)
-            total = pursuer_actions.sum()
-            if self.evader_policy is None:
-                evader_actions = np.asarray(actions[EVADER], dtype=float)
-                ok = ok and evader_actions.shape == (2,)
-                total = total + evader_actions.sum()
-            # a finite sum means finite entries; one that overflows only sends well-formed actions the slow way
-            ok = ok and math.isfinite(total)
-        except (TypeError, ValueError):
-            ok = False
-        if ok:
-            evader_actions = None if self.evader_policy is not None else evader_actions[None]
-        else:
-            pursuer_actions = np.stack([check_action(a, actions[a], 3) for a in self.pursuers])[None]
-            evader_actions = None if self.evader_policy is not None else check_action(EVADER, actions[EVADER], 2)[None]
-
+        pursuer_actions, evader_actions = self._parse_actions(actions)
         outcome = self.sim.step(pursuer_actions, evader_actions)
         if self.render_mode is not None:
             self.trail.append(self.sim.pursuer_state[0, :, :2].copy())
@@ -211,6 +188,29 @@ class PursuitEvasionEnv(ParallelEnv):
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
+
+    def _parse_actions(self, actions: dict[str, Any]) -> tuple[np.ndarray, np.ndarray | None]:
+        """``(pursuer_actions (1, n, 3), evader_actions (1, 2) or None)`` from the live agents' actions; an unknown or
+        missing agent, or a malformed action, raises ``ValueError`` naming the agent."""
+        for agent in actions:
+            if agent not in self.agents:
+                raise ValueError(f"action given for agent {agent!r}, which is not live; live agents: {self.agents}")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"no action for live agent {missing[0]!r}")
+        scripted = self.evader_policy is not None
+        try:  # fast path: every action well formed; otherwise check each to name the culprit
+            pursuer_actions = np.array([actions[a] for a in self.pursuers], dtype=float)[None]
+            evader_actions = None if scripted else np.asarray(actions[EVADER], dtype=float)[None]
+            shapes_ok = pursuer_actions.shape == (1, len(self.pursuers), 3) and (scripted or evader_actions.shape == (1, 2))
+            # a finite sum means finite entries; one that overflows only sends well-formed actions the slow way
+            total = pursuer_actions.sum() + (0.0 if scripted else evader_actions.sum())
+            if shapes_ok and math.isfinite(total):
+                return pursuer_actions, evader_actions
+        except (TypeError, ValueError):
+            pass
+        pursuer_actions = np.stack([check_action(a, actions[a], 3) for a in self.pursuers])[None]
+        return pursuer_actions, None if scripted else check_action(EVADER, actions[EVADER], 2)[None]
 
     def _observations(self) -> dict[str, np.ndarray]:
         pursuer_obs, evader_obs = self.sim.observe()

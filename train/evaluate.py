@@ -71,8 +71,8 @@ def evaluate(
     if max_steps is not None:
         overrides["max_steps"] = max_steps
     render_mode = "rgb_array" if video is not None else None
-    env = pursuit_env.parallel_env(scenario, render_mode=render_mode, evader_policy=make_evader(evader, scenario), **overrides)
-    policy = make_pursuers(pursuers, env)
+    env = pursuit_env.parallel_env(scenario, render_mode=render_mode, evader_policy=make_evader(evader), **overrides)
+    policy = make_pursuers(pursuers, env.unwrapped.team_spec)
     if video is not None and hasattr(policy, "draw"):
         env.unwrapped.set_overlay(policy.draw)
     results, traces, controller_ms = [], [], []

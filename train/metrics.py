@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from baselines.coverage import capture_cost, reachable_set
+from pursuit_env.geometry import ZoneMap
 
 
 @dataclass
@@ -42,12 +43,13 @@ class EpisodeTrace:
 class EpisodeRecorder:
     """Accumulates one episode's metrics from ``env.unwrapped`` after every step.
 
-    :param env: the ParallelEnv (its ``unwrapped.ground_truth()`` and zones are read).
+    :param env: the ParallelEnv (its ``unwrapped.ground_truth()`` and scenario are read).
     """
 
     def __init__(self, env: Any) -> None:
         self.env = env.unwrapped
         self.scenario = self.env.scenario
+        self.zones = ZoneMap(self.scenario.polygons, self.scenario.sensor_range)
         self.trace = EpisodeTrace()
         self.controller_seconds: list[float] = []
         self.violations = 0
@@ -66,8 +68,8 @@ class EpisodeRecorder:
         p = truth["pursuer_states"][:, :2]
         e = truth["evader_position"]
         distance = float(np.min(np.linalg.norm(p - e, axis=1)))
-        inside = self.env.sim.zones.inside(p)
-        _, clearance = self.env.sim.zones.nearest_boundary(p, inside)
+        inside = self.zones.inside(p)
+        _, clearance = self.zones.nearest_boundary(p, inside)
         if self.scenario.zones:
             self.min_clearance = min(self.min_clearance, float(clearance.min()))
         if controller_seconds is not None:  # a step was taken (the reset state counts for clearance only)
@@ -148,27 +150,31 @@ def aggregate(episodes: list[dict[str, Any]], controller_ms: np.ndarray | None =
         raise ValueError("episodes must not be empty")
     emergences = sum(e["emergences"] for e in episodes)
     emergence_sum = sum(e["mean_emergence_distance"] * e["emergences"] for e in episodes if e["emergences"])
-    clearances = [e["min_clearance"] for e in episodes if e["min_clearance"] is not None]
+    clearances = _defined(episodes, "min_clearance")
+    if controller_ms is not None and len(controller_ms):
+        ms_mean, ms_p95 = float(np.mean(controller_ms)), float(np.percentile(controller_ms, 95))
+    else:
+        ms_mean = float(np.mean([e["controller_ms_mean"] for e in episodes]))
+        ms_p95 = float(np.max([e["controller_ms_p95"] for e in episodes]))
     return {
         "episodes": len(episodes),
         "capture_rate": float(np.mean([e["captured"] for e in episodes])),
-        "mean_time_to_capture": _mean([e["time_to_capture"] for e in episodes if e["captured"]]),
+        "mean_time_to_capture": _mean(_defined(episodes, "time_to_capture")),
         "zone_violations": int(sum(e["zone_violations"] for e in episodes)),
         "min_clearance": float(min(clearances)) if clearances else None,
-        "mean_hidden_distance": _mean([e["mean_hidden_distance"] for e in episodes if e["mean_hidden_distance"] is not None]),
-        "hidden_distance_ratio": _mean(
-            [e["hidden_distance_ratio"] for e in episodes if e["hidden_distance_ratio"] is not None]
-        ),
+        "mean_hidden_distance": _mean(_defined(episodes, "mean_hidden_distance")),
+        "hidden_distance_ratio": _mean(_defined(episodes, "hidden_distance_ratio")),
         "mean_emergence_distance": emergence_sum / emergences if emergences else None,  # over all emergences
-        "cost_of_capture": _mean([e["cost_of_capture"] for e in episodes if e["cost_of_capture"] is not None]),
-        "controller_ms_mean": float(np.mean(controller_ms))
-        if controller_ms is not None and len(controller_ms)
-        else float(np.mean([e["controller_ms_mean"] for e in episodes])),
-        "controller_ms_p95": float(np.percentile(controller_ms, 95))
-        if controller_ms is not None and len(controller_ms)
-        else float(np.max([e["controller_ms_p95"] for e in episodes])),
+        "cost_of_capture": _mean(_defined(episodes, "cost_of_capture")),
+        "controller_ms_mean": ms_mean,
+        "controller_ms_p95": ms_p95,
         "fallbacks": int(sum(e["fallbacks"] for e in episodes)),
     }
+
+
+def _defined(episodes: list[dict[str, Any]], key: str) -> list[float]:
+    """``key`` of every episode where it is defined (not None)."""
+    return [e[key] for e in episodes if e[key] is not None]
 
 
 def _mean(values: list[float]) -> float | None:

@@ -9,7 +9,10 @@ from typing import Any
 import numpy as np
 
 import baselines
-from pursuit_env.evaders import EVADER_POLICIES
+from pursuit_env.evaders import EVADER_POLICIES, make_evader_policy
+from pursuit_env.team import TeamSpec
+
+from .waypoints import ACTION_MODES, WaypointActions
 
 SB3_ALGORITHMS = ("PPO", "SAC", "TD3", "A2C")
 
@@ -56,27 +59,25 @@ class ModelPursuers:
     """Pursuers from a saved SB3 model trained with parameter sharing: one network, each pursuer's observation.
 
     :param model: the loaded model.
-    :param env: the env the pursuers fly in.
+    :param spec: the team's ``TeamSpec`` (or what ``TeamSpec.of`` takes).
     :param action_mode: how the model was trained (``model.json`` beside the .zip says): ``"direct"`` actions, or
         ``"waypoint"`` targets flown by the safe inner loop (its fallbacks are counted here).
     """
 
     name = "model"
 
-    def __init__(self, model: Any, env: Any, action_mode: str = "direct") -> None:
-        from .views import ACTION_MODES, WaypointActions
-
+    def __init__(self, model: Any, spec: Any, action_mode: str = "direct") -> None:
         if action_mode not in ACTION_MODES:
-            raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
+            raise ValueError(f"action_mode must be one of {list(ACTION_MODES)}, got {action_mode!r}")
         self.model = model
-        self.env = env
-        self.names = list(env.unwrapped.pursuers)
-        self.waypoints = WaypointActions(env.unwrapped) if action_mode == "waypoint" else None
+        self.spec = TeamSpec.of(spec)
+        self.names = list(self.spec.names)
+        self.waypoints = WaypointActions(self.spec) if action_mode == "waypoint" else None
         self.diagnostics: dict[str, Any] = {}
 
     @property
     def fallback_count(self) -> int:
-        return self.waypoints.tracker.fallback_count if self.waypoints is not None else 0
+        return self.waypoints.fallback_count if self.waypoints is not None else 0
 
     def reset(self) -> None:
         if self.waypoints is not None:
@@ -86,8 +87,7 @@ class ModelPursuers:
         batch = np.stack([observations[a] for a in self.names]).astype(np.float32)
         actions, _ = self.model.predict(batch, deterministic=True)
         if self.waypoints is not None:
-            states = self.env.unwrapped.observation_layout(self.names[0]).split(batch.astype(float))["own_state"]
-            actions = self.waypoints(states, actions)
+            actions = self.waypoints(batch, actions)
         return {a: np.asarray(actions[i], dtype=np.float32) for i, a in enumerate(self.names)}
 
 
@@ -116,21 +116,25 @@ def check_spec(side: str, spec: Any) -> None:
         raise ValueError(f"{what} must be one of {names} or a saved SB3 model (.zip), got {spec!r}")
 
 
-def make_evader(spec: str | Path | Any, scenario: Any = None) -> Any:
-    """A scripted evader name, a saved model path, or a callable (returned as is)."""
+def make_evader(spec: str | Path | Any) -> Any:
+    """A fresh evader policy: a scripted evader by name (a new instance per call: scripted evaders keep per-episode
+    state, one per world), a saved model path, or a callable (returned as is)."""
     if _is_model_path(spec):
         return ModelEvader(load_model(spec))
     if isinstance(spec, str) and spec not in EVADER_POLICIES:
         raise ValueError(f"evader must be one of {sorted(EVADER_POLICIES)} or a saved SB3 model (.zip), got {spec!r}")
-    return spec
+    if isinstance(spec, str) or callable(spec):
+        return make_evader_policy(spec)
+    raise ValueError(f"evader must be a scripted evader name, a saved model (.zip) or a callable, got {type(spec).__name__}")
 
 
-def make_pursuers(spec: str | Path | Any, env: Any) -> Any:
-    """A pursuer controller for ``env`` from a name in ``baselines.PURSUER_POLICIES`` or a saved model path."""
+def make_pursuers(spec: str | Path | Any, team: Any) -> Any:
+    """A pursuer controller for ``team`` (a ``TeamSpec`` or what ``TeamSpec.of`` takes) from a name in
+    ``baselines.PURSUER_POLICIES`` or a saved model path; a callable is returned as is."""
     if _is_model_path(spec):
-        return ModelPursuers(load_model(spec), env, model_config(spec).get("action_mode", "direct"))
+        return ModelPursuers(load_model(spec), team, model_config(spec).get("action_mode", "direct"))
     if isinstance(spec, str):
-        return baselines.make_pursuer_policy(spec, env)
+        return baselines.make_pursuer_policy(spec, team)
     if callable(spec):
         return spec
     raise ValueError(f"pursuers must be a policy name or a saved model path, got {type(spec).__name__}")

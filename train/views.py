@@ -18,10 +18,9 @@ info of the slot that finished):
 ``GymnasiumVectorEnv(venv)`` exposes either of them as a ``gymnasium.vector.VectorEnv`` (the same worlds and
 numbers; Gymnasium's ``SAME_STEP`` auto-reset), for libraries that speak Gymnasium's vector API rather than SB3's.
 
-Both accept ``action_mode`` (pursuers only): ``"direct"`` (the env's ``[dU, roll, pitch]`` actions) or
-``"waypoint"``: the action ``a`` in [-1, 1]^2 picks the target point ``arena_low + (a + 1) / 2 * arena_size`` and the
-reference's safe inner loop (Algorithm 1 + robust MPC, ``baselines.tracking.SafeTracker``) flies there, so a
-learned high level inherits the reference's safety.
+The pursuer views accept ``action_mode``: ``"direct"`` (the env's ``[dU, roll, pitch]`` actions) or ``"waypoint"``
+(a target point per pursuer, flown by the reference's safe inner loop: ``train.waypoints``).  Opponents are built
+from the team's ``TeamSpec`` and fed observations only, as in evaluation.
 
 Seeding: ``env.reset(seed=s)`` as Gymnasium; ``VecEnv.seed(s)`` gives world ``w`` the seed ``s + w`` at the next
 reset, after which worlds continue their own streams through auto-resets; world ``w`` is then bit-identical to
@@ -30,7 +29,6 @@ reset, after which worlds continue their own streams through auto-resets; world 
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -40,42 +38,20 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from stable_baselines3.common.vec_env import VecEnv
 
-from baselines.common import inputs_to_action
-from baselines.tracking import SafeTracker
 from pursuit_env.actions import check_action, check_batch
-from pursuit_env.environment import EVADER, PursuitEvasionEnv
-from pursuit_env.evaders import make_evader_policy
+from pursuit_env.checks import integer
+from pursuit_env.environment import PursuitEvasionEnv
+from pursuit_env.observations import evader_layout
+from pursuit_env.scenarios import load_scenario
 from pursuit_env.simulator import Simulation
+from pursuit_env.team import EVADER, TeamSpec
 
-ACTION_MODES = ("direct", "waypoint")
-
-
-class WaypointActions:
-    """Turns waypoint actions (n, 2) in [-1, 1] into env actions (n, 3) through Algorithm 1 + RMPC."""
-
-    def __init__(self, description: PursuitEvasionEnv) -> None:
-        self.scenario = description.scenario
-        self.tracker = SafeTracker(self.scenario, description.pursuer_uncertainty)
-        self.low = np.array(self.scenario.arena[:2])
-        self.size = np.array(self.scenario.arena[2:]) - self.low
-
-    def targets(self, actions: np.ndarray) -> np.ndarray:
-        return self.low + (np.clip(actions, -1.0, 1.0) + 1.0) / 2.0 * self.size
-
-    def __call__(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        return inputs_to_action(self.tracker.track(states, self.targets(actions)), self.scenario)
-
-    def reset(self) -> None:
-        self.tracker.reset()
-
-
-def _check_mode(action_mode: str) -> None:
-    if action_mode not in ACTION_MODES:
-        raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
+from .policies import make_evader, make_pursuers
+from .waypoints import WaypointActions, pursuer_action_size
 
 
 def _pursuer_action_space(action_mode: str, count: int = 1) -> spaces.Box:
-    size = 3 if action_mode == "direct" else 2
+    size = pursuer_action_size(action_mode)
     return spaces.Box(-1.0, 1.0, (size * count,) if count > 1 else (size,), np.float32)
 
 
@@ -95,9 +71,9 @@ class EvaderEnv(gym.Env):
         self, scenario: Any = "paper", opponent: Any = "reference", render_mode: str | None = None, **scenario_overrides: Any
     ) -> None:
         self.game = PursuitEvasionEnv(scenario, render_mode=render_mode, **scenario_overrides)
+        self.team_spec = self.game.team_spec
         self.render_mode = render_mode
-        self.opponent_spec = opponent
-        self.opponent = _make_pursuers(opponent, self.game)
+        self.opponent = make_pursuers(opponent, self.team_spec)
         self.observation_space = self.game.observation_space(EVADER)
         self.action_space = self.game.action_space(EVADER)
         self._observations: dict[str, np.ndarray] = {}
@@ -140,11 +116,10 @@ class PursuersEnv(gym.Env):
         render_mode: str | None = None,
         **scenario_overrides: Any,
     ) -> None:
-        _check_mode(action_mode)
-        self.evader_spec = evader
-        self.game = PursuitEvasionEnv(
-            scenario, render_mode=render_mode, evader_policy=_make_evader(evader), **scenario_overrides
-        )
+        self._per_agent = pursuer_action_size(action_mode)
+        evader_policy = make_evader(evader)
+        self.game = PursuitEvasionEnv(scenario, render_mode=render_mode, evader_policy=evader_policy, **scenario_overrides)
+        self.team_spec = self.game.team_spec
         self.render_mode = render_mode
         self.action_mode = action_mode
         self.names = self.game.pursuers
@@ -152,24 +127,24 @@ class PursuersEnv(gym.Env):
         single = self.game.observation_space(self.names[0])
         self.observation_space = spaces.Box(np.tile(single.low, n), np.tile(single.high, n), dtype=np.float32)
         self.action_space = _pursuer_action_space(action_mode, n)
-        self.waypoints = WaypointActions(self.game) if action_mode == "waypoint" else None
-        self._per_agent = 3 if action_mode == "direct" else 2
+        self.waypoints = WaypointActions(self.game.team_spec) if action_mode == "waypoint" else None
+        self._observations: dict[str, np.ndarray] = {}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
-        observations, infos = self.game.reset(seed=seed, options=options)
+        self._observations, infos = self.game.reset(seed=seed, options=options)
         if self.waypoints is not None:
             self.waypoints.reset()
-        return self._joint(observations), infos[self.names[0]]
+        return self._joint(self._observations), infos[self.names[0]]
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         n = len(self.names)
         joint = check_action("pursuers", action, n * self._per_agent).reshape(n, self._per_agent)
         if self.waypoints is not None:
-            joint = self.waypoints(self.game.sim.pursuer_state[0], joint)
-        observations, rewards, terms, truncs, infos = self.game.step({a: joint[i] for i, a in enumerate(self.names)})
+            joint = self.waypoints(np.stack([self._observations[a] for a in self.names]), joint)
+        self._observations, rewards, terms, truncs, infos = self.game.step({a: joint[i] for i, a in enumerate(self.names)})
         first = self.names[0]
-        return self._joint(observations), float(rewards[first]), bool(terms[first]), bool(truncs[first]), infos[first]
+        return self._joint(self._observations), float(rewards[first]), bool(terms[first]), bool(truncs[first]), infos[first]
 
     def _joint(self, observations: dict[str, np.ndarray]) -> np.ndarray:
         return np.concatenate([observations[a] for a in self.names]).astype(np.float32)
@@ -189,15 +164,11 @@ class _BatchedVecEnv(VecEnv):
 
     slots_per_world = 1
 
-    def __init__(
-        self, scenario: Any, n_envs: int, evader: Any, observation_space: Any, action_space: Any, **overrides: Any
-    ) -> None:
-        if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
-            raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
-        self.n_worlds = n_envs
+    def __init__(self, spec: TeamSpec, n_envs: int, evader: Any, observation_space: Any, action_space: Any) -> None:
+        self.n_worlds = integer("n_envs", n_envs, low=1)
         self.render_mode = None
-        policies = [_make_evader(evader) for _ in range(n_envs)] if evader is not None else None
-        self.sim = Simulation(self.description.scenario, n_worlds=n_envs, evader_policies=policies)
+        policies = [make_evader(evader) for _ in range(n_envs)] if evader is not None else None
+        self.sim = Simulation(spec.scenario, n_worlds=n_envs, evader_policies=policies)
         self.episode_return = np.zeros(n_envs)
         self.episode_length = np.zeros(n_envs, dtype=int)
         self._actions: np.ndarray | None = None
@@ -248,14 +219,9 @@ class _BatchedVecEnv(VecEnv):
         k = self.slots_per_world
         infos: list[dict[str, Any]] = []
         for w in range(self.n_worlds):
-            base = {
-                "captured": bool(outcome.captured[w]),
-                "evader_visible": bool(outcome.evader_visible[w]),
-                "violation": bool(outcome.inside[w].any()),
-                "pursuers_in_zones": int(outcome.inside[w].sum()),
-            }
+            base, costs = self.sim.step_info(w, outcome)
             for slot in range(w * k, (w + 1) * k):
-                info = {**base, "cost": self._slot_cost(outcome, w, slot - w * k)}
+                info = {**base, "cost": self._slot_cost(costs, slot - w * k)}
                 if done[w]:
                     info["terminal_observation"] = obs[slot].copy()
                     info["TimeLimit.truncated"] = bool(outcome.truncated[w])
@@ -270,7 +236,8 @@ class _BatchedVecEnv(VecEnv):
             obs = self._observe()
         return obs, rewards, np.repeat(done, k), infos
 
-    def _slot_cost(self, outcome: Any, w: int, index: int) -> float:
+    def _slot_cost(self, costs: list[float], index: int) -> float:
+        """Slot ``index`` of a world's cost, from its pursuers' ``costs``."""
         return 0.0
 
     def close(self) -> None:
@@ -303,19 +270,12 @@ class SharedPursuersVecEnv(_BatchedVecEnv):
     def __init__(
         self, scenario: Any = "paper", n_envs: int = 1, evader: Any = "flee", action_mode: str = "direct", **overrides: Any
     ) -> None:
-        _check_mode(action_mode)
-        self.description = PursuitEvasionEnv(scenario, **overrides)  # static facts for controllers; never stepped
-        self.slots_per_world = self.description.scenario.n_pursuers
+        action_space = _pursuer_action_space(action_mode)
+        self.team_spec = TeamSpec.from_scenario(load_scenario(scenario, **overrides))
+        self.slots_per_world = self.team_spec.n_pursuers
         self.action_mode = action_mode
-        self.waypoints = [WaypointActions(self.description) for _ in range(n_envs)] if action_mode == "waypoint" else None
-        super().__init__(
-            scenario,
-            n_envs,
-            evader,
-            self.description.observation_space("pursuer_0"),
-            _pursuer_action_space(action_mode),
-            **overrides,
-        )
+        self.waypoints = [WaypointActions(self.team_spec) for _ in range(n_envs)] if action_mode == "waypoint" else None
+        super().__init__(self.team_spec, n_envs, evader, self.team_spec.layout.space(), action_space)
 
     def _observe(self) -> np.ndarray:
         return self.sim.observe()[0].reshape(self.num_envs, -1).copy()
@@ -323,14 +283,15 @@ class SharedPursuersVecEnv(_BatchedVecEnv):
     def _world_actions(self, actions: np.ndarray) -> tuple[np.ndarray, None]:
         per_world = actions.reshape(self.n_worlds, self.slots_per_world, -1)
         if self.waypoints is not None:
-            per_world = np.stack([self.waypoints[w](self.sim.pursuer_state[w], per_world[w]) for w in range(self.n_worlds)])
+            observations = self.sim.observe()[0]
+            per_world = np.stack([self.waypoints[w](observations[w], per_world[w]) for w in range(self.n_worlds)])
         return per_world, None
 
     def _slot_rewards(self, team_reward: np.ndarray) -> np.ndarray:
         return np.repeat(team_reward, self.slots_per_world).astype(np.float32)
 
-    def _slot_cost(self, outcome: Any, w: int, index: int) -> float:
-        return float(outcome.inside[w, index])
+    def _slot_cost(self, costs: list[float], index: int) -> float:
+        return costs[index]
 
     def _reset_controllers(self, worlds: np.ndarray) -> None:
         if self.waypoints is not None:
@@ -348,17 +309,11 @@ class EvaderVecEnv(_BatchedVecEnv):
     """
 
     def __init__(self, scenario: Any = "paper", n_envs: int = 1, opponent: Any = "reference", **overrides: Any) -> None:
-        self.description = PursuitEvasionEnv(scenario, **overrides)
-        self.names = self.description.pursuers
-        self.opponents = [_make_pursuers(opponent, self.description) for _ in range(n_envs)]
-        super().__init__(
-            scenario,
-            n_envs,
-            None,
-            self.description.observation_space(EVADER),
-            self.description.action_space(EVADER),
-            **overrides,
-        )
+        self.team_spec = TeamSpec.from_scenario(load_scenario(scenario, **overrides))
+        self.names = list(self.team_spec.names)
+        self.opponents = [make_pursuers(opponent, self.team_spec) for _ in range(integer("n_envs", n_envs, low=1))]
+        evader_space = evader_layout(self.team_spec.scenario).space()
+        super().__init__(self.team_spec, n_envs, None, evader_space, spaces.Box(-1.0, 1.0, (2,), np.float32))
 
     def _observe(self) -> np.ndarray:
         return self.sim.observe()[1].copy()
@@ -436,22 +391,3 @@ class GymnasiumVectorEnv(VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         self.venv.close()
-
-
-# ---------------------------------------------------------------------------------------------- policy specs
-def _make_pursuers(spec: Any, game: PursuitEvasionEnv) -> Any:
-    from .policies import make_pursuers
-
-    return make_pursuers(spec, game)
-
-
-def _make_evader(spec: Any) -> Any:
-    """A fresh evader policy per call for names and saved models (scripted policies keep state, one per world);
-    a callable is returned as is."""
-    from .policies import ModelEvader, load_model
-
-    if isinstance(spec, (str, Path)) and str(spec).endswith(".zip"):
-        return ModelEvader(load_model(spec))
-    if isinstance(spec, str) or callable(spec):
-        return make_evader_policy(spec)
-    raise ValueError(f"evader must be a scripted evader name, a saved model (.zip) or a callable, got {spec!r}")

@@ -1,0 +1,59 @@
+"""Waypoint actions: a learned high level picks a target point per pursuer; the reference's safe inner loop flies it.
+
+The action ``a`` in [-1, 1]^2 picks the point ``arena_low + (a + 1) / 2 * arena_size``; Algorithm 1 and the robust
+MPC (``baselines.tracking.SafeTracker``) turn it into ``[dU, roll, pitch]``, so a learned pursuer inherits the
+reference's safety.  The tracker reads the pursuers' own states from their observations, the same float32
+observations in training (the VecEnvs, ``PursuersEnv``) and in evaluation (``ModelPursuers``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from baselines.common import inputs_to_action
+from baselines.tracking import SafeTracker
+from pursuit_env.actions import check_batch
+from pursuit_env.team import TeamSpec
+
+ACTION_MODES = ("direct", "waypoint")
+"""``direct``: the env's ``[dU, roll, pitch]`` actions; ``waypoint``: target points flown by ``WaypointActions``."""
+
+
+class WaypointActions:
+    """Turns waypoint actions (n, 2) into env actions (n, 3) through Algorithm 1 + RMPC, for one world's team.
+
+    :param spec: the team's ``TeamSpec`` (or what ``TeamSpec.of`` takes).
+    """
+
+    def __init__(self, spec: Any) -> None:
+        self.spec = TeamSpec.of(spec)
+        self.tracker = SafeTracker(self.spec.scenario, self.spec.uncertainty)
+        arena = np.array(self.spec.scenario.arena, dtype=float)
+        self.low, self.size = arena[:2], arena[2:] - arena[:2]
+
+    @property
+    def fallback_count(self) -> int:
+        return self.tracker.fallback_count
+
+    def reset(self) -> None:
+        self.tracker.reset()
+
+    def targets(self, actions: np.ndarray) -> np.ndarray:
+        """The target points (n, 2) that waypoint actions (n, 2) pick (clipped to the arena)."""
+        return self.low + (np.clip(actions, -1.0, 1.0) + 1.0) / 2.0 * self.size
+
+    def __call__(self, observations: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """Env actions (n, 3), float32, from the pursuers' ``observations`` (n, P) and waypoint ``actions`` (n, 2)."""
+        n = self.spec.n_pursuers
+        waypoints = check_batch("actions", actions, (n, 2))
+        states = self.spec.layout.split(np.asarray(observations, dtype=float))["own_state"]
+        return inputs_to_action(self.tracker.track(states, self.targets(waypoints)), self.spec.scenario)
+
+
+def pursuer_action_size(action_mode: str) -> int:
+    """Entries per pursuer of an action in ``action_mode``."""
+    if action_mode not in ACTION_MODES:
+        raise ValueError(f"action_mode must be one of {list(ACTION_MODES)}, got {action_mode!r}")
+    return 3 if action_mode == "direct" else 2
