@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,6 +18,8 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon, box
 from shapely.validation import explain_validity
+
+from . import checks
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -124,17 +126,22 @@ class Scenario:
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         set_(self, "arena", _box("arena", self.arena))
-        set_(self, "zones", tuple(_polygon_vertices(f"zones[{i}]", z) for i, z in enumerate(_seq("zones", self.zones))))
-        set_(self, "n_pursuers", _int("n_pursuers", self.n_pursuers, 1))
-        set_(self, "altitude_range", _pair("altitude_range", self.altitude_range))
+        set_(
+            self,
+            "zones",
+            tuple(_polygon_vertices(f"zones[{i}]", z) for i, z in enumerate(checks.sequence("zones", self.zones))),
+        )
+        set_(self, "n_pursuers", checks.integer("n_pursuers", self.n_pursuers, low=1))
+        set_(self, "altitude_range", _point("altitude_range", self.altitude_range))
         if self.pursuer_altitudes is not None:
             alts = tuple(
-                _float(f"pursuer_altitudes[{i}]", a) for i, a in enumerate(_seq("pursuer_altitudes", self.pursuer_altitudes))
+                _float(f"pursuer_altitudes[{i}]", a)
+                for i, a in enumerate(checks.sequence("pursuer_altitudes", self.pursuer_altitudes))
             )
             set_(self, "pursuer_altitudes", alts)
         if self.pursuer_spawns is not None:
             spawns = tuple(
-                _point(f"pursuer_spawns[{i}]", p) for i, p in enumerate(_seq("pursuer_spawns", self.pursuer_spawns))
+                _point(f"pursuer_spawns[{i}]", p) for i, p in enumerate(checks.sequence("pursuer_spawns", self.pursuer_spawns))
             )
             set_(self, "pursuer_spawns", spawns)
         if self.evader_spawn is not None:
@@ -154,18 +161,17 @@ class Scenario:
             set_(self, name, _float(name, getattr(self, name), low=0.0))
         for name in ("evader_speed", "dt", "capture_radius", "g", "hover_thrust"):
             set_(self, name, _float(name, getattr(self, name), low=0.0, low_open=True))
-        set_(self, "max_steps", _int("max_steps", self.max_steps, 1))
-        set_(self, "n_rays", _int("n_rays", self.n_rays, 0))
+        set_(self, "max_steps", checks.integer("max_steps", self.max_steps, low=1))
+        set_(self, "n_rays", checks.integer("n_rays", self.n_rays, low=0))
         set_(self, "max_tilt", _float("max_tilt", self.max_tilt, low=0.0, low_open=True, high=math.pi / 2))
         set_(self, "max_thrust_deviation", _float("max_thrust_deviation", self.max_thrust_deviation, low=0.0, low_open=True))
         set_(self, "uncertainty_a", _float("uncertainty_a", self.uncertainty_a, low=0.0, high=1.0))
         set_(self, "uncertainty_b", _float("uncertainty_b", self.uncertainty_b, low=0.0, high=1.0))
         if self.ray_range is not None:
             set_(self, "ray_range", _float("ray_range", self.ray_range, low=0.0, low_open=True))
-        _choice("uncertainty", self.uncertainty, UNCERTAINTY_MODES)
-        _choice("visibility", self.visibility, VISIBILITY_MODES)
-        if not isinstance(self.terminate_on_violation, bool):
-            raise ValueError(f"terminate_on_violation must be true or false, got {self.terminate_on_violation!r}")
+        checks.choice("uncertainty", self.uncertainty, UNCERTAINTY_MODES)
+        checks.choice("visibility", self.visibility, VISIBILITY_MODES)
+        checks.flag("terminate_on_violation", self.terminate_on_violation)
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"name must be a non-empty string, got {self.name!r}")
         set_(self, "_polygons", tuple(Polygon(z) for z in self.zones))
@@ -306,47 +312,20 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def _seq(name: str, value: Any) -> Sequence[Any]:
-    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
-        raise ValueError(f"{name} must be a list, got {value!r}")
-    return list(value)
-
-
 def _float(name: str, value: Any, low: float | None = None, high: float | None = None, low_open: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value}")
-    if low is not None and (value < low or (low_open and value == low)):
-        bound = f"> {low}" if low_open else f">= {low}"
-        raise ValueError(f"{name} must be {bound}, got {value}")
-    if high is not None and value >= high:
-        raise ValueError(f"{name} must be < {high}, got {value}")
-    return value
-
-
-def _int(name: str, value: Any, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
-    if value < low:
-        raise ValueError(f"{name} must be an integer >= {low}, got {value}")
-    return int(value)
+    """A finite number ``>= low`` (``> low`` with ``low_open``) and ``< high``."""
+    return checks.number(name, value, low, high, low_open=low_open, high_open=True)
 
 
 def _point(name: str, value: Any) -> Point:
-    items = _seq(name, value)
+    items = checks.sequence(name, value)
     if len(items) != 2:
         raise ValueError(f"{name} must be [x, y], got {value!r}")
     return (_float(f"{name}[0]", items[0]), _float(f"{name}[1]", items[1]))
 
 
-def _pair(name: str, value: Any) -> tuple[float, float]:
-    return _point(name, value)
-
-
 def _box(name: str, value: Any) -> Box4:
-    items = _seq(name, value)
+    items = checks.sequence(name, value)
     if len(items) != 4:
         raise ValueError(f"{name} must be [xmin, ymin, xmax, ymax], got {value!r}")
     xmin, ymin, xmax, ymax = (_float(f"{name}[{i}]", v) for i, v in enumerate(items))
@@ -356,14 +335,9 @@ def _box(name: str, value: Any) -> Box4:
 
 
 def _polygon_vertices(name: str, value: Any) -> tuple[Point, ...]:
-    vertices = [_point(f"{name}[{k}]", v) for k, v in enumerate(_seq(name, value))]
+    vertices = [_point(f"{name}[{k}]", v) for k, v in enumerate(checks.sequence(name, value))]
     if len(vertices) > 1 and vertices[0] == vertices[-1]:
         vertices = vertices[:-1]  # a closed ring written out in full
     if len(vertices) < 3:
         raise ValueError(f"{name} must have at least 3 vertices, got {len(vertices)}")
     return tuple(vertices)
-
-
-def _choice(name: str, value: Any, allowed: Sequence[str]) -> None:
-    if value not in allowed:
-        raise ValueError(f"{name} must be one of {list(allowed)}, got {value!r}")

@@ -24,6 +24,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon, box
 
+from .checks import integer, number
 from .scenario import Scenario
 
 PAPER_ZONE = ((-0.9, -0.7), (0.9, -0.7), (0.9, 0.0), (0.1, 0.0), (0.1, 0.8), (-0.9, 0.8))
@@ -78,35 +79,48 @@ def random_scenario(
     :param gap: free clearance between zones and from the walls (m).
     :param max_area_fraction: cap on the zones' total area over the arena's.
     """
-    if isinstance(n_zones, bool) or not isinstance(n_zones, int) or n_zones < 0:
-        raise ValueError(f"n_zones must be an integer >= 0, got {n_zones!r}")
+    n_zones = integer("n_zones", n_zones, low=0)
     lo, hi = zone_size
     if not 0 < lo <= hi:
         raise ValueError(f"zone_size must satisfy 0 < low <= high, got {list(zone_size)}")
-    if not 0 < max_area_fraction < 1:
-        raise ValueError(f"max_area_fraction must lie in (0, 1), got {max_area_fraction}")
+    number("max_area_fraction", max_area_fraction, low=0, high=1, low_open=True, high_open=True)
     rng = np.random.default_rng(seed)
     xmin, ymin, xmax, ymax = arena
     inner = box(xmin + gap, ymin + gap, xmax - gap, ymax - gap)
     budget = max_area_fraction * (xmax - xmin) * (ymax - ymin)
     zones: list[Polygon] = []
     for _ in range(20):  # restarts: greedy placement can paint itself into a corner
-        zones = []
-        for _ in range(200 * max(n_zones, 1)):
-            if len(zones) == n_zones:
-                break
-            poly = _random_zone(rng, arena, lo, hi)
-            if not poly.is_valid or poly.area < 0.05 or not inner.contains(poly):
-                continue
-            if any(poly.distance(z) < gap for z in zones) or sum(z.area for z in zones) + poly.area > budget:
-                continue
-            zones.append(shapely.set_precision(poly, 1e-6))
+        zones = _place_zones(rng, arena, inner, n_zones, (lo, hi), gap, budget)
         if len(zones) == n_zones:
             break
     if len(zones) < n_zones:
         raise ValueError(f"could not place {n_zones} zones in arena {list(arena)} with gap {gap}; use fewer or smaller zones")
     coords = tuple(tuple(map(tuple, np.asarray(z.exterior.coords)[:-1].tolist())) for z in zones)
     return Scenario(**{"name": f"random:{seed}:{n_zones}", "arena": arena, "zones": coords, **fields})
+
+
+def _place_zones(
+    rng: np.random.Generator,
+    arena: tuple[float, float, float, float],
+    inner: Polygon,
+    n_zones: int,
+    size: tuple[float, float],
+    gap: float,
+    budget: float,
+) -> list[Polygon]:
+    """Greedy placement: up to ``200 n_zones`` random zones, each kept if it is valid, inside ``inner``, ``gap`` from
+    the zones kept so far and within the area ``budget``.  May return fewer than ``n_zones``."""
+    zones: list[Polygon] = []
+    for _ in range(200 * max(n_zones, 1)):
+        if len(zones) == n_zones:
+            break
+        poly = _random_zone(rng, arena, *size)
+        if not poly.is_valid or poly.area < 0.05 or not inner.contains(poly):
+            continue
+        if any(poly.distance(z) < gap for z in zones) or sum(z.area for z in zones) + poly.area > budget:
+            continue
+        zones.append(shapely.set_precision(poly, 1e-6))
+    return zones
 
 
 def _random_zone(rng: np.random.Generator, arena: tuple[float, float, float, float], lo: float, hi: float) -> Polygon:
