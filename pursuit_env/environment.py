@@ -24,8 +24,8 @@ class PursuitEvasionEnv(ParallelEnv):
     """Quadrotor pursuers chase a ground evader that can hide inside no-fly zones.
 
     ## Description
-    The world of Tolstaya, Pierson et al.'s "Cooperative multi-quadrotor pursuit of an evader in an environment
-    with no-fly zones": ``n`` quadrotors, each flying at its own altitude with the linearized translational model
+    The world of the paper *Cooperative Multi-Quadrotor Pursuit of an Evader in an Environment with No-Fly Zones*:
+    ``n`` quadrotors, each flying at its own altitude with the linearized translational model
     of eq. (6) and a *true* model drawn from the interval set of eq. (8), chase a ground robot of bounded speed.
     The pursuers must never enter a no-fly zone (a polygon, possibly non-convex); the evader drives through them
     and is hidden while inside.  The world is given by a ``Scenario`` (see ``pursuit_env.scenario``).
@@ -42,26 +42,14 @@ class PursuitEvasionEnv(ParallelEnv):
     Finite actions outside [-1, 1] are clipped; wrong shapes, NaN or inf raise ``ValueError``.
 
     ## Observation Space
-    Flat float32 Boxes (``env.observation_layout(agent).split(obs)`` names the fields; layouts in
-    ``pursuit_env.observations``).  Pursuer ``i``, with ``n`` pursuers and ``K = n_rays`` (34 values on ``paper``):
-
-    | Num               | Observation                                                  | Min    | Max   |
-    |-------------------|--------------------------------------------------------------|--------|-------|
-    | 0-5               | own ``[x, y, z, vx, vy, vz]``                                 | -Inf   | Inf   |
-    | 6 .. 6n-1         | each other pursuer: relative position (3), velocity (3)      | -Inf   | Inf   |
-    | 6n, 6n+1          | last known evader ``[x, y]`` minus own ``[x, y]``             | -Inf   | Inf   |
-    | 6n+2              | evader visible (1) or hidden (0)                             | 0      | 1     |
-    | 6n+3              | time since seen ``t - tau`` (s)                              | 0      | Inf   |
-    | 6n+4              | reachable radius ``evader_speed (t - tau)`` (m)              | 0      | Inf   |
-    | 6n+5, 6n+6        | vector to the nearest zone-boundary point                    | -Inf   | Inf   |
-    | 6n+7              | signed distance to it (negative inside a zone)               | -range | range |
-    | 6n+8 .. 6n+7+K    | distance to zone edges along K world directions              | 0      | range |
-
-    Evader (32 values on ``paper``): own ``[x, y]`` (arena bounds), each pursuer's position relative to it (its
-    third entry is the pursuer's altitude) and velocity (6 each), inside-zone flag, nearest boundary vector (2),
-    signed distance, K range readings.  ``range`` is ``Scenario.sensor_range``.  While the evader hides, nothing
-    about its true position reaches the pursuers.  ``state()`` (``state_space``) is the global state for
-    centralized critics, true evader position included.
+    Flat float32 Boxes whose fields are defined once, with meanings and bounds, in ``pursuit_env.observations``:
+    ``print(env.observation_layout(agent).table())`` shows them for the env's scenario (34 values for a pursuer on
+    ``paper``, 32 for the evader) and ``env.observation_layout(agent).split(obs)`` names the slices.  A pursuer sees
+    its own state, the other pursuers, the last known evader position (the entry point while it hides), whether it
+    is visible, the time since it was seen and the reachable radius, and its zone sensing (nearest boundary vector,
+    signed distance, ``n_rays`` ranges).  While the evader hides, nothing about its true position reaches the
+    pursuers.  ``state()`` (``state_space``) is the global state for centralized critics, true evader position
+    included.
 
     ## Rewards
     The pursuers share a team reward each step: ``capture_reward`` on capture, minus ``distance_weight * dt *``

@@ -1,36 +1,10 @@
-"""Observation layouts: which slice of an observation vector holds what, with bounds, and a helper to split it.
+"""Observation layouts: which slice of an observation vector holds what, with its meaning and bounds.
 
-Pursuer ``i`` (``6 (n - 1) + 14 + K`` values, n pursuers, K = ``n_rays``):
-
-=====================  ======  ===========================================================  ========  =======
-field                  size    meaning                                                      low       high
-=====================  ======  ===========================================================  ========  =======
-``own_state``          6       own ``[x, y, z, vx, vy, vz]`` (world frame, m and m/s)       -inf      inf
-``others``             6(n-1)  each other pursuer in index order: relative position (3),    -inf      inf
-                               velocity (3)
-``evader_relative``    2       last known evader ``[x, y]`` minus own ``[x, y]``            -inf      inf
-``evader_visible``     1       1 if the evader is seen this step                            0         1
-``time_since_seen``    1       ``t - tau`` (s), 0 while visible                             0         inf
-``reachable_radius``   1       ``evader_speed * (t - tau)`` (m), the ball of Sec. III      0         inf
-``zone_vector``        2       own ``[x, y]`` to the nearest zone-boundary point            -inf      inf
-``zone_distance``      1       signed distance to it (negative inside), capped at range    -range    range
-``ranges``             K       distance to the first zone edge along K fixed world          0         range
-                               directions (the first along +x)
-=====================  ======  ===========================================================  ========  =======
-
-Evader (``6 n + 6 + K`` values):
-
-=====================  ======  ===========================================================  ========  =======
-``own_position``       2       own ``[x, y]``                                               arena     arena
-``pursuers``           6n      each pursuer: position relative to the evader (3, the        -inf      inf
-                               third is its altitude), velocity (3)
-``inside_zone``        1       1 while the evader is inside a zone (hidden from pursuers)   0         1
-``zone_vector``        2       as for pursuers                                              -inf      inf
-``zone_distance``      1       as for pursuers                                              -range    range
-``ranges``             K       as for pursuers                                              0         range
-=====================  ======  ===========================================================  ========  =======
-
-"range" is ``Scenario.sensor_range``.  Nothing in a pursuer's observation depends on where a hidden evader is.
+Each layout is a list of named ``Field`` objects, built for a scenario (sizes depend on ``n_pursuers`` and
+``n_rays``; the range bounds on ``Scenario.sensor_range``).  The fields are the one written definition of the
+observations: ``Layout.table()`` renders them (the README's table is that rendering for ``paper``, and a test keeps
+the two equal), ``Layout.split(obs)`` names the slices of a vector or batch, ``Layout.space()`` is the Box.
+Nothing in a pursuer's observation depends on where a hidden evader is.
 """
 
 from __future__ import annotations
@@ -53,6 +27,7 @@ class Field:
     size: int
     low: float | tuple[float, ...]
     high: float | tuple[float, ...]
+    meaning: str = ""
 
 
 class Layout:
@@ -83,11 +58,12 @@ class Layout:
         return {name: observation[..., s] for name, s in self.slices.items()}
 
     def table(self) -> str:
-        """The layout as a markdown table (index range, field, low, high)."""
-        rows = ["| index | field | low | high |", "|---|---|---|---|"]
+        """The layout as a markdown table (index range, field, meaning, low, high)."""
+        rows = ["| index | field | meaning | low | high |", "|---|---|---|---|---|"]
         for f in self.fields:
             s = self.slices[f.name]
-            rows.append(f"| {s.start}-{s.stop - 1} | `{f.name}` | {_bound(f.low)} | {_bound(f.high)} |")
+            index = f"{s.start}" if f.size == 1 else f"{s.start}-{s.stop - 1}"
+            rows.append(f"| {index} | `{f.name}` | {f.meaning} | {_bound(f.low)} | {_bound(f.high)} |")
         return "\n".join(rows)
 
 
@@ -99,15 +75,15 @@ def pursuer_layout(scenario: Scenario) -> Layout:
     n, k, r = scenario.n_pursuers, scenario.n_rays, scenario.sensor_range
     return Layout(
         [
-            Field("own_state", 6, -INF, INF),
-            Field("others", 6 * (n - 1), -INF, INF),
-            Field("evader_relative", 2, -INF, INF),
-            Field("evader_visible", 1, 0.0, 1.0),
-            Field("time_since_seen", 1, 0.0, INF),
-            Field("reachable_radius", 1, 0.0, INF),
-            Field("zone_vector", 2, -INF, INF),
-            Field("zone_distance", 1, -r, r),
-            Field("ranges", k, 0.0, r),
+            Field("own_state", 6, -INF, INF, "own `[x, y, z, vx, vy, vz]` (world frame, m and m/s)"),
+            Field("others", 6 * (n - 1), -INF, INF, "each other pursuer in index order: relative position (3), velocity (3)"),
+            Field("evader_relative", 2, -INF, INF, "last known evader `[x, y]` minus own `[x, y]`"),
+            Field("evader_visible", 1, 0.0, 1.0, "1 if the evader is seen this step, else 0"),
+            Field("time_since_seen", 1, 0.0, INF, "`t - tau` (s), 0 while visible"),
+            Field("reachable_radius", 1, 0.0, INF, "`evader_speed (t - tau)` (m), the ball of Sec. III"),
+            Field("zone_vector", 2, -INF, INF, "own `[x, y]` to the nearest zone-boundary point"),
+            Field("zone_distance", 1, -r, r, "signed distance to it (negative inside a zone), capped at the sensor range"),
+            Field("ranges", k, 0.0, r, "distance to the first zone edge along K fixed world directions, the first along +x"),
         ]
     )
 
@@ -115,15 +91,21 @@ def pursuer_layout(scenario: Scenario) -> Layout:
 def evader_layout(scenario: Scenario) -> Layout:
     n, k, r = scenario.n_pursuers, scenario.n_rays, scenario.sensor_range
     xmin, ymin, xmax, ymax = scenario.arena
-    own = Field("own_position", 2, min(xmin, ymin), max(xmax, ymax))
+    own = Field("own_position", 2, min(xmin, ymin), max(xmax, ymax), "own `[x, y]`")
     return Layout(
         [
             own,
-            Field("pursuers", 6 * n, -INF, INF),
-            Field("inside_zone", 1, 0.0, 1.0),
-            Field("zone_vector", 2, -INF, INF),
-            Field("zone_distance", 1, -r, r),
-            Field("ranges", k, 0.0, r),
+            Field(
+                "pursuers",
+                6 * n,
+                -INF,
+                INF,
+                "each pursuer: position relative to the evader (3; the third is its altitude), velocity (3)",
+            ),
+            Field("inside_zone", 1, 0.0, 1.0, "1 while the evader is inside a zone (hidden from the pursuers)"),
+            Field("zone_vector", 2, -INF, INF, "own `[x, y]` to the nearest zone-boundary point"),
+            Field("zone_distance", 1, -r, r, "signed distance to it (negative inside a zone)"),
+            Field("ranges", k, 0.0, r, "distance to the first zone edge along K fixed world directions"),
         ]
     )
 
@@ -132,11 +114,11 @@ def state_layout(scenario: Scenario) -> Layout:
     """Global state for centralized critics (it includes the true evader position, hidden or not)."""
     return Layout(
         [
-            Field("pursuer_states", 6 * scenario.n_pursuers, -INF, INF),
-            Field("evader_position", 2, -INF, INF),
-            Field("evader_visible", 1, 0.0, 1.0),
-            Field("last_seen", 2, -INF, INF),
-            Field("time_since_seen", 1, 0.0, INF),
-            Field("time", 1, 0.0, INF),
+            Field("pursuer_states", 6 * scenario.n_pursuers, -INF, INF, "every pursuer's `[x, y, z, vx, vy, vz]`"),
+            Field("evader_position", 2, -INF, INF, "the true evader `[x, y]`, hidden or not"),
+            Field("evader_visible", 1, 0.0, 1.0, "1 if the pursuers see the evader"),
+            Field("last_seen", 2, -INF, INF, "the last seen evader position (the entry point while it hides)"),
+            Field("time_since_seen", 1, 0.0, INF, "`t - tau` (s)"),
+            Field("time", 1, 0.0, INF, "time since reset (s)"),
         ]
     )
