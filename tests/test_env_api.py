@@ -18,6 +18,16 @@ CONFIGS = [
 ]
 
 
+KNOWN_API_WARNINGS = (
+    "Agents have different action space sizes",
+    "Agents have different observation space sizes",
+    "Observations are different shapes",
+    "We recommend agents to be named in the format",
+    "Agent's minimum observation space value is -infinity",
+    "Agent's maximum observation space value is infinity",
+)
+
+
 @pytest.mark.parametrize("config", CONFIGS, ids=lambda c: "-".join(f"{v}" for v in c.values()))
 def test_parallel_api(config):
     with warnings.catch_warnings():
@@ -27,7 +37,13 @@ def test_parallel_api(config):
 
 @pytest.mark.parametrize("config", CONFIGS[:3], ids=lambda c: "-".join(f"{v}" for v in c.values()))
 def test_aec_api(config):
-    api_test(pursuit_env.env(max_steps=100, **config), num_cycles=150)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # api_test reports most of its checks as warnings
+        # Known departures from PettingZoo's recommendations, each named exactly: the evader and the pursuers have
+        # different spaces, position-like fields are unbounded, and the evader is called "evader".
+        for known in KNOWN_API_WARNINGS:
+            warnings.filterwarnings("ignore", message=known)
+        api_test(pursuit_env.env(max_steps=100, **config), num_cycles=150)
 
 
 def test_render_test_passes_for_every_mode():

@@ -5,6 +5,8 @@ import json
 import numpy as np
 import pytest
 
+import baselines
+import pursuit_env
 from train import evaluate
 from train.metrics import aggregate
 
@@ -52,16 +54,32 @@ def test_cli_writes_json_csv_plot_and_prints_the_table(tmp_path, capsys):
     assert [e["seed"] for e in data["episodes"]] == [0, 1]
 
 
-def test_metrics_match_the_episode_they_measure():
-    report, traces = evaluate.evaluate("greedy", "hide", "paper", episodes=1, max_steps=200)
-    episode, trace = report["episodes"][0], traces[0]
-    hidden = np.array(trace.hidden)
-    distance = np.array(trace.min_distance)
-    assert episode["hidden_steps"] == int(hidden.sum())
-    if hidden.any():
-        assert episode["mean_hidden_distance"] == pytest.approx(distance[hidden].mean())
-    assert episode["steps"] == len(trace.time) - 1
-    assert episode["captured"] == (episode["time_to_capture"] is not None)
+def test_metrics_match_an_independent_replay_of_the_episode():
+    """The recorder's numbers, recomputed here from the ground truth and infos of the same episode."""
+    report, traces = evaluate.evaluate("greedy", "hide", "paper", seed=3, episodes=1, max_steps=200)
+    episode = report["episodes"][0]
+    env = pursuit_env.parallel_env("paper", evader_policy="hide", max_steps=200)
+    pursuers = baselines.make_pursuer_policy("greedy", env.unwrapped.team_spec)
+    obs, _ = env.reset(seed=3)
+    pursuers.reset()
+    hidden_distances, captured_at, steps, violations = [], None, 0, 0
+    while env.agents:
+        obs, _, _, _, infos = env.step(pursuers(obs))
+        steps += 1
+        truth = env.unwrapped.ground_truth()
+        distance = np.min(np.linalg.norm(truth["pursuer_states"][:, :2] - truth["evader_position"], axis=1))
+        if truth["evader_hidden"]:
+            hidden_distances.append(distance)
+        violations += infos["pursuer_0"]["pursuers_in_zones"]
+        if infos["pursuer_0"]["captured"] and captured_at is None:
+            captured_at = truth["time"]
+    assert len(hidden_distances) > 10  # the episode exercises the hidden-phase metrics
+    assert episode["hidden_steps"] == len(hidden_distances) == int(np.sum(traces[0].hidden))
+    assert episode["mean_hidden_distance"] == pytest.approx(np.mean(hidden_distances), rel=1e-12)
+    assert episode["steps"] == steps == len(traces[0].time) - 1
+    assert episode["time_to_capture"] == captured_at
+    assert episode["captured"] == (captured_at is not None)
+    assert episode["zone_violations"] == violations
 
 
 def test_same_arguments_same_report():
