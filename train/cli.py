@@ -25,6 +25,7 @@ from typing import Any
 
 
 import pursuit_env
+from pursuit_env.checks import choice, integer
 
 from .evaluate import _non_negative_int, _positive_int, evaluate
 from .policies import check_spec, describe_policies
@@ -117,25 +118,10 @@ def train(
 ) -> dict[str, Any]:
     """Train one side; returns the report written to ``out/report.json``."""
     import torch
-    from stable_baselines3.common.callbacks import CheckpointCallback
 
-    if side not in SIDES:
-        raise ValueError(f"side must be one of {SIDES}, got {side!r}")
-    if algo not in ALGORITHMS:
-        raise ValueError(f"algo must be one of {ALGORITHMS}, got {algo!r}")
-    for name, value, low in (
-        ("timesteps", timesteps, 1),
-        ("n_envs", n_envs, 1),
-        ("n_steps", n_steps, 2),
-        ("eval_episodes", eval_episodes, 0),
-        ("checkpoint_every", checkpoint_every, 1),
-    ):
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
     opponent = opponent or ("reference" if side == "evader" else "flee")
-    check_spec("pursuers" if side == "evader" else "evader", opponent)
     overrides = dict(overrides or {})
-    pursuit_env.load_scenario(scenario).replace(**overrides)  # fail early on a bad scenario or override
+    _check_training(side, algo, opponent, scenario, overrides, timesteps, n_envs, n_steps, eval_episodes, checkpoint_every)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
@@ -153,41 +139,64 @@ def train(
     }
     venv = build_env(side, scenario, opponent, n_envs, seed, out, action_mode, overrides)
     try:
-        start_from = _latest(out) if resume else None
-        if resume and start_from is None:
-            raise ValueError(f"--resume: no model.zip or checkpoint in {str(out)!r}")
-        if start_from is not None:
-            model = _algorithm(algo).load(start_from, env=venv, device="cpu", tensorboard_log=str(out / "tb"))
-        else:
-            model = _new_model(algo, venv, seed, out, n_steps)
-            model.save(out / "untrained.zip")
-        already = model.num_timesteps
-        remaining = max(0, timesteps - already)
-        checkpoint = CheckpointCallback(
-            max(1, checkpoint_every // venv.num_envs), str(out / "checkpoints"), name_prefix="model"
-        )
-        started = time.perf_counter()
-        if remaining:
-            model.learn(
-                remaining, callback=checkpoint, progress_bar=progress, reset_num_timesteps=start_from is None, tb_log_name=side
-            )
-        wall = time.perf_counter() - started
-        model.save(out / "model.zip")
+        model, already, wall = _learn(venv, config, out, resume, checkpoint_every, progress)
     finally:
         venv.close()
     (out / "model.json").write_text(json.dumps(config, indent=2))
     if (out / "untrained.zip").is_file():
         (out / "untrained.json").write_text(json.dumps(config, indent=2))
+    learned = model.num_timesteps - already
     report: dict[str, Any] = {
         "config": config,
         "trained_timesteps": int(model.num_timesteps),
         "wall_seconds": wall,
-        "steps_per_second": (model.num_timesteps - already) / wall if wall > 0 and remaining else None,
+        "steps_per_second": learned / wall if wall > 0 and learned else None,
     }
     if eval_episodes:
         report["evaluation"] = evaluate_run(side, out, scenario, opponent, eval_episodes, eval_seed, overrides)
     (out / "report.json").write_text(json.dumps(report, indent=2))
     return report
+
+
+def _check_training(side: str, algo: str, opponent: str, scenario: str, overrides: dict[str, Any], *counts: int) -> None:
+    """Fail before any work on a bad side, algorithm, opponent, scenario, override or count."""
+    choice("side", side, SIDES)
+    choice("algo", algo, ALGORITHMS)
+    names = ("timesteps", "n_envs", "n_steps", "eval_episodes", "checkpoint_every")
+    for name, value, low in zip(names, counts, (1, 1, 2, 0, 1), strict=True):
+        integer(name, value, low=low)
+    check_spec("pursuers" if side == "evader" else "evader", opponent)
+    pursuit_env.load_scenario(scenario, **overrides)
+
+
+def _learn(venv: Any, config: dict[str, Any], out: Path, resume: bool, checkpoint_every: int, progress: bool):
+    """``(model, timesteps it had before, seconds learning)``: a new model, or with ``resume`` the saved one,
+    trained up to ``config["timesteps"]`` in total and saved as ``out/model.zip``."""
+    from stable_baselines3.common.callbacks import CheckpointCallback
+
+    start_from = _latest(out) if resume else None
+    if resume and start_from is None:
+        raise ValueError(f"--resume: no model.zip or checkpoint in {str(out)!r}")
+    if start_from is not None:
+        model = _algorithm(config["algo"]).load(start_from, env=venv, device="cpu", tensorboard_log=str(out / "tb"))
+    else:
+        model = _new_model(config["algo"], venv, config["seed"], out, config["n_steps"])
+        model.save(out / "untrained.zip")
+    already = model.num_timesteps
+    remaining = max(0, config["timesteps"] - already)
+    checkpoint = CheckpointCallback(max(1, checkpoint_every // venv.num_envs), str(out / "checkpoints"), name_prefix="model")
+    started = time.perf_counter()
+    if remaining:
+        model.learn(
+            remaining,
+            callback=checkpoint,
+            progress_bar=progress,
+            reset_num_timesteps=start_from is None,
+            tb_log_name=config["side"],
+        )
+    wall = time.perf_counter() - started
+    model.save(out / "model.zip")
+    return model, already, wall
 
 
 def evaluate_run(
@@ -232,8 +241,7 @@ def rounds(
 ) -> dict[str, Any]:
     """Alternate: the evader against the current pursuers (round 1: the reference), then the pursuers against the
     frozen new evader.  Writes ``league.json`` and ``league.md``: every evader against every pursuer policy."""
-    if isinstance(n_rounds, bool) or not isinstance(n_rounds, int) or n_rounds < 1:
-        raise ValueError(f"rounds must be an integer >= 1, got {n_rounds!r}")
+    integer("rounds", n_rounds, low=1)
     out = Path(out)
     overrides = dict(overrides or {})
     pursuers: str = "reference"
