@@ -195,18 +195,29 @@ class PursuitEvasionEnv(ParallelEnv):
         if missing:
             raise ValueError(f"no action for live agent {missing[0]!r}")
         scripted = self.evader_policy is not None
-        try:  # fast path: every action well formed; otherwise check each to name the culprit
-            pursuer_actions = np.array([actions[a] for a in self.pursuers], dtype=float)[None]
-            evader_actions = None if scripted else np.asarray(actions[EVADER], dtype=float)[None]
-            shapes_ok = pursuer_actions.shape == (1, len(self.pursuers), 3) and (scripted or evader_actions.shape == (1, 2))
-            # a finite sum means finite entries; one that overflows only sends well-formed actions the slow way
-            total = pursuer_actions.sum() + (0.0 if scripted else evader_actions.sum())
-            if shapes_ok and math.isfinite(total):
-                return pursuer_actions, evader_actions
-        except (TypeError, ValueError):
-            pass
+        fast = self._well_formed(actions, scripted)
+        if fast is not None:
+            return fast
         pursuer_actions = np.stack([check_action(a, actions[a], 3) for a in self.pursuers])[None]
         return pursuer_actions, None if scripted else check_action(EVADER, actions[EVADER], 2)[None]
+
+    def _well_formed(self, actions: dict[str, Any], scripted: bool) -> tuple[np.ndarray, np.ndarray | None] | None:
+        """The fast path: the action arrays if every action has its shape and finite entries, else None (then each
+        is checked on its own to name the culprit)."""
+        try:
+            pursuer_actions = np.array([actions[a] for a in self.pursuers], dtype=float)[None]
+            evader_actions = None if scripted else np.asarray(actions[EVADER], dtype=float)[None]
+        except (TypeError, ValueError):
+            return None
+        if pursuer_actions.shape != (1, len(self.pursuers), 3):
+            return None
+        total = pursuer_actions.sum()
+        if evader_actions is not None:
+            if evader_actions.shape != (1, 2):
+                return None
+            total = total + evader_actions.sum()
+        # a finite sum means finite entries; one that overflows only sends well-formed actions the slow way
+        return (pursuer_actions, evader_actions) if math.isfinite(total) else None
 
     def _observations(self) -> dict[str, np.ndarray]:
         pursuer_obs, evader_obs = self.sim.observe()

@@ -86,35 +86,14 @@ class Renderer:
         before = set(ax.get_children())
         s = self.scenario
         if truth["entry_point"] is not None and truth["zone_index"] >= 0:
-            radius = s.evader_speed * truth["time_since_seen"]
-            reach = (
-                shapely.Point(truth["entry_point"]).buffer(max(radius, 1e-3), 32).intersection(s.polygons[truth["zone_index"]])
-            )
-            for part in getattr(reach, "geoms", [reach]):
-                if part.geom_type == "Polygon" and not part.is_empty:
-                    ax.add_patch(PolygonPatch(np.asarray(part.exterior.coords), closed=True, fc=EVADER_COLOUR, alpha=0.15))
-            ax.plot(*truth["entry_point"], "x", color=EVADER_COLOUR, ms=6)
+            self._draw_reachable_set(truth)
         if len(evader_trail) > 1:
             ax.plot(evader_trail[:, 0], evader_trail[:, 1], "-", color=EVADER_COLOUR, lw=1, alpha=0.6)
         e = truth["evader_position"]
         ax.add_patch(
             Circle(e, max(s.capture_radius, 0.04), fill=not truth["evader_hidden"], ec=EVADER_COLOUR, fc=EVADER_COLOUR, lw=1.5)
         )
-        states = truth["pursuer_states"]
-        for i, state in enumerate(states):
-            colour = PURSUER_COLOURS[i % len(PURSUER_COLOURS)]
-            if len(pursuer_trail) > 1:
-                ax.plot(pursuer_trail[:, i, 0], pursuer_trail[:, i, 1], "-", color=colour, lw=1)
-            ax.plot(state[0], state[1], "s", color=colour, ms=7)
-            ax.annotate(
-                f"{state[2]:.2f} m",
-                (state[0], state[1]),
-                textcoords="offset points",
-                xytext=(5, 5),
-                fontsize=7,
-                color=colour,
-                annotation_clip=True,
-            )
+        self._draw_pursuers(truth["pursuer_states"], pursuer_trail)
         ax.set_title(
             f"{s.name}   t = {truth['time']:.1f} s   " + ("evader hidden" if truth["evader_hidden"] else ""), fontsize=9
         )
@@ -126,6 +105,33 @@ class Renderer:
         if self.human:
             self._plt.pause(1.0 / self.fps) if self._plt.isinteractive() else self.figure.canvas.flush_events()
         return frame
+
+    def _draw_reachable_set(self, truth: dict[str, Any]) -> None:
+        """The evader's reachable set ``B(e(tau), v_max (t - tau)) ∩ Z_j`` and its entry point."""
+        radius = self.scenario.evader_speed * truth["time_since_seen"]
+        zone = self.scenario.polygons[truth["zone_index"]]
+        reach = shapely.Point(truth["entry_point"]).buffer(max(radius, 1e-3), 32).intersection(zone)
+        for part in getattr(reach, "geoms", [reach]):
+            if part.geom_type == "Polygon" and not part.is_empty:
+                self.ax.add_patch(PolygonPatch(np.asarray(part.exterior.coords), closed=True, fc=EVADER_COLOUR, alpha=0.15))
+        self.ax.plot(*truth["entry_point"], "x", color=EVADER_COLOUR, ms=6)
+
+    def _draw_pursuers(self, states: np.ndarray, trail: np.ndarray) -> None:
+        """Each pursuer with its trail and altitude label."""
+        for i, state in enumerate(states):
+            colour = PURSUER_COLOURS[i % len(PURSUER_COLOURS)]
+            if len(trail) > 1:
+                self.ax.plot(trail[:, i, 0], trail[:, i, 1], "-", color=colour, lw=1)
+            self.ax.plot(state[0], state[1], "s", color=colour, ms=7)
+            self.ax.annotate(
+                f"{state[2]:.2f} m",
+                (state[0], state[1]),
+                textcoords="offset points",
+                xytext=(5, 5),
+                fontsize=7,
+                color=colour,
+                annotation_clip=True,
+            )
 
     def close(self) -> None:
         if self._plt is not None:

@@ -287,17 +287,7 @@ class Simulation:
         def state(i: int, c: int) -> int:
             return first["state"] + 6 * i + c
 
-        pursuers = []
-        for i in range(n):
-            pairs = [(state(i, c), zero) for c in range(6)]
-            for j in self._others[i]:
-                pairs += [(state(j, c), state(i, c) if c < 3 else zero) for c in range(6)]
-            pairs += [(first["last_seen"] + c, state(i, c)) for c in range(2)]
-            pairs += [(first["visible"], zero), (first["time_since"], zero), (first["reach"], zero)]
-            pairs += [(first["zone_vector"] + 2 * i + c, zero) for c in range(2)]
-            pairs += [(first["zone_distance"] + i, zero)]
-            pairs += [(first["ranges"] + k * i + r, zero) for r in range(k)]
-            pursuers.append(pairs)
+        pursuers = [self._pursuer_pairs(i, first, state) for i in range(n)]
         evader = [(first["evader"] + c, zero) for c in range(2)]
         for i in range(n):
             evader += [(state(i, c), first["evader"] + c if c < 2 else zero) for c in range(6)]
@@ -313,6 +303,19 @@ class Simulation:
             or self._evader_gather.shape[-1] != self.evader_layout.size
         ):
             raise AssertionError("observation gathers do not match the layouts")  # pragma: no cover
+
+    def _pursuer_pairs(self, i: int, first: dict[str, int], state: Any) -> list[tuple[int, int]]:
+        """Pursuer ``i``'s observation entries as ``(source, subtracted source)`` pairs (see ``_observation_gathers``)."""
+        k, zero = self.scenario.n_rays, first["zero"]
+        pairs = [(state(i, c), zero) for c in range(6)]
+        for j in self._others[i]:
+            pairs += [(state(j, c), state(i, c) if c < 3 else zero) for c in range(6)]
+        pairs += [(first["last_seen"] + c, state(i, c)) for c in range(2)]
+        pairs += [(first["visible"], zero), (first["time_since"], zero), (first["reach"], zero)]
+        pairs += [(first["zone_vector"] + 2 * i + c, zero) for c in range(2)]
+        pairs += [(first["zone_distance"] + i, zero)]
+        pairs += [(first["ranges"] + k * i + r, zero) for r in range(k)]
+        return pairs
 
     def state(self) -> np.ndarray:
         """Global state (W, S) for centralized critics (layout ``observations.state_layout``)."""
