@@ -28,7 +28,9 @@ import shapely
 from shapely.geometry import Polygon
 
 from baselines.coverage import centroidal_voronoi, lloyd_steps, reachable_set
-from baselines.planner import Planner, SafetyEllipsoidSDP, safety_ellipsoid, sample_boundary
+from baselines.ellipsoid_sdp import SafetyEllipsoidSDP, safety_ellipsoid
+from baselines.planner import Planner
+from baselines.zone_queries import sample_boundary
 
 # The geometry of tests/geometry_shapes.py: an asymmetric U opening upwards and an L, in a 5 m x 4 m arena.
 ARENA_LO, ARENA_HI = np.array([-2.5, -2.0]), np.array([2.5, 2.0])
@@ -113,7 +115,7 @@ def bench_sdp(calls: int, rng: np.random.Generator) -> None:
     cases = []
     while len(cases) < calls:  # evaders with clearance, pursuers within reach, samples around
         e = free_points(1, rng)[0]
-        if planner.clearance_of(e) < planner.clearance or planner.clearance_of(e) > 0.6:
+        if planner.space.distance(e) < planner.clearance or planner.space.distance(e) > 0.6:
             continue
         angle, dist = rng.uniform(0, 2 * np.pi), rng.uniform(0.05, 0.9)
         cases.append((e, e + dist * np.array([np.cos(angle), np.sin(angle)]), sample_boundary(ZONES, e, radius)))

@@ -17,6 +17,8 @@ from shapely.geometry import Polygon
 from . import kernels
 
 _EPS = 1e-12
+_POINT_LIKE = 1e-12  # segments shorter than this (m) are their start point, as in baselines.zone_queries
+_SLACK = 1e-9  # edge-crossing parameters this far outside [0, 1] still send a segment to the exact predicates
 
 
 class ZoneMap:
@@ -122,15 +124,44 @@ class ZoneMap:
         return s, t, valid
 
     def segment_clear(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """Whether the segment from p to q (shapes broadcast to (..., 2)) crosses no zone: neither end inside a zone
-        and no zone edge crossed, shape (...)."""
+        """Whether the segment from p to q (shapes broadcast to (..., 2)) crosses no zone, shape (...).
+
+        "Crosses" is the paper's word for ``los``: the segment meets a zone's interior.  A segment that only touches a
+        zone's boundary (runs along an edge, passes through a vertex, ends on the boundary) is clear, and a point-like
+        one (length <= 1e-12) is clear unless it lies in a zone's interior.  This is the planner's reading too
+        (``baselines.zone_queries.line_of_sight``, whose docstring says why touching cannot block there), so the
+        env's line-of-sight sensing and the planner agree on every segment.
+
+        A segment that meets no zone edge (both parameters of every edge crossing outside ``[0, 1]`` by more than
+        1e-9) and has both ends outside the closed zones is clear; the others are decided by the same exact shapely
+        predicates as the planner's (``intersects`` and not ``touches``, zone by zone).
+        """
         p, q = np.broadcast_arrays(np.asarray(p, dtype=float), np.asarray(q, dtype=float))
         lead = p.shape[:-1]
         if not self.polygons:
             return np.ones(lead, dtype=bool)
         s, t, valid = self._edge_crossings(p, q - p)
-        crosses = (valid & (s >= 0) & (s <= 1) & (t >= 0) & (t <= 1)).any(axis=-1)
-        return ~(crosses | self.inside(p) | self.inside(q))
+        lo, hi = -_SLACK, 1.0 + _SLACK
+        near = (valid & (s >= lo) & (s <= hi) & (t >= lo) & (t <= hi)).any(axis=-1) | self.inside(p) | self.inside(q)
+        clear = ~near.reshape(-1)
+        ask = np.flatnonzero(near)
+        if len(ask):
+            clear[ask] = ~self._meets_interior(p.reshape(-1, 2)[ask], q.reshape(-1, 2)[ask])
+        return clear.reshape(lead)
+
+    def _meets_interior(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Whether each segment from ``a`` (m, 2) to ``b`` (m, 2) meets a zone's interior, by shapely's exact
+        predicates; shape (m,)."""
+        point_like = np.linalg.norm(a - b, axis=1) <= _POINT_LIKE
+        out = np.zeros(len(a), dtype=bool)
+        lines = shapely.linestrings(np.stack([a[~point_like], b[~point_like]], axis=1)) if (~point_like).any() else None
+        for poly in self.polygons:
+            if lines is not None:
+                hit = shapely.intersects(poly, lines)
+                hit[hit] = ~shapely.touches(poly, lines[hit])
+                out[~point_like] |= hit
+            out[point_like] |= shapely.contains_xy(poly, a[point_like, 0], a[point_like, 1])
+        return out
 
 
 def ray_directions(n_rays: int) -> np.ndarray:

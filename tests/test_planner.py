@@ -1,4 +1,4 @@
-"""Tests for baselines.planner: los, E_Z, boundary samples, the safety-ellipsoid SDP and Algorithm 1."""
+"""Tests for the planner's layers: los and boundary samples, E_Z, the safety-ellipsoid SDP (2) and Algorithm 1."""
 
 from __future__ import annotations
 
@@ -11,22 +11,13 @@ from geometry_shapes import ARENA_HI, ARENA_LO, L_ZONE, U_ZONE, ZONES, free_poin
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from shapely import affinity
-from shapely.geometry import LineString, Point
+from shapely.geometry import LineString, Point, Polygon
 
-from baselines.planner import (
-    DEFAULT_EPS,
-    DEFAULT_R_MAX,
-    DEFAULT_R_MIN,
-    Ellipse,
-    Planner,
-    SafetyEllipsoidSDP,
-    bounding_ellipse,
-    ellipse_contains,
-    line_of_sight,
-    plan,
-    safety_ellipsoid,
-    sample_boundary,
-)
+from baselines.ellipses import Ellipse, bounding_ellipse, ellipse_contains
+from baselines.ellipsoid_sdp import DEFAULT_EPS, DEFAULT_R_MAX, DEFAULT_R_MIN, SafetyEllipsoidSDP, safety_ellipsoid
+from baselines.planner import Planner
+from baselines.zone_queries import line_of_sight, sample_boundary
+from pursuit_env.geometry import ZoneMap
 
 R_MIN, R_MAX, EPS = DEFAULT_R_MIN, DEFAULT_R_MAX, DEFAULT_EPS
 CHECK = 1e-6  # the planner's verification tolerance on the SDP constraints
@@ -68,14 +59,46 @@ def test_line_of_sight_cases():
     np.testing.assert_array_equal(line_of_sight(p, q, ZONES), [c[2] for c in cases])
 
 
-def test_line_of_sight_touching_is_not_crossing():
-    # Binary-exact coordinates, so that "touches" is decided exactly: a small L with its reflex corner at (1, 0.5).
-    zone = shapely.Polygon([(0, 0), (1, 0), (1, 0.5), (0.25, 0.5), (0.25, 1), (0, 1)])
-    assert line_of_sight(np.array([0.5, 1.0]), np.array([1.5, 0.0]), zone)  # grazes the corner (1, 0.5)
-    assert line_of_sight(np.array([0.5, 0.5]), np.array([0.75, 0.5]), zone)  # along the top edge
-    assert line_of_sight(np.array([0.5, 1.0]), np.array([0.5, 0.5]), zone)  # ends on the boundary
-    assert not line_of_sight(np.array([0.5, 1.0]), np.array([0.5, 0.25]), zone)
-    assert line_of_sight(np.array([0.5, 0.25]), np.array([0.5, 0.25]) + 1e-13, zone) is False  # point-like, inside
+# A small L with binary-exact coordinates, so that "touches" is decided exactly; its reflex corner is (0.25, 0.5).
+SMALL_L = Polygon([(0, 0), (1, 0), (1, 0.5), (0.25, 0.5), (0.25, 1), (0, 1)])
+GRAZING = [
+    ((-0.5, 0.0), (1.5, 0.0), True),  # along the bottom edge, past both of its ends
+    ((0.25, 1.0), (0.25, 0.75), True),  # along part of an edge
+    ((0.5, 0.5), (0.75, 0.5), True),  # along the top edge of the foot
+    ((0.5, 1.0), (1.5, 0.0), True),  # through the vertex (1, 0.5) and nothing else
+    ((-0.5, 1.5), (0.5, 0.5), False),  # in through the vertex (0, 1), then across the bar
+    ((-0.5, -0.5), (1.5, 1.5), False),  # in through the vertex (0, 0)
+    ((1.5, 1.0), (0.25, 0.5), True),  # ends on the reflex corner
+    ((0.5, 1.0), (0.0, 0.0), False),  # through the reflex corner into the bar
+    ((0.5, 1.0), (0.5, 0.5), True),  # ends on the boundary
+    ((0.5, 1.0), (0.5, 0.25), False),  # ends inside
+    ((0.0, 1.0), (0.0, 1.0), True),  # a point on a vertex
+    ((0.125, 0.25), (0.125, 0.25), False),  # a point inside
+    ((0.5, 0.25), (0.5 + 1e-13, 0.25 + 1e-13), False),  # point-like, inside
+]
+
+
+@pytest.mark.parametrize(("p", "q", "expected"), GRAZING)
+def test_both_geometry_layers_agree_on_segments_that_graze_a_zone(p, q, expected):
+    """Touching is not crossing, for the planner's ``los`` and for the env's line-of-sight sensing alike."""
+    zones = ZoneMap([SMALL_L], sensor_range=5.0)
+    p, q = np.array(p, dtype=float), np.array(q, dtype=float)
+    for a, b in ((p, q), (q, p)):
+        assert line_of_sight(a, b, SMALL_L) is expected
+        assert bool(zones.segment_clear(a, b)) is expected
+
+
+def test_both_geometry_layers_agree_between_zone_vertices_and_on_random_segments():
+    corners = np.concatenate([np.asarray(z.exterior.coords)[:-1] for z in ZONES])
+    a = np.repeat(corners, len(corners), axis=0)  # every vertex pair: edges, chords through zones, hull edges, points
+    b = np.tile(corners, (len(corners), 1))
+    rng = np.random.default_rng(8)
+    a = np.concatenate([a, rng.uniform(ARENA_LO, ARENA_HI, (400, 2)), corners])
+    b = np.concatenate([b, rng.uniform(ARENA_LO, ARENA_HI, (400, 2)), rng.uniform(ARENA_LO, ARENA_HI, (len(corners), 2))])
+    planner_view = line_of_sight(a, b, ZONES)
+    env_view = ZoneMap(ZONES, sensor_range=6.0).segment_clear(a, b)
+    np.testing.assert_array_equal(env_view, planner_view)
+    assert planner_view.any() and not planner_view.all()
 
 
 def test_line_of_sight_is_not_symmetric_in_x_and_y():
@@ -302,7 +325,7 @@ def check_plan(planner: Planner, p: np.ndarray, e: np.ndarray) -> None:
         assert result.Q is not None
         assert UNION.distance(Point(t)) >= R_MIN * math.sqrt(1 + EPS) - 1e-9
         assert quad(result.Q, t, p)[0] <= (1 - EPS) * (1 + CHECK)
-        v = planner.boundary_samples(t)
+        v = planner.space.samples(t)
         if len(v):
             assert quad(result.Q, t, v).min() >= (1 + EPS) * (1 - CHECK)
     else:
@@ -415,12 +438,10 @@ def test_without_zones_the_planner_only_limits_the_reach():
     np.testing.assert_allclose(result.Q, np.eye(2) / R_MAX**2, atol=1e-7)
 
 
-def test_functional_plan_matches_the_planner():
+def test_both_variants_plan_from_behind_the_l():
     p, e = np.array([0.2, -1.8]), np.array([1.4, 0.2])
-    a = plan(p, e, ZONES)
-    b = Planner(ZONES).plan(p, e)
-    np.testing.assert_allclose(a.target, b.target, atol=1e-12)
-    assert plan(p, e, ZONES, detour=False).fallback is None
+    for detour in (True, False):
+        assert Planner(ZONES, detour=detour).plan(p, e).fallback is None
 
 
 def test_planner_rejects_bad_input():
@@ -435,10 +456,6 @@ def test_planner_rejects_bad_input():
 
 
 def test_plan_reuses_a_previous_ellipse_only_where_it_satisfies_equation_2():
-    from shapely.geometry import Polygon
-
-    from baselines.planner import Planner
-
     planner = Planner([Polygon([(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)])])
     pursuer, target = np.array([-1.2, 0.4]), np.array([-0.6, 0.5])
     first = planner.plan(pursuer, target)
@@ -449,3 +466,7 @@ def test_plan_reuses_a_previous_ellipse_only_where_it_satisfies_equation_2():
     shrunk_far = first.Q * 100.0  # a tiny ellipse no longer holds the pursuer: it must not be reused
     third = planner.plan(pursuer, target, reuse=shrunk_far)
     assert third.Q is not shrunk_far and planner.ellipse_valid(third.Q, third.target, pursuer)
+    too_large = np.eye(2) / (2.0 * R_MAX) ** 2  # holds the pursuer, keeps the samples out, but breaks Q >= I / r_max^2
+    assert not planner.ellipse_valid(too_large, np.array([-1.5, 0.5]), np.array([-1.4, 0.5]))
+    open_space = planner.plan(np.array([-2.0, 1.8]), np.array([-1.9, 1.8]), reuse=too_large)
+    assert open_space.Q is not too_large and planner.ellipse_valid(open_space.Q, open_space.target, np.array([-2.0, 1.8]))

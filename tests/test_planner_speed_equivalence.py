@@ -1,8 +1,9 @@
 """The planner's shortcuts give the answers of the plain computations they replace, bit for bit.
 
-``baselines.planner`` remembers answers (``_Memo``), decides some segment clearances without shapely's ``dwithin``
-(``Planner._surely_blocked``), tests one segment's line of sight without array bookkeeping (``_los_pair``), builds
-Clarabel's sparse matrix directly (``_csc``) and sets the SDP's cvxpy Parameters lazily.  Each test runs the shortcut
+The planner remembers answers (``free_space.Memo``), decides some segment clearances without shapely's ``dwithin``
+(``FreeSpace._surely_blocked``), tests one segment's line of sight without array bookkeeping
+(``zone_queries.visible_segment``), builds Clarabel's sparse matrix directly (``ellipsoid_sdp._csc``) and sets the
+SDP's cvxpy Parameters lazily.  Each test runs the shortcut
 against the plain computation it stands for, and whole plans with the shortcuts switched off.
 """
 
@@ -17,15 +18,11 @@ import shapely
 from geometry_shapes import ARENA_HI, ARENA_LO, L_ZONE, ZONES, free_points
 from scipy import sparse
 
-import baselines.planner as planner_module
-from baselines.planner import (
-    DEFAULT_EPS,
-    DEFAULT_R_MAX,
-    DEFAULT_R_MIN,
-    Planner,
-    SafetyEllipsoidSDP,
-    sample_boundary,
-)
+from baselines import ellipsoid_sdp
+from baselines.ellipsoid_sdp import DEFAULT_EPS, DEFAULT_R_MAX, DEFAULT_R_MIN, SafetyEllipsoidSDP
+from baselines.free_space import FreeSpace, Memo
+from baselines.planner import Planner
+from baselines.zone_queries import sample_boundary, visible_segment, visible_segments
 
 DONUT = shapely.Polygon(
     [(-2.2, -1.6), (-0.3, -1.6), (-0.3, 0.9), (-2.2, 0.9)], holes=[[(-1.7, -1.0), (-0.8, -1.0), (-0.8, 0.3), (-1.7, 0.3)]]
@@ -34,15 +31,15 @@ ZONE_SETS = {"U+L": ZONES, "hole+L": [DONUT, L_ZONE]}
 
 
 def plain_clear(planner: Planner, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-    """``Planner._clear`` as written before the shortcut: ``dwithin`` on every proper segment."""
+    """``FreeSpace.clear`` without the shortcut: ``dwithin`` on every proper segment."""
     starts, ends = np.broadcast_arrays(np.atleast_2d(starts), np.atleast_2d(ends))
     out = np.zeros(len(starts), dtype=bool)
     proper = np.linalg.norm(starts - ends, axis=1) > 1e-12
     if proper.any():
         lines = shapely.linestrings(np.stack([starts[proper], ends[proper]], axis=1))
-        out[proper] = ~shapely.dwithin(planner._union, lines, planner.clearance)
+        out[proper] = ~shapely.dwithin(planner.space.union, lines, planner.clearance)
     if not proper.all():
-        out[~proper] = ~shapely.dwithin(planner._union, shapely.points(starts[~proper]), planner.clearance)
+        out[~proper] = ~shapely.dwithin(planner.space.union, shapely.points(starts[~proper]), planner.clearance)
     return out
 
 
@@ -90,10 +87,10 @@ def test_single_segment_line_of_sight_matches_the_vectorised_one():
     a = np.concatenate([rng.uniform(ARENA_LO, ARENA_HI, (400, 2)), corners, corners[:10]])
     b = np.concatenate([rng.uniform(ARENA_LO, ARENA_HI, (400, 2)), np.roll(corners, 1, axis=0), corners[:10] + 1e-13])
     b[::17] = a[::17]  # points
-    expected = planner_module._los(a, b, zones)
-    got = [planner_module._los_pair(x, y, zones) for x, y in zip(a, b, strict=True)]
+    expected = visible_segments(a, b, zones)
+    got = [visible_segment(x, y, zones) for x, y in zip(a, b, strict=True)]
     np.testing.assert_array_equal(got, expected)
-    assert planner_module._los_pair(a[0], b[0], []) is True
+    assert visible_segment(a[0], b[0], []) is True
 
 
 @pytest.mark.parametrize("zones", ZONE_SETS.values(), ids=ZONE_SETS.keys())
@@ -102,23 +99,23 @@ def test_clear_matches_dwithin_on_every_segment(zones):
     rng = np.random.default_rng(3)
     ends = rng.uniform(ARENA_LO, ARENA_HI, (600, 2))
     for start in rng.uniform(ARENA_LO, ARENA_HI, (6, 2)):
-        np.testing.assert_array_equal(planner._clear(start, ends), plain_clear(planner, start, ends))
+        np.testing.assert_array_equal(planner.space.clear(start, ends), plain_clear(planner, start, ends))
     for ring in planner._rings:
         for e in rng.uniform(ARENA_LO, ARENA_HI, (6, 2)):
-            np.testing.assert_array_equal(planner._clear(ring.points, e), plain_clear(planner, ring.points, e))
-    assert planner._clear(np.zeros((0, 2)), np.zeros((0, 2))).shape == (0,)
+            np.testing.assert_array_equal(planner.space.clear(ring.points, e), plain_clear(planner, ring.points, e))
+    assert planner.space.clear(np.zeros((0, 2)), np.zeros((0, 2))).shape == (0,)
 
 
 def test_surely_blocked_segments_are_within_clearance():
     planner = Planner(ZONES)
     rng = np.random.default_rng(4)
     starts, ends = rng.uniform(ARENA_LO, ARENA_HI, (2, 3000, 2))
-    blocked = planner._surely_blocked(starts, ends)
+    blocked = planner.space._surely_blocked(starts, ends)
     assert blocked.sum() > 300
     lines = shapely.linestrings(np.stack([starts[blocked], ends[blocked]], axis=1))
-    assert shapely.dwithin(planner._union, lines, planner.clearance).all()
+    assert shapely.dwithin(planner.space.union, lines, planner.clearance).all()
     # far from the origin the midpoint test is not trusted and every segment goes to dwithin
-    assert not planner._surely_blocked(starts + 1e6, ends + 1e6).any()
+    assert not planner.space._surely_blocked(starts + 1e6, ends + 1e6).any()
 
 
 def test_direct_csc_matches_scipy():
@@ -127,7 +124,7 @@ def test_direct_csc_matches_scipy():
         A = rng.normal(size=(int(rng.integers(1, 50)), 3)) * (rng.random((1, 3)) < 0.8) * (rng.random((1, 1)) < 0.95)
         A[rng.random(A.shape) < 0.3] = 0.0
         A[rng.random(A.shape) < 0.1] = -0.0
-        ours, theirs = planner_module._csc(A), sparse.csc_matrix(A)
+        ours, theirs = ellipsoid_sdp._csc(A), sparse.csc_matrix(A)
         assert ours.shape == theirs.shape
         for name in ("data", "indices", "indptr"):
             x, y = getattr(ours, name), getattr(theirs, name)
@@ -135,7 +132,7 @@ def test_direct_csc_matches_scipy():
 
 
 def test_memo_returns_the_computed_value_and_evicts_the_oldest():
-    memo = planner_module._Memo(2)
+    memo = Memo(2)
     calls = []
 
     def compute(value):
@@ -150,13 +147,14 @@ def test_memo_returns_the_computed_value_and_evicts_the_oldest():
     assert memo.get("a", lambda: compute(5.0))[0] == 5.0 and calls == [1.0, 3.0, 4.0, 5.0]
 
 
-def test_boundary_samples_are_a_private_copy():
+def test_remembered_boundary_samples_cannot_be_altered():
     planner = Planner(ZONES)
     e = np.array([1.3, 0.1])
-    v = planner.boundary_samples(e)
+    v = planner.space.samples(e)
     np.testing.assert_array_equal(v, sample_boundary(ZONES, e, planner.sample_radius, planner.spacing))
-    v[:] = 0.0
-    np.testing.assert_array_equal(planner.boundary_samples(e), sample_boundary(ZONES, e, planner.sample_radius))
+    with pytest.raises(ValueError, match="read-only"):
+        v[:] = 0.0
+    np.testing.assert_array_equal(planner.space.samples(e), sample_boundary(ZONES, e, planner.sample_radius))
 
 
 def test_sdp_parameters_follow_the_last_solve_and_scs_still_runs():
@@ -187,8 +185,8 @@ def test_sdp_parameters_follow_the_last_solve_and_scs_still_runs():
 def test_plans_do_not_depend_on_the_shortcuts(monkeypatch, zones, detour):
     cases = walks(zones, 40, seed=17)
     fast = run_walks(Planner(zones, detour=detour), cases)
-    monkeypatch.setattr(planner_module._Memo, "get", lambda self, key, compute: compute())
-    monkeypatch.setattr(Planner, "_surely_blocked", lambda self, starts, ends: np.zeros(len(starts), dtype=bool))
+    monkeypatch.setattr(Memo, "get", lambda self, key, compute: compute())
+    monkeypatch.setattr(FreeSpace, "_surely_blocked", lambda self, starts, ends: np.zeros(len(starts), dtype=bool))
     plain = run_walks(Planner(zones, detour=detour), cases)
     assert len(fast) == len(plain) == 240
     mismatches = [k for k, (a, b) in enumerate(zip(fast, plain, strict=True)) if not same_plan(a, b)]

@@ -8,7 +8,8 @@ from shapely.geometry import Point, Polygon
 
 import pursuit_env
 from baselines.coverage import centroidal_voronoi, project_to_boundary, reachable_set
-from baselines.planner import Planner, line_of_sight
+from baselines.planner import Planner
+from baselines.zone_queries import line_of_sight
 from pursuit_env.scenarios import random_scenario
 
 SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])

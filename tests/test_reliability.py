@@ -9,7 +9,7 @@ import pytest
 
 import pursuit_env
 from baselines import ReferencePursuers
-from baselines.planner import SafetyEllipsoidSDP
+from baselines.ellipsoid_sdp import SafetyEllipsoidSDP
 from train.evaluate import evaluate
 
 
