@@ -17,7 +17,7 @@ from pursuit_env import checks
 
 from .zone_queries import polygons
 
-__all__ = ["Ellipse", "bounding_ellipse", "ellipse_contains", "quad_rows"]
+__all__ = ["Ellipse", "bounding_ellipse", "quad_rows"]
 
 
 @dataclass(frozen=True)
@@ -50,23 +50,6 @@ class Ellipse:
         t = 2.0 * np.pi * np.arange(checks.integer("n", n, 3)) / n
         local = np.stack([np.cos(t) / np.sqrt(values[0]), np.sin(t) / np.sqrt(values[1])], axis=1)
         return self.center + local @ vectors.T
-
-    def contains(self, points: np.ndarray, tol: float = 0.0) -> bool | np.ndarray:
-        """Whether points are in the closed ellipse, up to ``(z-c)^T shape (z-c) <= 1 + tol``."""
-        return ellipse_contains(self.shape, self.center, points, tol)
-
-
-def ellipse_contains(Q: np.ndarray, center: np.ndarray, points: np.ndarray, tol: float = 0.0) -> bool | np.ndarray:
-    """Whether ``(z - center)^T Q (z - center) <= 1 + tol`` for each point ``z``.
-
-    :param Q: shape (2, 2).
-    :param center: shape (2,).
-    :param points: shape (2,) or (n, 2).
-    :returns: bool, or bool array of shape (n,).
-    """
-    d = checks.points("points", points) - checks.point("center", center)
-    value = np.einsum("...i,ij,...j->...", d, checks.matrix("Q", Q, (2, 2)), d)
-    return value <= 1.0 + tol
 
 
 def quad_rows(d: np.ndarray) -> np.ndarray:

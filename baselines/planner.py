@@ -99,7 +99,7 @@ class _Ring:
         same = self.piece[a][:, None] == self.piece[b][None, :]
         return np.where(same, d, np.inf)
 
-    def nearest_visible(self, x: np.ndarray, zones: tuple) -> int | None:
+    def nearest_visible(self, x: np.ndarray, zones: Sequence[Polygon]) -> int | None:
         """Procedure 1's step 6: the index of the free point nearest to ``x`` with ``los(x, .)``, or None."""
         order = self.free_index[np.argsort(np.linalg.norm(self.points[self.free_index] - x, axis=1), kind="stable")]
         for chunk in np.array_split(order, max(1, math.ceil(len(order) / 16))):

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from shapely import affinity
 from shapely.geometry import LineString, Point, Polygon
 
-from baselines.ellipses import Ellipse, bounding_ellipse, ellipse_contains
+from baselines.ellipses import Ellipse, bounding_ellipse
 from baselines.ellipsoid_sdp import DEFAULT_EPS, DEFAULT_R_MAX, DEFAULT_R_MIN, SafetyEllipsoidSDP, safety_ellipsoid
 from baselines.planner import Planner
 from baselines.zone_queries import line_of_sight, sample_boundary
@@ -155,7 +155,7 @@ def test_bounding_ellipse_keeps_r_min_from_the_zone_and_is_minimal(zone):
     dist = shapely.distance(zone, shapely.points(ring))
     assert dist.min() >= R_MIN * (1 - 1e-9)
     assert dist.min() <= R_MIN / math.cos(math.pi / 64) + 1e-4  # it touches the (circumscribed) dilation
-    assert np.all(ellipse_contains(ell.shape, ell.center, shapely.get_coordinates(zone.buffer(R_MIN, quad_segs=64))))
+    assert np.all(quad(ell.shape, ell.center, shapely.get_coordinates(zone.buffer(R_MIN, quad_segs=64))) <= 1.0)
     hull = zone.convex_hull.buffer(R_MIN / math.cos(math.pi / 64), quad_segs=16)
     points = np.asarray(hull.exterior.coords)[:-1] - ell.center
     assert ell.area <= brute_force_min_area(points) * (1 + 1e-4)
@@ -395,8 +395,8 @@ def test_target_inside_a_zone_becomes_a_point_of_its_bounding_ellipse(planner):
     result = planner.plan(p, np.array([0.9, 0.0]))
     ell = planner.ellipses[1]
     assert result.fallback is None
-    assert ellipse_contains(ell.shape, ell.center, result.target, tol=1e-9)
-    assert not ellipse_contains(ell.shape, ell.center, result.target, tol=-1e-3)  # on it, not inside
+    assert quad(ell.shape, ell.center, result.target)[0] <= 1.0 + 1e-9
+    assert not quad(ell.shape, ell.center, result.target)[0] <= 1.0 - 1e-3  # on it, not inside
     assert result.target[0] > 1.05
 
 
