@@ -35,15 +35,9 @@ class ZoneMap:
             shapely.prepare(poly)
         self.union = shapely.union_all(self.polygons) if self.polygons else Polygon()
         shapely.prepare(self.union)
-        starts, ends, owner = [], [], []
-        for k, poly in enumerate(self.polygons):
-            ring = np.asarray(poly.exterior.coords)
-            starts.append(ring[:-1])
-            ends.append(ring[1:])
-            owner.append(np.full(len(ring) - 1, k))
-        self.edge_start = np.concatenate(starts) if starts else np.zeros((0, 2))
-        self.edge_end = np.concatenate(ends) if ends else np.zeros((0, 2))
-        self.edge_zone = np.concatenate(owner) if owner else np.zeros(0, dtype=int)
+        rings = [np.asarray(poly.exterior.coords) for poly in self.polygons]
+        self.edge_start = np.concatenate([ring[:-1] for ring in rings]) if rings else np.zeros((0, 2))
+        self.edge_end = np.concatenate([ring[1:] for ring in rings]) if rings else np.zeros((0, 2))
         self.edge_vec = self.edge_end - self.edge_start
         self.edge_len2 = np.maximum(np.einsum("ij,ij->i", self.edge_vec, self.edge_vec), _EPS)
         # the kernels' edge table (pursuit_env.kernels): start, vector, and vector / |e|^2 (projection in one multiply)
