@@ -6,9 +6,9 @@ the safety ellipse, and they survive scaling: ``(alpha Q, alpha G, alpha gamma)`
 same gain ``F = G Q^-1``.  What depends on the step -- that ``E(alpha Q)`` holds the current deviation, that the
 inputs stay in their limits on it, and Proposition 2's output condition for the current safety ellipse -- is checked
 for the step with ``RobustMPC.rescaled``'s checks (:meth:`SolutionSet.find`), as for the tracker's pool of its own
-earlier solutions.  So a solution computed
-once, for any state, certifies any later state whose checks pass.  This library is a set of such solutions,
-recorded from solves on episodes that no test or benchmark uses (:func:`build`), and shipped with the package.
+earlier solutions.  So a solution computed once, for any state, certifies any later state whose checks pass.  This
+library is a set of such solutions, recorded from solves on episodes that no test or benchmark uses
+(``baselines.library_build``), and shipped with the package.
 
 Why it does not break reproducibility.  The library is data that never changes during a run, so an episode
 depends on its seed only (unlike a pool kept across episodes).
@@ -19,24 +19,25 @@ returns None and the tracker solves as before.  The file also stores a SHA-256 o
 a damaged file is refused (``ValueError``) rather than used.  ``tests/test_solution_library.py`` checks every
 stored solution against Theorem 1's LMI at every vertex of the box and against the input-limit LMI.
 
-Rebuild it (deterministic; a few minutes) after changing the model, the weights or the limits::
+Rebuild it (deterministic) after changing the model, the weights or the limits::
 
-    python -m baselines.solution_library
+    python -m baselines.library_build
 """
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import itertools
-import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
-from .rmpc import RMPCResult, RobustMPC, scaled_result
+from pursuit_env.checks import flag, integer, matrix
+
+from .certificate import RMPCResult, scaled_result
+from .rmpc import RobustMPC
 
 LIBRARY_PATH = Path(__file__).with_name("data") / "rmpc_solutions.npz"
 _FORMAT = "pursuit-env rmpc solutions v1"
@@ -133,6 +134,26 @@ def symmetries(rmpc: RobustMPC) -> tuple[Symmetry, ...]:
 _SYMMETRIES: dict[str, tuple[Symmetry, ...]] = {}
 
 
+def _solutions(Q: object, G: object, gamma: object, n_x: int, n_u: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(Q, G, gamma)`` as float arrays of K >= 1 solutions, each ``Q`` symmetric positive definite, ``gamma``
+    finite and >= 0 (``ValueError`` naming the array otherwise)."""
+    Q = np.asarray(Q, dtype=float)
+    if Q.ndim != 3 or Q.shape[1:] != (n_x, n_x) or len(Q) == 0:
+        raise ValueError(f"Q must have shape (K >= 1, {n_x}, {n_x}), got {Q.shape}")
+    Q = matrix("Q", Q, Q.shape)
+    G = matrix("G", G, (len(Q), n_u, n_x))
+    gamma = matrix("gamma", gamma, (len(Q),))
+    if not (gamma >= 0).all():
+        raise ValueError("gamma must be >= 0")
+    if float(np.abs(Q - np.swapaxes(Q, 1, 2)).max()) > 1e-12 * max(1.0, float(np.abs(Q).max())):
+        raise ValueError("every Q must be symmetric")
+    try:
+        np.linalg.cholesky(Q)
+    except np.linalg.LinAlgError:
+        raise ValueError("every Q must be positive definite") from None
+    return Q, G, gamma
+
+
 class SolutionSet:
     """Feasible solutions of ``rmpc``, searched for one that certifies a step once rescaled.
 
@@ -140,8 +161,9 @@ class SolutionSet:
     :class:`SolutionLibrary` are such sets.  :meth:`find` applies ``RobustMPC.rescaled``'s checks -- containment at
     the scale ``alpha = x^T Q^-1 x``, the input limits and Proposition 2's output condition, each within ``tol`` --
     to all stored solutions at once.  What does not depend on the step is computed once, when a solution is added:
-    ``L^-1`` (``Q = L L^T``), the input usage on ``E(Q)`` and Proposition 2's output Gram matrices
-    (``RobustMPC.output_grams``), so the output check of a stored solution costs a few multiplications.
+    ``L^-1`` (``Q = L L^T``), the input usage on ``E(Q)`` (``RobustMPC.input_usages``) and Proposition 2's data
+    (``RobustMPC.output_data``), so the output check of a stored solution (``RobustMPC.output_gains``) costs a few
+    multiplications.
 
     :param rmpc: the controller the solutions are for.
     :param max_size: keep at most this many (the newest; >= 0), or ``None`` for no limit.
@@ -151,17 +173,13 @@ class SolutionSet:
     FIRST_CANDIDATES = 256
 
     def __init__(self, rmpc: RobustMPC, max_size: int | None = None) -> None:
-        if max_size is not None and (isinstance(max_size, bool) or not isinstance(max_size, int) or max_size < 0):
-            raise ValueError(f"max_size must be an integer >= 0 or None, got {max_size!r}")
         n_x, n_u = rmpc.n_x, rmpc.n_u
         self.rmpc = rmpc
-        self.max_size = max_size
+        self.max_size = None if max_size is None else integer("max_size", max_size, low=0)
         self.results: list[RMPCResult] = []
         self._inverse_factors = np.zeros((0, n_x, n_x))  # L^-1 with L L^T = Q: ||L^-1 x||^2 = x^T Q^-1 x
         self._usage = np.zeros(0)  # RobustMPC.input_usage of each
-        # Proposition 2's data of each: output Gram matrices, or [I; F] L when the box has too many vertices for them
-        self._grams: np.ndarray | None = rmpc.output_grams(np.zeros((0, n_x + n_u, n_x)))
-        self._H = None if self._grams is not None else np.zeros((0, n_x + n_u, n_x))
+        self._output = rmpc.output_data(np.zeros((0, n_u, n_x)), np.zeros((0, n_x, n_x)))  # Proposition 2's data of each
 
     def __len__(self) -> int:
         return len(self.results)
@@ -180,22 +198,16 @@ class SolutionSet:
         L = np.stack(factors)
         F = np.stack([r.F for r in kept])
         Q = np.stack([r.Q for r in kept])
-        H = np.concatenate([np.broadcast_to(np.eye(self.rmpc.n_x), L.shape), F], axis=1) @ L
         self.results += kept
         self._inverse_factors = np.concatenate([self._inverse_factors, np.linalg.inv(L)])
         self._usage = np.concatenate([self._usage, self.rmpc.input_usages(F, Q)])
-        if self._grams is not None:
-            self._grams = np.concatenate([self._grams, self.rmpc.output_grams(H)])
-        else:
-            self._H = np.concatenate([self._H, H])
+        self._output = np.concatenate([self._output, self.rmpc.output_data(F, L)])
         if self.max_size is not None and len(self.results) > self.max_size:
             drop = len(self.results) - self.max_size
             del self.results[:drop]
-            self._inverse_factors, self._usage = self._inverse_factors[drop:], self._usage[drop:]
-            if self._grams is not None:
-                self._grams = self._grams[drop:]
-            else:
-                self._H = self._H[drop:]
+            self._inverse_factors = self._inverse_factors[drop:]
+            self._usage = self._usage[drop:]
+            self._output = self._output[drop:]
 
     def _chunks(self, scale: np.ndarray) -> list[np.ndarray]:
         """Indices of the finite ``scale`` entries in two groups: the ``FIRST_CANDIDATES`` smallest (ties included),
@@ -211,7 +223,7 @@ class SolutionSet:
         """The candidate that certifies deviation ``x`` and ``ellipsoid`` at the smallest scale (the first of equal
         scales), rescaled to it (``RobustMPC.rescaled``'s result), or None.  The candidates are the stored solutions
         (a :class:`SolutionLibrary` adds their images).  ``skip``: a stored result not to consider (already tried)."""
-        x = self.rmpc._check_state(x)
+        x = self.rmpc.check_state(x)
         alpha, usage = self._scales(x)
         scale = np.where(alpha * usage <= 1.0 + tol, alpha, np.inf)  # inf: does not fit
         self._exclude(scale, skip)
@@ -239,10 +251,8 @@ class SolutionSet:
 
     def _gains(self, ellipsoid: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
         """Proposition 2's output gain at ``ellipsoid`` of candidates ``index`` (the ellipsoid checked once)."""
-        if self._grams is not None:
-            Le = self.rmpc._ellipsoid_factor(ellipsoid)
-            return lambda index: self.rmpc.factor_gains(Le, self._grams[index])
-        return lambda index: self.rmpc.output_gains(ellipsoid, self._H[index])
+        Le = self.rmpc.ellipsoid_factor(ellipsoid)
+        return lambda index: self.rmpc.output_gains(Le, self._output[index])
 
     def _candidate(self, k: int) -> RMPCResult:
         return self.results[k]
@@ -270,25 +280,8 @@ class SolutionLibrary(SolutionSet):
     def __init__(self, rmpc: RobustMPC, Q: np.ndarray, G: np.ndarray, gamma: np.ndarray, symmetric: bool = True) -> None:
         super().__init__(rmpc)
         n_x, n_u = rmpc.n_x, rmpc.n_u
-        Q, G, gamma = (np.asarray(a, dtype=float) for a in (Q, G, gamma))
-        if Q.ndim != 3 or Q.shape[1:] != (n_x, n_x) or len(Q) == 0:
-            raise ValueError(f"Q must have shape (K >= 1, {n_x}, {n_x}), got {Q.shape}")
-        if G.shape != (len(Q), n_u, n_x):
-            raise ValueError(f"G must have shape ({len(Q)}, {n_u}, {n_x}), got {G.shape}")
-        if gamma.shape != (len(Q),):
-            raise ValueError(f"gamma must have shape ({len(Q)},), got {gamma.shape}")
-        if not (np.isfinite(Q).all() and np.isfinite(G).all() and np.isfinite(gamma).all() and (gamma >= 0).all()):
-            raise ValueError("Q, G and gamma must be finite, gamma >= 0")
-        if float(np.abs(Q - np.swapaxes(Q, 1, 2)).max()) > 1e-12 * max(1.0, float(np.abs(Q).max())):
-            raise ValueError("every Q must be symmetric")
-        try:
-            np.linalg.cholesky(Q)
-        except np.linalg.LinAlgError:
-            raise ValueError("every Q must be positive definite") from None
-        if not isinstance(symmetric, bool):
-            raise ValueError(f"symmetric must be True or False, got {symmetric!r}")
-        self.Q, self.G, self.gamma = Q, G, gamma
-        self.symmetric = symmetric
+        self.Q, self.G, self.gamma = Q, G, gamma = _solutions(Q, G, gamma, n_x, n_u)
+        self.symmetric = symmetric = flag("symmetric", symmetric)
         self.maps = symmetries(rmpc) if symmetric else (Symmetry(np.eye(n_x), np.eye(n_u), np.eye(rmpc.n_y)),)
         F = np.swapaxes(np.linalg.solve(Q, np.swapaxes(G, 1, 2)), 1, 2)  # G Q^-1 (Q symmetric)
         self.add([RMPCResult(F[k], float(gamma[k]), True, "library", 0.0, Q[k], G[k]) for k in range(len(Q))])
@@ -319,23 +312,11 @@ class SolutionLibrary(SolutionSet):
 
     def _gains(self, ellipsoid: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
         """Proposition 2 of an image under ``(T, S, R)`` is the original's at ``R^T Q_eps R``."""
-        self.rmpc._ellipsoid_factor(ellipsoid)  # checks it (the error solve() would raise)
+        self.rmpc.ellipsoid_factor(ellipsoid)  # checks it (the error solve() would raise)
         E = np.asarray(ellipsoid, dtype=float)
-        mirrored_ellipsoids = self._Rt @ (0.5 * (E + E.T)) @ self._R
+        factors = np.linalg.cholesky(self._Rt @ (0.5 * (E + E.T)) @ self._R)  # positive definite, as E is
         n = len(self.results)
-        if self._grams is not None:
-            factors = np.linalg.cholesky(mirrored_ellipsoids)  # positive definite, as E is
-            return lambda chunk: self.rmpc.factor_gains(factors[chunk // n], self._grams[chunk % n])
-
-        def gains(chunk: np.ndarray) -> np.ndarray:
-            maps, index = np.divmod(chunk, n)
-            out = np.empty(chunk.size)
-            for k in np.unique(maps):
-                sel = maps == k
-                out[sel] = self.rmpc.output_gains(mirrored_ellipsoids[k], self._H[index[sel]])
-            return out
-
-        return gains
+        return lambda chunk: self.rmpc.output_gains(factors[chunk // n], self._output[chunk % n])
 
     def _candidate(self, k: int) -> RMPCResult:
         n = len(self.results)
@@ -382,99 +363,4 @@ class SolutionLibrary(SolutionSet):
 _LOADED: dict[tuple[str, int, str], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
 
-# ---------------------------------------------------------------------------------------------- building
-#: Episodes recorded by :func:`build`, in order: (scenario, evader, first seed, episodes, steps per episode).  Seeds
-#: from 900000 on are used by nothing else (tests and benchmarks use small seeds and 1000-1049, 10000-10019).  The
-#: short episodes at the end record the starts (pursuers at rest, the dummy evader up to ``r_max`` away), which
-#: every training episode begins with.
-BUILD_EPISODES: tuple[tuple[str, str, int, int, int], ...] = (
-    ("paper", "jitter", 900000, 40, 400),
-    ("paper", "random", 900100, 6, 400),
-    ("paper", "waypoints", 900200, 6, 400),
-    ("paper", "hide", 900300, 6, 400),
-    ("paper", "flee", 900400, 6, 400),
-    ("urban", "jitter", 900500, 10, 400),
-    ("urban", "hide", 900600, 3, 400),
-    ("open", "jitter", 900700, 10, 400),
-    ("paper", "jitter", 902000, 1000, 3),
-    ("urban", "jitter", 901000, 60, 3),
-    ("open", "jitter", 901100, 60, 3),
-)
-
-
-class JitterEvader:
-    """A uniformly random action every step (an untrained policy's motion), seeded by the env's reset."""
-
-    def reset(self, scenario: Any, rng: np.random.Generator) -> None:
-        self.rng = rng
-
-    def __call__(self, observation: np.ndarray) -> np.ndarray:
-        return self.rng.uniform(-1.0, 1.0, 2).astype(np.float32)
-
-
-def build(episodes: tuple[tuple[str, str, int, int, int], ...] = BUILD_EPISODES) -> SolutionLibrary:
-    """Run the reference (certified mode) on ``episodes`` and keep every feasible solve.
-
-    Each group of episodes runs with the library recorded so far (with its symmetric images), so what it adds are
-    the situations that library did not cover yet.
-    """
-    import pursuit_env
-
-    from .reference import ReferencePursuers
-
-    Q: list[np.ndarray] = []
-    G: list[np.ndarray] = []
-    gamma: list[float] = []
-    library = None
-    for scenario, evader, seed, count, max_steps in episodes:
-        policy = JitterEvader() if evader == "jitter" else evader
-        env = pursuit_env.parallel_env(scenario, evader_policy=policy, uncertainty="worst", max_steps=max_steps)
-        pursuers = ReferencePursuers(env, library=library)
-        rmpc = pursuers.rmpc
-        solve = rmpc.solve
-
-        def recording_solve(
-            x: np.ndarray, ellipsoid: np.ndarray | None = None, solve: Any = solve, rmpc: RobustMPC = rmpc
-        ) -> RMPCResult:
-            result = solve(x, ellipsoid)
-            if result.feasible:
-                usage = rmpc.input_usage(result)
-                # over the limits by the solver's accuracy: store the same gain on E(Q / usage), which keeps them
-                stored = scaled_result(result, 1.0 / usage) if usage > 1.0 else result
-                Q.append(stored.Q)
-                G.append(stored.G)
-                gamma.append(stored.gamma)
-            return result
-
-        rmpc.solve = recording_solve
-        for k in range(count):
-            observations, _ = env.reset(seed=seed + k)
-            pursuers.reset()
-            while env.agents:
-                observations, *_ = env.step(pursuers({a: observations[a] for a in env.unwrapped.pursuers}))
-        env.close()
-        del rmpc.solve  # back to the class's method
-        if Q:
-            library = SolutionLibrary(rmpc, np.array(Q), np.array(G), np.array(gamma))
-    if library is None:
-        raise ValueError("episodes must not be empty and must record at least one solve")
-    return library
-
-
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description="Rebuild the shipped RMPC solution library.")
-    parser.add_argument("--out", type=Path, default=LIBRARY_PATH)
-    args = parser.parse_args(argv)
-    start = time.perf_counter()
-    # run as ``python -m``, this file is ``__main__``, whose classes are not the package's that the tracker checks
-    from baselines.solution_library import build as package_build
-
-    library = package_build()
-    path = library.save(args.out)
-    print(f"{len(library)} solutions -> {path} ({path.stat().st_size / 1024:.0f} KiB) in {time.perf_counter() - start:.0f} s")
-
-
-if __name__ == "__main__":
-    main()
-
-__all__ = ["LIBRARY_PATH", "SolutionLibrary", "SolutionSet", "build", "fingerprint", "symmetries"]
+__all__ = ["LIBRARY_PATH", "SolutionLibrary", "SolutionSet", "Symmetry", "fingerprint", "symmetries"]

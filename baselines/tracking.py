@@ -5,7 +5,7 @@ strategy, its coverage variants and the learned "waypoint" pursuers all use it, 
 
 Re-solving (``resolve=``): ``"every_step"`` solves the RMPC at every step, as the paper does.
 ``"certified"`` keeps a pursuer's last solution while its certificate still holds for the new state and safety
-ellipse and re-solves only when it fails.  The check (``RobustMPC.rescaled``, microseconds of linear algebra) uses
+ellipse and re-solves only when it fails.  The check (``RobustMPC.rescaled``, numpy alone, no solve) uses
 that Theorem 1's LMIs are homogeneous in ``(Q, G, gamma)``: the same gain is certified on every scaled ellipsoid
 ``E(alpha Q)``, so the solution is rescaled to the smallest one holding the new deviation and kept if the input
 limits and Proposition 2's output condition (at every model of the box) still hold there.  Before solving it also
@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from pursuit_env.checks import choice, integer
 from pursuit_env.dynamics import UncertaintySet
 from pursuit_env.scenario import Scenario
 
@@ -148,31 +149,15 @@ class SafeTracker(Tracker):
         pool_size: int = 32,
         library: Any = "default",
     ) -> None:
-        if isinstance(pool_size, bool) or not isinstance(pool_size, int) or pool_size < 0:
-            raise ValueError(f"pool_size must be an integer >= 0, got {pool_size!r}")
-        self.pool_size = pool_size
-        if keep_ellipse is None:
-            keep_ellipse = resolve == "certified"
-        self.keep_ellipse = keep_ellipse
-        if resolve not in RESOLVE_MODES:
-            raise ValueError(f"resolve must be one of {RESOLVE_MODES}, got {resolve!r}")
-        if isinstance(max_backoffs, bool) or not isinstance(max_backoffs, int) or max_backoffs < 0:
-            raise ValueError(f"max_backoffs must be an integer >= 0, got {max_backoffs!r}")
-        self.resolve = resolve
-        self.max_backoffs = max_backoffs
+        self.pool_size = integer("pool_size", pool_size, low=0)
+        self.resolve = choice("resolve", resolve, RESOLVE_MODES)
+        self.keep_ellipse = resolve == "certified" if keep_ellipse is None else keep_ellipse
+        self.max_backoffs = integer("max_backoffs", max_backoffs, low=0)
         # built before Tracker.__init__ resets the episode state, which holds a pool of this controller's solutions
         self.rmpc = RobustMPC.from_uncertainty(
             uncertainty, *default_weights(), input_limits=input_limits(scenario), **(rmpc_options or {})
         )
-        if isinstance(library, str):
-            if library != "default":
-                raise ValueError(f"library must be 'default', None or a SolutionLibrary, got {library!r}")
-            library = SolutionLibrary.load(self.rmpc)
-        elif library is not None and not isinstance(library, SolutionLibrary):
-            raise ValueError(f"library must be 'default', None or a SolutionLibrary, got {type(library).__name__}")
-        elif library is not None and library.rmpc is not self.rmpc and fingerprint(library.rmpc) != fingerprint(self.rmpc):
-            raise ValueError("library was built for a different controller (model, box, weights or limits)")
-        self.library: SolutionLibrary | None = library
+        self.library: SolutionLibrary | None = _library_for(self.rmpc, library)
         super().__init__(scenario, uncertainty, r_min, r_max, eps)
 
     fallback_kinds = FALLBACK_KINDS
@@ -279,3 +264,17 @@ class SafeTracker(Tracker):
         """Pursuer ``i``'s new feasible solution, also offered to the team (the pool keeps the newest)."""
         self.previous[i] = result
         self.pool.add([result])
+
+
+def _library_for(rmpc: RobustMPC, library: Any) -> SolutionLibrary | None:
+    """The ``library`` argument of :class:`SafeTracker` for ``rmpc``: ``"default"`` loads the shipped one (None if it
+    was built for another controller), a ``SolutionLibrary`` must fit ``rmpc``, ``None`` is none."""
+    if isinstance(library, str):
+        if library != "default":
+            raise ValueError(f"library must be 'default', None or a SolutionLibrary, got {library!r}")
+        return SolutionLibrary.load(rmpc)
+    if library is not None and not isinstance(library, SolutionLibrary):
+        raise ValueError(f"library must be 'default', None or a SolutionLibrary, got {type(library).__name__}")
+    if library is not None and library.rmpc is not rmpc and fingerprint(library.rmpc) != fingerprint(rmpc):
+        raise ValueError("library was built for a different controller (model, box, weights or limits)")
+    return library

@@ -1,4 +1,5 @@
-"""Robust MPC (baselines.rmpc): Theorem 1 + Proposition 2 of the paper, checked against derived bounds.
+"""Robust MPC (baselines.rmpc, .rmpc_lmi, .certificate): Theorem 1 + Proposition 2 of the paper, checked against
+derived bounds.
 
 * delta = 0: gamma is the LQR cost x^T P x (scipy's DARE) and the first move is the LQR move;
 * delta > 0: gamma >= the nominal gamma, fast == paper form (1e-3 relative), vertex form <= both, the closed loop
@@ -137,7 +138,7 @@ def test_fast_form_equals_paper_form(fast, paper):
         t_paper.append(rp.solve_time)
     # the output constraint is active in the last case, so Proposition 2's multipliers are compared as well
     assert fast.solve(cases[-1][0], ELLIPSE).gamma > 1.05 * fast.solve(cases[-1][0]).gamma
-    assert np.median(t_fast) * 10 < np.median(t_paper)  # measured ~50-80x; a loose bound for a shared machine
+    assert np.median(t_fast) * 10 < np.median(t_paper)  # a loose bound, for a shared machine
 
 
 def test_vertex_form_is_never_more_conservative(nominal, fast, vertex):
@@ -233,10 +234,11 @@ def test_certificate_triangle_bound_is_conservative(fast, monkeypatch):
     r = fast.solve(x, ELLIPSE)
     ellipses = [ELLIPSE * s for s in (0.6, 0.8, 0.9, 0.97, 1.0, 1.1)]
     exact = [fast.certificate_holds(x, E, r) for E in ellipses]
-    monkeypatch.setattr(fast, "_cert_signs", None)
+    monkeypatch.setattr(fast, "_vertex_outputs", None)  # what "too many vertices" leaves
     bound = [fast.certificate_holds(x, E, r) for E in ellipses]
     assert all(e for e, b in zip(exact, bound, strict=True) if b)
     assert bound[0] and not exact[-1]  # a roomy ellipse passes both, a tighter one neither
+    assert bound != exact  # the bound is the one in use: it refuses an ellipse the exact check accepts
 
 
 def _holds_at_scale(z: np.ndarray, r: RMPCResult, ellipse: np.ndarray) -> None:
@@ -377,7 +379,7 @@ def test_certificate_check_is_cheap(fast):
     t0 = time.perf_counter()
     for _ in range(200):
         fast.certificate_holds(x, ELLIPSE, r)
-    assert (time.perf_counter() - t0) / 200 < 2e-3  # ~0.1 ms, against ~20 ms for a solve
+    assert (time.perf_counter() - t0) / 200 < 2e-3  # numpy alone, a small fraction of a solve
 
 
 # ---------------------------------------------------------------------------------------------- arguments
@@ -436,15 +438,24 @@ def test_unlimited_inputs_may_be_marked_inf_and_zero_input_weight_is_allowed():
     assert c.problem(True).var_dict["X"].shape == (3, 3)
 
 
-def test_output_gains_from_gram_matrices_equal_the_largest_vertex_gain(fast):
-    """Proposition 2's gain from the stored Gram matrices (what solution sets keep) is the plain definition:
-    ``max over vertex models of ||Q_eps^1/2 C (A_v + B_v F) L||_2^2`` for ``Q = L L^T``."""
+def test_output_gains_equal_the_largest_vertex_gain(fast, monkeypatch):
+    """Proposition 2's check from the data solution sets keep (``output_data``) is the plain definition
+    ``max over vertex models of ||Q_eps^1/2 C (A_v + B_v F) L||_2^2`` for ``Q = L L^T``, with one ellipsoid factor
+    for all solutions or one each; the triangle-inequality bound used with too many vertices is never below it."""
     rng = np.random.default_rng(5)
-    results = [fast.solve(_start(*rng.uniform(0.1, 0.6, 2)), ELLIPSE) for _ in range(6)]
-    H = np.array([np.vstack([np.eye(6), r.F]) @ np.linalg.cholesky(r.Q) for r in results if r.feasible])
+    results = [r for r in (fast.solve(_start(*rng.uniform(0.1, 0.6, 2)), ELLIPSE) for _ in range(6)) if r.feasible]
+    F = np.array([r.F for r in results])
+    L = np.array([np.linalg.cholesky(r.Q) for r in results])
+    H = np.concatenate([np.broadcast_to(np.eye(6), L.shape), F], axis=1) @ L
     assert len(H) >= 4
+    data = fast.output_data(F, L)
     for E in (ELLIPSE, np.diag([4.0, 1.0]), np.array([[2.0, 0.7], [0.7, 1.0]])):
         Le = np.linalg.cholesky(E)
         want = [max(np.linalg.norm(Le.T @ fast.C @ np.hstack([Av, Bv]) @ h, 2) ** 2 for Av, Bv in _vertex_models()) for h in H]
-        np.testing.assert_allclose(fast.output_gains(E, H), want, rtol=1e-10)
-        np.testing.assert_allclose(fast.gram_gains(E, fast.output_grams(H)), want, rtol=1e-10)
+        np.testing.assert_allclose(fast.output_gains(fast.ellipsoid_factor(E), data), want, rtol=1e-10)
+        np.testing.assert_allclose(fast.output_gains(np.broadcast_to(Le, (len(H), 2, 2)), data), want, rtol=1e-10)
+        with monkeypatch.context() as m:
+            m.setattr(fast, "_vertex_outputs", None)
+            bound = fast.output_gains(Le, fast.output_data(F, L))
+            assert np.all(bound >= np.array(want) * (1 - 1e-12))
+            np.testing.assert_array_equal(fast.output_gains(np.broadcast_to(Le, (len(H), 2, 2)), H), bound)

@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 import pursuit_env
-from baselines.rmpc import RobustMPC, default_weights
+from baselines import library_build
+from baselines.certificate import scaled_result
+from baselines.rmpc import RMPCResult, RobustMPC, default_weights
 from baselines.solution_library import LIBRARY_PATH, SolutionLibrary, SolutionSet, fingerprint, symmetries
 from baselines.tracking import SafeTracker
 
@@ -211,6 +213,40 @@ def test_a_damaged_file_is_refused(shipped, tmp_path):
     np.savez(path, **arrays)
     with pytest.raises(ValueError, match="checksum"):
         SolutionLibrary.load(shipped.rmpc, path)
+
+
+def test_the_builder_records_exactly_the_feasible_solves_through_the_hook(monkeypatch, tmp_path):
+    """``library_build.build`` on one short episode keeps every feasible solve of the run, in order (the ones over
+    the input limits by solver accuracy scaled onto them), and none of the failed ones; the result saves and loads."""
+    seen: list[RMPCResult] = []
+
+    class Observed(library_build.ReferencePursuers):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            self.rmpc.on_solve.append(seen.append)
+            real, calls = self.rmpc._solve_problem, itertools.count()
+            # every other solve fails, so the run has failures not to record
+            self.rmpc._solve_problem = lambda problem: "infeasible" if next(calls) % 2 == 0 else real(problem)
+
+    monkeypatch.setattr(library_build, "ReferencePursuers", Observed)
+    library = library_build.build((("paper", "jitter", 900000, 1, 3),))
+    feasible = [r for r in seen if r.feasible]
+    assert 1 <= len(feasible) < len(seen) and len(library) == len(feasible)
+    for r, stored in zip(feasible, library.results, strict=True):
+        usage = library.rmpc.input_usage(r)
+        if usage > 1.0:  # over the limits by the solver's accuracy: the same gain on E(Q / usage)
+            assert usage <= 1.0 + 1e-6
+            r = scaled_result(r, 1.0 / usage)
+        np.testing.assert_array_equal(stored.Q, r.Q)
+        np.testing.assert_array_equal(stored.G, r.G)
+        assert stored.gamma == r.gamma
+    assert library.rmpc.on_solve == [seen.append]  # the builder's recorder is gone
+    loaded = SolutionLibrary.load(library.rmpc, library.save(tmp_path / "built.npz"))
+    assert loaded is not None
+    for a, b in zip(_arrays(loaded), _arrays(library), strict=True):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="at least one solve"):
+        library_build.build(())
 
 
 def test_bad_arguments_name_themselves(shipped):

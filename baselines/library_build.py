@@ -1,0 +1,117 @@
+"""Build the shipped RMPC solution library (``baselines/data/rmpc_solutions.npz``) by recording solves.
+
+The reference (certified mode) runs on episodes that no test or benchmark uses (:data:`BUILD_EPISODES`), and every
+feasible solve of its robust MPC is kept, observed through ``RobustMPC.on_solve``.  Deterministic; run it after
+changing the model, the weights or the limits::
+
+    python -m baselines.library_build [--out PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import pursuit_env
+
+from .certificate import RMPCResult, scaled_result
+from .reference import ReferencePursuers
+from .rmpc import RobustMPC
+from .solution_library import LIBRARY_PATH, SolutionLibrary
+
+#: Episodes recorded by :func:`build`, in order: (scenario, evader, first seed, episodes, steps per episode).  Seeds
+#: from 900000 on are used by nothing else (tests and benchmarks use small seeds and 1000-1049, 10000-10019).  The
+#: short episodes at the end record the starts (pursuers at rest, the dummy evader up to ``r_max`` away), which
+#: every training episode begins with.
+BUILD_EPISODES: tuple[tuple[str, str, int, int, int], ...] = (
+    ("paper", "jitter", 900000, 40, 400),
+    ("paper", "random", 900100, 6, 400),
+    ("paper", "waypoints", 900200, 6, 400),
+    ("paper", "hide", 900300, 6, 400),
+    ("paper", "flee", 900400, 6, 400),
+    ("urban", "jitter", 900500, 10, 400),
+    ("urban", "hide", 900600, 3, 400),
+    ("open", "jitter", 900700, 10, 400),
+    ("paper", "jitter", 902000, 1000, 3),
+    ("urban", "jitter", 901000, 60, 3),
+    ("open", "jitter", 901100, 60, 3),
+)
+
+
+class JitterEvader:
+    """A uniformly random action every step (an untrained policy's motion), seeded by the env's reset."""
+
+    def reset(self, scenario: Any, rng: np.random.Generator) -> None:
+        self.rng = rng
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        return self.rng.uniform(-1.0, 1.0, 2).astype(np.float32)
+
+
+class SolveRecorder:
+    """A ``RobustMPC.on_solve`` observer that appends the feasible solutions of ``rmpc`` to ``solutions``.
+
+    A solution over the input limits by the solver's accuracy (``input_usage > 1``) is kept as the same gain on
+    ``E(Q / usage)``, which keeps them, so every stored solution satisfies the limits exactly.
+    """
+
+    def __init__(self, rmpc: RobustMPC, solutions: list[RMPCResult]) -> None:
+        self.rmpc = rmpc
+        self.solutions = solutions
+
+    def __call__(self, result: RMPCResult) -> None:
+        if result.feasible:
+            usage = self.rmpc.input_usage(result)
+            self.solutions.append(scaled_result(result, 1.0 / usage) if usage > 1.0 else result)
+
+
+def _run(env: Any, pursuers: ReferencePursuers, seed: int, count: int) -> None:
+    """``count`` episodes of ``pursuers`` in ``env``, seeds ``seed``, ``seed + 1``, ..."""
+    for k in range(count):
+        observations, _ = env.reset(seed=seed + k)
+        pursuers.reset()
+        while env.agents:
+            observations, *_ = env.step(pursuers({a: observations[a] for a in env.unwrapped.pursuers}))
+
+
+def build(episodes: tuple[tuple[str, str, int, int, int], ...] = BUILD_EPISODES) -> SolutionLibrary:
+    """Run the reference (certified mode, worst-case models) on ``episodes`` and keep every feasible solve.
+
+    Each group of episodes runs with the library recorded so far (with its symmetric images), so what it adds are
+    the situations that library did not cover yet.
+    """
+    solutions: list[RMPCResult] = []
+    library = None
+    for scenario, evader, seed, count, max_steps in episodes:
+        policy = JitterEvader() if evader == "jitter" else evader
+        env = pursuit_env.parallel_env(scenario, evader_policy=policy, uncertainty="worst", max_steps=max_steps)
+        pursuers = ReferencePursuers(env, library=library)
+        recorder = SolveRecorder(pursuers.rmpc, solutions)
+        pursuers.rmpc.on_solve.append(recorder)
+        _run(env, pursuers, seed, count)
+        pursuers.rmpc.on_solve.remove(recorder)
+        env.close()
+        if solutions:
+            Q, G, gamma = (np.array([getattr(r, name) for r in solutions]) for name in ("Q", "G", "gamma"))
+            library = SolutionLibrary(pursuers.rmpc, Q, G, gamma)
+    if library is None:
+        raise ValueError("episodes must not be empty and must record at least one solve")
+    return library
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description="Rebuild the shipped RMPC solution library.")
+    parser.add_argument("--out", type=Path, default=LIBRARY_PATH)
+    args = parser.parse_args(argv)
+    start = time.perf_counter()
+    library = build()
+    path = library.save(args.out)
+    print(f"{len(library)} solutions -> {path} ({path.stat().st_size / 1024:.0f} KiB) in {time.perf_counter() - start:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
