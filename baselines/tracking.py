@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from pursuit_env.checks import choice, integer
+from pursuit_env.checks import choice, flag, integer
 from pursuit_env.dynamics import UncertaintySet
 from pursuit_env.scenario import Scenario
 
@@ -151,7 +151,7 @@ class SafeTracker(Tracker):
     ) -> None:
         self.pool_size = integer("pool_size", pool_size, low=0)
         self.resolve = choice("resolve", resolve, RESOLVE_MODES)
-        self.keep_ellipse = resolve == "certified" if keep_ellipse is None else keep_ellipse
+        self.keep_ellipse = resolve == "certified" if keep_ellipse is None else flag("keep_ellipse", keep_ellipse)
         self.max_backoffs = integer("max_backoffs", max_backoffs, low=0)
         # built before Tracker.__init__ resets the episode state, which holds a pool of this controller's solutions
         self.rmpc = RobustMPC.from_uncertainty(
