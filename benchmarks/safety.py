@@ -1,24 +1,31 @@
 """Safety campaign: the reference on random maps nobody tuned for, under the harshest model draws.
 
-    python benchmarks/safety.py [--episodes 500] [--max-steps 200] [--workers 2]
+    python benchmarks/safety.py [--episodes 500] [--max-steps 200] [--workers 2] [--smoke] [--results-dir DIR]
 
 Episode ``k`` runs on ``random_scenario(k, n_zones=1 + k % 3)`` with uncertainty ``worst`` (k even) or
 ``time_varying`` (k odd) and the ``hide`` (k % 4 < 2) or ``flee`` evader, episode seed ``k``.  Prints one markdown
 table per (uncertainty, evader) and overall: pursuer-steps inside zones (must be 0), minimum clearance, fallbacks by
-kind, capture rate.  ``main`` returns the totals (the CI test runs a small slice).
+kind, capture rate, and writes them to ``benchmarks/results/safety.md`` (see ``report.py``).  ``run`` and ``main``
+return the totals (a test runs a small slice).
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
 
 import pursuit_env
 from baselines import ReferencePursuers
+from pursuit_env import checks
 from pursuit_env.scenarios import random_scenario
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # report.py beside this file, also when it is loaded by path
+import report
 
 
 def episode(k: int, max_steps: int) -> dict:
@@ -55,23 +62,22 @@ def _job(args: tuple[int, int]) -> dict:
     return episode(*args)
 
 
-def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--episodes", type=int, default=500)
-    parser.add_argument("--max-steps", type=int, default=200)
-    parser.add_argument("--workers", type=int, default=2)
-    args = parser.parse_args(argv)
+def run(episodes: int = 500, max_steps: int = 200, workers: int = 2) -> dict:
+    """Run episodes ``0 .. episodes - 1`` in ``workers`` processes, print the tables, return the overall totals."""
+    checks.integer("episodes", episodes, 1)
+    checks.integer("max_steps", max_steps, 1)
+    checks.integer("workers", workers, 1)
     start = time.perf_counter()
-    jobs = [(k, args.max_steps) for k in range(args.episodes)]
-    if args.workers > 1:
-        with ProcessPoolExecutor(args.workers) as pool:
+    jobs = [(k, max_steps) for k in range(episodes)]
+    if workers > 1:
+        with ProcessPoolExecutor(workers) as pool:
             results = list(pool.map(_job, jobs, chunksize=4))
     else:
         results = [_job(j) for j in jobs]
     wall = time.perf_counter() - start
     print(
-        f"Reference (certified re-solve) on {args.episodes} random maps, at most {args.max_steps} steps each; "
-        f"{sum(r['steps'] for r in results):,} env steps in {wall:.0f} s with {args.workers} workers\n"
+        f"Reference (certified re-solve) on {episodes} random maps, at most {max_steps} steps each; "
+        f"{sum(r['steps'] for r in results):,} env steps in {wall:.0f} s with {workers} workers\n"
     )
     print(
         "| uncertainty | evader | episodes | pursuer-steps in zones | min clearance (m) | capture rate |"
@@ -99,6 +105,14 @@ def main(argv: list[str] | None = None) -> dict:
             f"{kinds['hover']} |"
         )
     return totals["all/all"]
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--episodes", type=int, default=500)
+    parser.add_argument("--max-steps", type=int, default=200)
+    parser.add_argument("--workers", type=int, default=2)
+    return report.main(__file__, parser, run, argv, smoke={"episodes": 2, "max_steps": 20, "workers": 1})
 
 
 if __name__ == "__main__":
