@@ -1,25 +1,36 @@
 """Env stepping speed side by side with MPE2 and VMAS, in one process run (needs the ``bench`` extra).
 
-    pip install -e ".[bench]" -c constraints.txt && python benchmarks/anchors.py [--repeats 5]
+    pip install -e ".[bench]" -c constraints.txt
+    python benchmarks/anchors.py [--repeats 5] [--steps 3000] [--batched-steps 200] [--worlds 1024] [--smoke]
+                                 [--results-dir DIR]
 
-Rows (pre-sampled random actions, auto-reset included, median of ``--repeats`` timed runs):
+Rows (pre-sampled random actions, auto-reset included, median of ``--repeats`` timed runs), written to
+``benchmarks/results/anchors.md`` (see ``report.py``):
 
-- MPE2 ``simple_tag_v3`` parallel env: 1 good agent, 3 adversaries, 2 obstacles, continuous actions;
-- VMAS ``simple_tag`` on the CPU: 1 world and 1,024 worlds batched;
-- pursuit-env ``paper``: the ParallelEnv (3 pursuers + evader), and the simulation core with 1,024 worlds batched
-  (``Simulation.step`` + ``observe``, the code under ``SharedPursuersVecEnv`` / ``EvaderVecEnv``).
+- MPE2 ``simple_tag_v4`` parallel env: 1 good agent, 3 adversaries, 2 obstacles, continuous actions (``--steps``);
+- VMAS ``simple_tag`` on the CPU: 1 world (a tenth of ``--steps``) and ``--worlds`` worlds batched
+  (``--batched-steps``);
+- pursuit-env ``paper``: the ParallelEnv (3 pursuers + evader, ``--steps``), and the simulation core with ``--worlds``
+  worlds batched (``--batched-steps``; ``Simulation.step`` + ``observe``, the code under ``SharedPursuersVecEnv`` /
+  ``EvaderVecEnv``).
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 import pursuit_env
+from pursuit_env import checks
 from pursuit_env.simulator import Simulation
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # report.py beside this file, also when it is loaded by path
+import report
 
 
 def time_parallel(env, steps: int, low: float, seed: int = 0) -> float:
@@ -36,9 +47,9 @@ def time_parallel(env, steps: int, low: float, seed: int = 0) -> float:
 
 
 def mpe2_parallel(steps: int) -> float:
-    from mpe2 import simple_tag_v3
+    from mpe2 import simple_tag_v4
 
-    env = simple_tag_v3.parallel_env(num_good=1, num_adversaries=3, num_obstacles=2, continuous_actions=True, max_cycles=200)
+    env = simple_tag_v4.parallel_env(num_good=1, num_adversaries=3, num_obstacles=2, continuous_actions=True, max_cycles=200)
     return time_parallel(env, steps, low=0.0)  # MPE's continuous actions live in [0, 1]
 
 
@@ -80,29 +91,38 @@ def ours_batched(steps: int, n_worlds: int) -> float:
     return steps * n_worlds / (time.perf_counter() - start)
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--steps", type=int, default=3000, help="steps of the single envs")
-    parser.add_argument("--batched-steps", type=int, default=200, help="steps of the 1,024-world runs")
-    args = parser.parse_args(argv)
+def run(repeats: int = 5, steps: int = 3000, batched_steps: int = 200, worlds: int = 1024) -> None:
+    """Print the table: each row's median rate over ``repeats`` runs, and its ratio to MPE2 and to batched VMAS."""
+    checks.integer("repeats", repeats, 1)
+    checks.integer("steps", steps, 1)
+    checks.integer("batched_steps", batched_steps, 1)
+    checks.integer("worlds", worlds, 1)
     rows = [
-        ("MPE2 simple_tag_v3, parallel, 4 agents", 4, lambda: mpe2_parallel(args.steps)),
-        ("VMAS simple_tag, CPU, 1 world", 4, lambda: vmas_batched(max(100, args.steps // 10), 1)),
-        ("VMAS simple_tag, CPU, 1,024 worlds", 4, lambda: vmas_batched(args.batched_steps, 1024)),
-        ("pursuit-env paper, ParallelEnv, 4 agents", 4, lambda: ours_parallel(args.steps)),
-        ("pursuit-env paper, core, 1,024 worlds", 4, lambda: ours_batched(args.batched_steps, 1024)),
+        ("MPE2 simple_tag_v4, parallel, 4 agents", 4, lambda: mpe2_parallel(steps)),
+        ("VMAS simple_tag, CPU, 1 world", 4, lambda: vmas_batched(max(1, steps // 10), 1)),
+        (f"VMAS simple_tag, CPU, {worlds:,} worlds", 4, lambda: vmas_batched(batched_steps, worlds)),
+        ("pursuit-env paper, ParallelEnv, 4 agents", 4, lambda: ours_parallel(steps)),
+        (f"pursuit-env paper, core, {worlds:,} worlds", 4, lambda: ours_batched(batched_steps, worlds)),
     ]
     results = {}
-    for name, agents, run in rows:
-        results[name] = (statistics.median(run() for _ in range(args.repeats)), agents)
+    for name, agents, measure in rows:
+        results[name] = (statistics.median(measure() for _ in range(repeats)), agents)
     mpe = results[rows[0][0]][0]
     vmas_batch = results[rows[2][0]][0]
-    print(f"Median of {args.repeats} runs, pre-sampled random actions, one process\n")
-    print("| env | world-steps/s | agent-steps/s | vs MPE2 | vs VMAS 1,024 |")
+    print(f"Median of {repeats} runs, pre-sampled random actions, one process\n")
+    print(f"| env | world-steps/s | agent-steps/s | vs MPE2 | vs VMAS {worlds:,} |")
     print("|---|---|---|---|---|")
     for name, (rate, agents) in results.items():
         print(f"| {name} | {rate:,.0f} | {rate * agents:,.0f} | {rate / mpe:.2f}x | {rate / vmas_batch:.2f}x |")
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--steps", type=int, default=3000, help="steps of the single envs (VMAS on 1 world: a tenth)")
+    parser.add_argument("--batched-steps", type=int, default=200, help="steps of the batched runs")
+    parser.add_argument("--worlds", type=int, default=1024, help="worlds of the batched runs")
+    report.main(__file__, parser, run, argv, smoke={"repeats": 1, "steps": 20, "batched_steps": 5, "worlds": 8})
 
 
 if __name__ == "__main__":

@@ -1,13 +1,15 @@
 """Reference controller cost per env step, split by stage, and the real-time factor.
 
     python benchmarks/controller.py [--episodes 3] [--steps 300] [--evaders waypoints hide] [--skip-formulations]
+                                    [--smoke] [--results-dir DIR]
 
 Table 1: for each re-solve mode and evader, the controller's wall time per env step (3 pursuers) split into
 coverage (reachable set, Lloyd, Hungarian, projection), planning (Algorithm 1 without its SDPs), the safety-ellipsoid
 SDPs, and the RMPC; RMPC solves per step; the real-time factor dt / (time per step); pursuer-steps inside zones; and
 the episodes that ended in a capture, with the mean time to it.  Episode ``k`` uses seed ``k`` in every row, so the
-two re-solve modes meet the same worlds.  Table 2 (from
-``benchmarks/rmpc.py``): the fast (scalar multiplier), paper and vertex formulations for n_delta = 2, 4, 6, 8.
+two re-solve modes meet the same worlds.  Table 2 (``benchmarks/rmpc.py --quick``): the fast (scalar multiplier),
+paper and vertex formulations for n_delta = 2, 4, 6, 8.  Both are written to ``benchmarks/results/controller.md`` (see
+``report.py``).
 """
 
 from __future__ import annotations
@@ -21,6 +23,11 @@ import numpy as np
 
 import pursuit_env
 from baselines import ReferencePursuers
+from pursuit_env import checks
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # report.py beside this file, also when it is loaded by path
+import report
+import rmpc as rmpc_benchmark
 
 
 def profile(resolve: str, evader: str, episodes: int, steps: int) -> dict[str, float]:
@@ -79,15 +86,14 @@ def profile(resolve: str, evader: str, episodes: int, steps: int) -> dict[str, f
     }
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--episodes", type=int, default=3)
-    parser.add_argument("--steps", type=int, default=300)
-    parser.add_argument("--evaders", nargs="+", default=["waypoints", "hide"])
-    parser.add_argument("--skip-formulations", action="store_true", help="only the per-stage table")
-    args = parser.parse_args(argv)
+def run(
+    episodes: int = 3, steps: int = 300, evaders: tuple[str, ...] = ("waypoints", "hide"), skip_formulations: bool = False
+) -> None:
+    """Print Table 1 (a row per re-solve mode and evader) and, unless ``skip_formulations``, Table 2."""
+    checks.integer("episodes", episodes, 1)
+    checks.integer("steps", steps, 1)
     print(
-        f"Reference controller on `paper`, 3 pursuers, {args.episodes} episodes x {args.steps} steps per row "
+        f"Reference controller on `paper`, 3 pursuers, {episodes} episodes x {steps} steps per row "
         "(ms per env step, all pursuers)\n"
     )
     print(
@@ -96,19 +102,26 @@ def main(argv: list[str] | None = None) -> None:
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for resolve in ("every_step", "certified"):
-        for evader in args.evaders:
-            r = profile(resolve, evader, args.episodes, args.steps)
+        for evader in evaders:
+            r = profile(resolve, evader, episodes, steps)
             print(
                 f"| {resolve} | {evader} | {r['coverage_ms']:.2f} | {r['plan_ms']:.2f} | {r['sdp_ms']:.2f} | "
                 f"{r['rmpc_ms']:.2f} | {r['total_ms']:.1f} | {r['p95_ms']:.1f} | {r['solves_per_step']:.2f} | "
                 f"{r['realtime']:.2f} | {r['violations']} | {r['captures']}/{r['episodes']} | {r['capture_time']} |"
             )
-    if not args.skip_formulations:
+    if not skip_formulations:
         print()
-        sys.path.insert(0, str(Path(__file__).parent))
-        import rmpc as rmpc_benchmark
+        rmpc_benchmark.run(quick=True)
 
-        rmpc_benchmark.main(["--quick"])
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--episodes", type=int, default=3)
+    parser.add_argument("--steps", type=int, default=300)
+    parser.add_argument("--evaders", nargs="+", default=["waypoints", "hide"])
+    parser.add_argument("--skip-formulations", action="store_true", help="only the per-stage table")
+    smoke = {"episodes": 1, "steps": 20, "evaders": ["hide"], "skip_formulations": True}
+    report.main(__file__, parser, run, argv, smoke=smoke)
 
 
 if __name__ == "__main__":

@@ -1,25 +1,34 @@
 """The reference's coverage rule against the other rules, on the same seeded episodes.
 
     python benchmarks/coverage_comparison.py [--episodes 50] [--seed 0] [--max-steps 400] [--uncertainty worst]
-                                             [--workers 2] [--policies NAME ...] [--evaders NAME ...]
+                                             [--workers 2] [--chunk 5] [--json PATH] [--policies NAME ...]
+                                             [--evaders NAME ...] [--smoke] [--results-dir DIR]
 
 For each evader (`waypoints`, `hide`) and each pursuer policy (`reference`, `reference_lloyd`, `reference_paper`,
 `entry_hover`, `uniform_perimeter`, which share the planner and the RMPC and differ only while the evader hides), runs
-``--episodes`` episodes with seeds ``--seed``.. through ``train.evaluate`` and prints one markdown table of the
-aggregates.  Episodes run in ``--workers`` processes (the results do not depend on it).
+``--episodes`` episodes with seeds ``--seed``.. through ``train.evaluate``, prints one markdown table of the
+aggregates and one of the paired differences, and writes them to ``benchmarks/results/coverage_comparison.md`` (see
+``report.py``).  Episodes run in ``--workers`` processes, ``--chunk`` episodes per job (the results do not depend on
+either).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
+from pursuit_env import checks
 from train.evaluate import evaluate
+from train.metrics import aggregate
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # report.py beside this file, also when it is loaded by path
+import report
 
 POLICIES = ("reference", "reference_lloyd", "reference_paper", "entry_hover", "uniform_perimeter")
 EVADERS = ("waypoints", "hide")
@@ -27,43 +36,50 @@ EVADERS = ("waypoints", "hide")
 
 def _chunk(job: tuple[str, str, str, int, int, int]) -> list[dict]:
     pursuers, evader, uncertainty, seed, episodes, max_steps = job
-    report, _ = evaluate(pursuers, evader, "paper", uncertainty=uncertainty, seed=seed, episodes=episodes, max_steps=max_steps)
-    return report["episodes"]
+    evaluation, _ = evaluate(
+        pursuers, evader, "paper", uncertainty=uncertainty, seed=seed, episodes=episodes, max_steps=max_steps
+    )
+    return evaluation["episodes"]
 
 
-def main(argv: list[str] | None = None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--episodes", type=int, default=50)
-    parser.add_argument("--max-steps", type=int, default=400)
-    parser.add_argument("--uncertainty", default="worst")
-    parser.add_argument("--seed", type=int, default=0, help="first seed (episodes use seed, seed + 1, ...)")
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--chunk", type=int, default=5, help="episodes per job")
-    parser.add_argument("--json", type=Path, default=None)
-    parser.add_argument("--policies", nargs="+", default=list(POLICIES), help="pursuer policies to compare")
-    parser.add_argument("--evaders", nargs="+", default=list(EVADERS), choices=EVADERS, help="scripted evaders to run")
-    args = parser.parse_args(argv)
-    from train.metrics import aggregate
-
+def run(
+    episodes: int = 50,
+    max_steps: int = 400,
+    uncertainty: str = "worst",
+    seed: int = 0,
+    workers: int = 2,
+    chunk: int = 5,
+    json_path: Path | None = None,
+    policies: tuple[str, ...] = POLICIES,
+    evaders: tuple[str, ...] = EVADERS,
+) -> dict:
+    """Run every (evader, policy) pair, print both tables, return the aggregates by ``evader/policy`` (and the paired
+    differences by ``evader/reference-other``); ``json_path`` also writes that dict to a file."""
+    checks.integer("episodes", episodes, 1)
+    checks.integer("max_steps", max_steps, 1)
+    checks.integer("workers", workers, 1)
+    checks.integer("chunk", chunk, 1)
+    for evader in evaders:
+        checks.choice("evaders", evader, EVADERS)
     jobs = [
-        (p, e, args.uncertainty, args.seed + s, min(args.chunk, args.episodes - s), args.max_steps)
-        for e in args.evaders
-        for p in args.policies
-        for s in range(0, args.episodes, args.chunk)
+        (p, e, uncertainty, seed + s, min(chunk, episodes - s), max_steps)
+        for e in evaders
+        for p in policies
+        for s in range(0, episodes, chunk)
     ]
     start = time.perf_counter()
-    if args.workers > 1:
-        with ProcessPoolExecutor(args.workers) as pool:
+    if workers > 1:
+        with ProcessPoolExecutor(workers) as pool:
             chunks = list(pool.map(_chunk, jobs))
     else:
         chunks = [_chunk(job) for job in jobs]
     results: dict[tuple[str, str], list[dict]] = {}
-    for job, episodes in zip(jobs, chunks, strict=True):
-        results.setdefault((job[1], job[0]), []).extend(episodes)
+    for job, done in zip(jobs, chunks, strict=True):
+        results.setdefault((job[1], job[0]), []).extend(done)
     print(
-        f"`paper`, uncertainty `{args.uncertainty}`, {args.episodes} episodes "
-        f"(seeds {args.seed}..{args.seed + args.episodes - 1}) of at most {args.max_steps} steps per row; "
-        f"wall time {time.perf_counter() - start:.0f} s with {args.workers} workers\n"
+        f"`paper`, uncertainty `{uncertainty}`, {episodes} episodes "
+        f"(seeds {seed}..{seed + episodes - 1}) of at most {max_steps} steps per row; "
+        f"wall time {time.perf_counter() - start:.0f} s with {workers} workers\n"
     )
     print(
         "| evader | pursuers | capture rate | mean time to capture (s) | pursuer-steps in zones | min clearance (m) |"
@@ -72,10 +88,10 @@ def main(argv: list[str] | None = None) -> dict:
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     table = {}
-    for (evader, pursuers), episodes in results.items():
-        a = aggregate(episodes)
+    for (evader, pursuers), done in results.items():
+        a = aggregate(done)
         table[f"{evader}/{pursuers}"] = a
-        emergences = sum(e["emergences"] for e in episodes)
+        emergences = sum(e["emergences"] for e in done)
         print(
             f"| {evader} | {pursuers} | {a['capture_rate']:.2f} | {_f(a['mean_time_to_capture'], 1)} | "
             f"{a['zone_violations']} | {_f(a['min_clearance'], 3)} | {_f(a['mean_hidden_distance'], 3)} | "
@@ -88,9 +104,9 @@ def main(argv: list[str] | None = None) -> dict:
     )
     print("| evader | other | episodes | difference (m) | standard error (m) |")
     print("|---|---|---|---|---|")
-    for evader in args.evaders:
+    for evader in evaders:
         mine = _by_seed(results.get((evader, "reference"), []))
-        for other in args.policies:
+        for other in policies:
             if other == "reference" or (evader, other) not in results:
                 continue
             theirs = _by_seed(results[(evader, other)])
@@ -100,9 +116,26 @@ def main(argv: list[str] | None = None) -> dict:
                 paired = {"episodes": int(diff.size), "difference": float(diff.mean()), "se": float(se)}
                 table[f"{evader}/reference-{other}"] = paired
                 print(f"| {evader} | {other} | {diff.size} | {diff.mean():+.3f} | {se:.3f} |")
-    if args.json is not None:
-        args.json.write_text(json.dumps(table, indent=2))
+    if json_path is not None:
+        Path(json_path).write_text(json.dumps(table, indent=2))
     return table
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--episodes", type=int, default=50)
+    parser.add_argument("--max-steps", type=int, default=400)
+    parser.add_argument("--uncertainty", default="worst")
+    parser.add_argument("--seed", type=int, default=0, help="first seed (episodes use seed, seed + 1, ...)")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--chunk", type=int, default=5, help="episodes per job")
+    parser.add_argument(
+        "--json", dest="json_path", type=Path, default=None, help="also write the aggregates to this JSON file"
+    )
+    parser.add_argument("--policies", nargs="+", default=list(POLICIES), help="pursuer policies to compare")
+    parser.add_argument("--evaders", nargs="+", default=list(EVADERS), choices=EVADERS, help="scripted evaders to run")
+    smoke = {"episodes": 1, "max_steps": 20, "workers": 1, "chunk": 1, "policies": ["reference", "uniform_perimeter"]}
+    return report.main(__file__, parser, run, argv, smoke=smoke)
 
 
 def _by_seed(episodes: list[dict]) -> dict[int, float]:

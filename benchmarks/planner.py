@@ -1,14 +1,15 @@
 """Per-call times of the reference strategy's geometry: Lloyd's CVT, the safety-ellipsoid SDP and Algorithm 1.
 
-    python benchmarks/planner.py [--calls 40] [--seed 0]
+    python benchmarks/planner.py [--calls 40] [--seed 0] [--max-pursuers 8] [--smoke] [--results-dir DIR]
 
-Prints one markdown table of per-call wall times (median and 90th percentile over ``--calls`` calls, in ms) on the
+Prints one markdown table of per-call wall times (median and 90th percentile over ``--calls`` calls, in ms), written
+to ``benchmarks/results/planner.md`` (see ``report.py``), on the
 test geometry: an asymmetric U and an L in the paper's 5 m x 4 m arena, the paper's r_min = 0.15 m, r_max = 1 m,
 eps = 0.05, evader speed 0.25 m/s and dt = 0.1 s.
 
-* ``centroidal_voronoi`` cold: from the pursuers' positions (outside the zone) to tol = 1e-4 m, on the reachable set
-  6 s after entry (it covers most of the U); warm: from the previous step's result after the set grew for one dt,
-  which is how a controller calls it every step.
+* ``centroidal_voronoi`` for n = 3 .. ``--max-pursuers`` points, cold: from the pursuers' positions (outside the
+  zone) to tol = 1e-4 m, on the reachable set 6 s after entry (it covers most of the U); warm: from the previous
+  step's result after the set grew for one dt, which is how a controller calls it every step.
 * ``safety_ellipsoid`` built once: the cached, compiled DPP problem re-solved with new parameters; rebuilt: a new
   ``SafetyEllipsoidSDP`` (cvxpy problem construction and compilation) for every call.
 * ``plan``: ``Planner.plan`` on random pursuer positions (free space) and random targets in the arena ("chase") or
@@ -20,8 +21,10 @@ from __future__ import annotations
 import argparse
 import math
 import statistics
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import shapely
@@ -31,6 +34,10 @@ from baselines.coverage import centroidal_voronoi, lloyd_steps, reachable_set
 from baselines.ellipsoid_sdp import SafetyEllipsoidSDP, safety_ellipsoid
 from baselines.planner import Planner
 from baselines.zone_queries import sample_boundary
+from pursuit_env import checks
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # report.py beside this file, also when it is loaded by path
+import report
 
 # The geometry of tests/geometry_shapes.py: an asymmetric U opening upwards and an L, in a 5 m x 4 m arena.
 ARENA_LO, ARENA_HI = np.array([-2.5, -2.0]), np.array([2.5, 2.0])
@@ -92,11 +99,11 @@ def steps_to_converge(region: shapely.Geometry, start: np.ndarray, tol: float = 
     return 500
 
 
-def bench_voronoi(calls: int, rng: np.random.Generator) -> None:
+def bench_voronoi(calls: int, rng: np.random.Generator, max_pursuers: int = 8) -> None:
     region = reachable_set(U_ZONE, ENTRY, SPEED, 6.0)
     grown = reachable_set(U_ZONE, ENTRY, SPEED, 6.0 + DT)
-    for n in range(3, 9):
-        starts = [free_points(n, rng) for _ in range(max(5, calls // 4))]
+    for n in range(3, max_pursuers + 1):
+        starts = [free_points(n, rng) for _ in range(max(1, calls // 4))]
         iters = [steps_to_converge(region, s) for s in starts]
         cold = timed([lambda s=s: centroidal_voronoi(region, s, max_iter=500, tol=1e-4) for s in starts])
         per_step = statistics.median(t / k for t, k in zip(cold, iters, strict=True))
@@ -124,7 +131,7 @@ def bench_sdp(calls: int, rng: np.random.Generator) -> None:
     note = f"{min(n_samples)}-{max(n_samples)} samples, {feasible}/{len(cases)} feasible"
     once = timed([lambda c=c: safety_ellipsoid(c[0], c[1], c[2], R_MIN, R_MAX, EPS) for c in cases])
     row("safety_ellipsoid", "built once (DPP re-solve)", once, note)
-    rebuilt = timed([lambda c=c: SafetyEllipsoidSDP(128, R_MIN, R_MAX, EPS).solve(*c) for c in cases[: max(5, calls // 2)]])
+    rebuilt = timed([lambda c=c: SafetyEllipsoidSDP(128, R_MIN, R_MAX, EPS).solve(*c) for c in cases[: max(1, calls // 2)]])
     row("safety_ellipsoid", "rebuilt every call", rebuilt, "new problem + compile + solve")
     e = np.array([0.0, 1.6])
     free = timed([lambda: safety_ellipsoid(e, e + np.array([0.3, -0.2]), np.zeros((0, 2)))] * calls)
@@ -147,20 +154,27 @@ def bench_plan(calls: int, rng: np.random.Generator) -> None:
             row("plan", f"{label}, {case}", times, f"{fallbacks}/{len(results)} fallbacks")
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--calls", type=int, default=40, help="calls per row (about; some rows use fewer)")
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
-    rng = np.random.default_rng(args.seed)
+def run(calls: int = 40, seed: int = 0, max_pursuers: int = 8) -> None:
+    """Print the table: Lloyd's CVT for 3 .. ``max_pursuers`` points, the SDP, then ``Planner`` and ``plan``."""
+    checks.integer("calls", calls, 1)
+    checks.integer("max_pursuers", max_pursuers, 3)
+    rng = np.random.default_rng(seed)
     safety_ellipsoid(np.zeros(2), np.zeros(2), np.zeros((0, 2)))  # warm the cvxpy import and the first compile
     print(f"shapely {shapely.__version__}, GEOS {'.'.join(map(str, shapely.geos_version))}; times in ms")
     print()
     print("| function | case | median ms | p90 ms | calls | note |")
     print("|---|---|---|---|---|---|")
-    bench_voronoi(args.calls, rng)
-    bench_sdp(args.calls, rng)
-    bench_plan(args.calls, rng)
+    bench_voronoi(calls, rng, max_pursuers)
+    bench_sdp(calls, rng)
+    bench_plan(calls, rng)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--calls", type=int, default=40, help="calls per row (about; some rows use fewer)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--max-pursuers", type=int, default=8, help="the largest point count of the CVT rows (from 3)")
+    report.main(__file__, parser, run, argv, smoke={"calls": 2, "max_pursuers": 3})
 
 
 if __name__ == "__main__":

@@ -1,6 +1,8 @@
 """Robust MPC formulations compared: time per solve and gamma, fast (scalar multipliers) vs paper (Z_l) vs vertex.
 
     python benchmarks/rmpc.py [--quick] [--repeats N] [--no-limits] [--no-ellipse] [--solver CLARABEL]
+                              [--n-delta 2 4 6 8] [--speedup-n-delta 6] [--paper-solves N] [--fast-solves N]
+                              [--smoke] [--results-dir DIR]
 
 The problem is the reference agent's: the quadrotor of eq. (6) at T_s = 0.1 s, ``default_weights()``, the
 scenario's input limits (|dU|, roll, pitch <= 0.3) and a safety ellipse with semi-axes 1.0 m and 0.5 m rotated by
@@ -16,12 +18,14 @@ Uncertain entries of ``[A | B]`` for each n_delta (bounds as in the env: 5 % on 
 * 8: + cross-couplings ``B[3, 1]`` (roll -> vx) and ``B[4, 2]`` (pitch -> vy), nominally 0, bound ``0.05 g T_s``
   (a yaw misalignment of about 3 deg).
 
-Table 1 (the agent's problem; ``--no-limits`` / ``--no-ellipse`` drop parts of it) gives, per n_delta and
+Both tables are written to ``benchmarks/results/rmpc.md`` (see ``report.py``).  Table 1 (the agent's problem;
+``--no-limits`` / ``--no-ellipse`` drop parts of it) gives, per n_delta (``--n-delta``) and
 formulation, the PSD cones, the median time per solve (the controller's ``solve_time``: parameter update, cvxpy and
 the solver, on the compiled problem) over the states and its ratio to the paper form, the first solve (which
 includes cvxpy's compilation), the solver's iterations on the last solve, gamma for the first state, and the largest
 relative gamma difference to the paper form over the states.  Table 2: the speed-up of fast vs paper on the default
-n_delta = 6 set (median of 7 paper and 40 fast solves; 3 and 10 with ``--quick``), for Theorem 1 alone and for the
+n_delta = 6 set (``--speedup-n-delta``; median of 7 paper and 40 fast solves, 3 and 10 with ``--quick``, or
+``--paper-solves`` and ``--fast-solves``), for Theorem 1 alone and for the
 agent's problem, with both formulations on our fast-form Clarabel settings (``FAST_CLARABEL_SETTINGS``) and both
 on Clarabel's own defaults (Table 1 runs each formulation on its default: ours for fast, Clarabel's for the others),
 and the
@@ -33,13 +37,19 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import cvxpy as cp
 import numpy as np
 
 from baselines.rmpc import FAST_CLARABEL_SETTINGS, RobustMPC, default_weights
+from pursuit_env import checks
 from pursuit_env.dynamics import UncertaintySet, quadrotor_model
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # report.py beside this file, also when it is loaded by path
+import report
 
 DT = 0.1
 G = 9.81
@@ -135,7 +145,7 @@ def table_formulations(args: argparse.Namespace, E: np.ndarray | None) -> None:
         "paper / this time | solver iterations (last) | gamma (state 0) | max rel. gamma diff vs paper | statuses |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for n_delta in (2, 4, 6, 8):
+    for n_delta in args.n_deltas:
         cells = {}
         for formulation in ("paper", "fast", "vertex"):
             n = repeats[formulation]
@@ -167,8 +177,7 @@ def _median_times(ctl: RobustMPC, xs: np.ndarray, E: np.ndarray | None) -> tuple
 
 
 def table_speedup(args: argparse.Namespace) -> None:
-    n_paper = 3 if args.quick else 7
-    n_fast = 10 if args.quick else 40
+    n_paper, n_fast, n_delta = args.paper_solves, args.fast_solves, args.speedup_n_delta
     xs = states(max(n_paper, n_fast) + 1, seed=100)
     settings: dict[str, dict[str, object] | None] = {"ours": dict(FAST_CLARABEL_SETTINGS)}
     if args.solver.upper() == "CLARABEL":
@@ -183,8 +192,8 @@ def table_speedup(args: argparse.Namespace) -> None:
         walls = {}
         for name, options in settings.items():
             args_p = argparse.Namespace(**{**vars(args), "no_limits": not limits})
-            wp, sp, gp = _median_times(controller(6, "paper", args_p, options), xs[: n_paper + 1], E)
-            wf, sf, gf = _median_times(controller(6, "fast", args_p, options), xs[: n_fast + 1], E)
+            wp, sp, gp = _median_times(controller(n_delta, "paper", args_p, options), xs[: n_paper + 1], E)
+            wf, sf, gf = _median_times(controller(n_delta, "fast", args_p, options), xs[: n_fast + 1], E)
             walls[name] = (wp, wf)
             finite = [(a, b) for a, b in zip(gf[:n_paper], gp, strict=True) if np.isfinite(a) and np.isfinite(b)]
             diff = max((abs(a / b - 1) for a, b in finite), default=float("nan"))
@@ -217,6 +226,49 @@ def _clarabel_defaults() -> dict[str, object]:
     return {k: getattr(d, k) for k in FAST_CLARABEL_SETTINGS}
 
 
+def run(
+    quick: bool = False,
+    repeats: int | None = None,
+    no_limits: bool = False,
+    no_ellipse: bool = False,
+    solver: str = "CLARABEL",
+    n_deltas: tuple[int, ...] = (2, 4, 6, 8),
+    speedup_n_delta: int = 6,
+    paper_solves: int | None = None,
+    fast_solves: int | None = None,
+) -> None:
+    """Print Table 1 (``n_deltas``) and Table 2 (``speedup_n_delta``); ``None`` sizes follow ``quick``."""
+    repeats = checks.integer("repeats", (1 if quick else 3) if repeats is None else repeats, 1)
+    paper_solves = checks.integer("paper_solves", (3 if quick else 7) if paper_solves is None else paper_solves, 1)
+    fast_solves = checks.integer("fast_solves", (10 if quick else 40) if fast_solves is None else fast_solves, 1)
+    for n in n_deltas:
+        checks.choice("n_deltas", n, sorted(ENTRY_SETS))
+    checks.choice("speedup_n_delta", speedup_n_delta, sorted(ENTRY_SETS))
+    args = argparse.Namespace(
+        quick=quick,
+        repeats=repeats,
+        no_limits=no_limits,
+        solver=solver,
+        n_deltas=tuple(n_deltas),
+        speedup_n_delta=speedup_n_delta,
+        paper_solves=paper_solves,
+        fast_solves=fast_solves,
+    )
+    E = None if no_ellipse else ellipse()
+    t0 = time.perf_counter()
+    print(
+        f"RMPC formulations, solver {solver}, input limits {'off' if no_limits else 'on'}, "
+        f"output constraint {'off' if no_ellipse else 'on'}\n"
+    )
+    table_formulations(args, E)
+    print(
+        f"\nSpeed-up of fast vs paper on the n_delta = {speedup_n_delta} problem (median time per solve, wall and solver "
+        "only)\n"
+    )
+    table_speedup(args)
+    print(f"\n(total {time.perf_counter() - t0:.0f} s)")
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer states per cell (about 1 minute instead of 3)")
@@ -224,21 +276,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--no-limits", action="store_true", help="without the input-limit LMI")
     parser.add_argument("--no-ellipse", action="store_true", help="without Proposition 2's output constraint")
     parser.add_argument("--solver", default="CLARABEL")
-    args = parser.parse_args(argv)
-    if args.repeats is None:
-        args.repeats = 1 if args.quick else 3
-    if args.repeats < 1:
-        parser.error("--repeats must be >= 1")
-    E = None if args.no_ellipse else ellipse()
-    t0 = time.perf_counter()
-    print(
-        f"RMPC formulations, solver {args.solver}, input limits {'off' if args.no_limits else 'on'}, "
-        f"output constraint {'off' if args.no_ellipse else 'on'}\n"
-    )
-    table_formulations(args, E)
-    print("\nSpeed-up of fast vs paper on the default n_delta = 6 problem (median time per solve, wall and solver only)\n")
-    table_speedup(args)
-    print(f"\n(total {time.perf_counter() - t0:.0f} s)")
+    parser.add_argument("--n-delta", dest="n_deltas", type=int, nargs="+", default=[2, 4, 6, 8], help="rows of Table 1")
+    parser.add_argument("--speedup-n-delta", type=int, default=6, help="the uncertainty set of Table 2")
+    parser.add_argument("--paper-solves", type=int, default=None, help="timed paper-form solves in Table 2 (7, quick 3)")
+    parser.add_argument("--fast-solves", type=int, default=None, help="timed fast-form solves in Table 2 (40, quick 10)")
+    smoke = {"repeats": 1, "n_deltas": [2], "speedup_n_delta": 2, "paper_solves": 1, "fast_solves": 1}
+    report.main(__file__, parser, run, argv, smoke=smoke)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """PPO training speed against each opponent (env steps per second of ``model.learn``, rollouts and updates).
 
-    python benchmarks/training.py [--steps 2048] [--quick] [--repeats 1] [--opponents NAME ...]
+    python benchmarks/training.py [--steps 2048] [--quick] [--repeats 1] [--opponents NAME ...] [--smoke]
+                                  [--results-dir DIR]
 
 Rows: the evader learning against each pursuer policy (``EvaderEnv`` copies in ``SubprocVecEnv`` workers, or one
 process; against the reference also four workers on the two cores, which smooths the lock-step stalls), and the
@@ -8,18 +9,24 @@ pursuers learning with parameter sharing (``SharedPursuersVecEnv``; a step there
 step counts n).  Torch runs one thread per process.  Each row first learns for one rollout
 (not timed: worker start-up, the first compilation of the cvxpy problems), then times ``model.learn`` over the
 steps that follow (rollouts and updates, as in a long run).  With ``--repeats N`` each row is measured N times (a
-fresh model and fresh workers each time) and the median is printed, with the range.
+fresh model and fresh workers each time) and the median is printed, with the range.  The table is written to
+``benchmarks/results/training.md`` (see ``report.py``).
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
 
+from pursuit_env import checks
 from train.cli import build_env
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # report.py beside this file, also when it is loaded by path
+import report
 
 
 def measure(side: str, opponent: str, n_envs: int, steps: int, action_mode: str = "direct", subprocess: bool = True) -> float:
@@ -42,16 +49,11 @@ def measure(side: str, opponent: str, n_envs: int, steps: int, action_mode: str 
             venv.close()
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--steps", type=int, default=2048)
-    parser.add_argument("--quick", action="store_true", help="a quarter of the steps")
-    parser.add_argument("--repeats", type=int, default=1, help="measurements per row (the median is printed)")
-    parser.add_argument("--opponents", nargs="+", default=None, help="only the rows against these opponents")
-    args = parser.parse_args(argv)
-    if args.repeats < 1:
-        raise SystemExit(f"--repeats must be >= 1, got {args.repeats}")
-    steps = args.steps // 4 if args.quick else args.steps
+def run(steps: int = 2048, quick: bool = False, repeats: int = 1, opponents: tuple[str, ...] | None = None) -> None:
+    """Print the table: a row per (learner, opponent, worlds, processes, action mode); ``opponents`` picks rows."""
+    checks.integer("steps", steps, 1)
+    checks.integer("repeats", repeats, 1)
+    steps = steps // 4 if quick else steps
     rows = [
         ("evader", "greedy", 2, "direct", True),
         ("evader", "greedy", 1, "direct", False),
@@ -66,13 +68,22 @@ def main(argv: list[str] | None = None) -> None:
     print("| learner | opponent | worlds | processes | action mode | env steps/s | range (runs) |")
     print("|---|---|---|---|---|---|---|")
     for side, opponent, n_envs, mode, subprocess in rows:
-        if args.opponents is not None and opponent not in args.opponents:
+        if opponents is not None and opponent not in opponents:
             continue
-        budget = steps if opponent != "nominal_mpc" and mode == "direct" else max(256, steps // 4)
-        rates = [measure(side, opponent, n_envs, budget, mode, subprocess) for _ in range(args.repeats)]
+        budget = steps if opponent != "nominal_mpc" and mode == "direct" else max(min(256, steps), steps // 4)
+        rates = [measure(side, opponent, n_envs, budget, mode, subprocess) for _ in range(repeats)]
         processes = n_envs if subprocess and side == "evader" and n_envs > 1 else 1
         spread = f"{min(rates):,.0f}-{max(rates):,.0f} ({len(rates)})"
         print(f"| {side} | {opponent} | {n_envs} | {processes} | {mode} | {statistics.median(rates):,.0f} | {spread} |")
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=2048)
+    parser.add_argument("--quick", action="store_true", help="a quarter of the steps")
+    parser.add_argument("--repeats", type=int, default=1, help="measurements per row (the median is printed)")
+    parser.add_argument("--opponents", nargs="+", default=None, help="only the rows against these opponents")
+    report.main(__file__, parser, run, argv, smoke={"steps": 32, "opponents": ["greedy", "hide"]})
 
 
 if __name__ == "__main__":

@@ -1,0 +1,132 @@
+"""Every script in ``benchmarks/`` runs at its ``--smoke`` size and writes its stamped results file, so none can rot.
+
+The scripts are found by a glob, so a new one is covered without being listed here.  Each runs in a subprocess of
+this interpreter from the repository root, with the root first on ``PYTHONPATH`` (so that it imports this checkout,
+not another install of the packages), and writes to a temporary folder: the committed ``benchmarks/results/`` is
+never touched.  ``anchors.py`` needs the ``bench`` extra (MPE2, VMAS), which the test command installs.
+"""
+
+import argparse
+import importlib.util
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+BENCHMARKS = ROOT / "benchmarks"
+SCRIPTS = sorted(path for path in BENCHMARKS.glob("*.py") if path.name != "report.py")
+STAMP = {
+    "date (UTC)": r"\d{4}-\d\d-\d\d \d\d:\d\d",
+    "commit": r"[0-9a-f]{7,40}(\+dirty)?|unknown",
+    "cores": r"\d+ \(os\.cpu_count\(\)\)(, \d+ usable \(os\.sched_getaffinity\))?",
+    "versions": r"Python \d+\.\d+\.\d+\S*, numpy \d+\.\d+\S*",
+    "platform": r".+",
+    "command": r"`.+`",
+    "wall time": r"\d+ s",
+}
+
+
+def _load(name):
+    spec = importlib.util.spec_from_file_location(f"benchmarks_{name}", BENCHMARKS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
+
+
+def _stamp(text):
+    """The ``- key: value`` lines of a results file, as a dict."""
+    return dict(re.findall(r"^- ([^:\n]+): (.*)$", text, flags=re.MULTILINE))
+
+
+def test_the_glob_finds_the_scripts():
+    assert {"anchors", "env_step", "rmpc", "training"} <= {path.stem for path in SCRIPTS}
+
+
+@pytest.mark.parametrize("script", SCRIPTS, ids=lambda path: path.stem)
+def test_script_runs_at_smoke_size_and_writes_its_stamped_results(script, tmp_path):
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
+    env["MPLBACKEND"] = "Agg"
+    relative = script.relative_to(ROOT).as_posix()
+    done = subprocess.run(
+        [sys.executable, relative, "--smoke", "--results-dir", str(tmp_path)],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, f"{relative} --smoke failed:\n{done.stdout[-2000:]}\n{done.stderr[-4000:]}"
+    assert sorted(path.name for path in tmp_path.iterdir()) == [f"{script.stem}.md"]
+    text = (tmp_path / f"{script.stem}.md").read_text()
+    assert text.startswith(f"# {script.stem}\n")
+    stamp = _stamp(text)
+    for key, pattern in STAMP.items():
+        assert re.fullmatch(pattern, stamp.get(key, "")), f"{key}: {stamp.get(key)!r}"
+    assert stamp["command"].endswith(f" {relative} --smoke --results-dir {tmp_path}`")
+    table = [line for line in done.stdout.splitlines() if line.startswith("|")]
+    assert any(set(line) <= set("|-") for line in table), "no markdown table printed"
+    assert all(line in text.splitlines() for line in table), "the results file lacks lines that the script printed"
+
+
+def test_a_call_from_python_writes_only_where_told(tmp_path, monkeypatch, capsys):
+    report = _load("report")
+    monkeypatch.setattr(report, "RESULTS_DIR", tmp_path / "default")
+    script = str(tmp_path / "probe.py")
+
+    def run(size):
+        print(f"| size | {size} |")
+        return size
+
+    def main(argv, smoke=None):
+        parser = argparse.ArgumentParser()
+        parser.add_argument("--size", type=int, default=100)
+        return report.main(script, parser, run, argv, smoke={"size": 1} if smoke is None else smoke)
+
+    assert main(["--size", "3"]) == 3 and not (tmp_path / "default").exists()
+    assert main(["--smoke", "--results-dir", str(tmp_path / "given")]) == 1
+    assert "| size | 1 |" in (tmp_path / "given" / "probe.md").read_text()
+    assert main(["--smoke", "--size", "2"]) == 2  # explicit options win over the smoke sizes
+    monkeypatch.setattr(sys, "argv", ["probe.py", "--smoke"])
+    assert main(None) == 1 and not (tmp_path / "default").exists()  # a smoke run from the command line: no file
+    monkeypatch.setattr(sys, "argv", ["probe.py"])
+    assert main(None) == 100 and _stamp((tmp_path / "default" / "probe.md").read_text())["command"].endswith(" probe.py`")
+    with pytest.raises(ValueError, match="smoke names options that the parser does not have: \\['steps'\\]"):
+        main([], smoke={"steps": 1})
+    capsys.readouterr()
+
+
+def test_bad_sizes_raise_value_errors_naming_the_argument():
+    with pytest.raises(ValueError, match="steps must be an integer >= 1, got 0"):
+        _load("env_step").run(steps=0)
+    with pytest.raises(ValueError, match="speedup_n_delta must be one of"):
+        _load("rmpc").run(speedup_n_delta=3)
+
+
+def test_commit_stamp_ignores_the_results_folders_and_is_unknown_outside_git(tmp_path):
+    report = _load("report")
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    assert report.git_commit(outside) == "unknown"
+    repo = tmp_path / "repo"
+    (repo / "results").mkdir(parents=True)
+    (repo / "code.py").write_text("x = 1\n")
+    (repo / "results" / "a.md").write_text("old\n")
+
+    def git(*args):
+        command = ["git", "-c", "user.name=t", "-c", "user.email=t@t", *args]
+        return subprocess.run(command, cwd=repo, check=True, capture_output=True, text=True).stdout.strip()
+
+    git("init", "-q")
+    git("add", ".")
+    git("commit", "-qm", "first")
+    head = git("rev-parse", "--short", "HEAD")
+    (repo / "results" / "a.md").write_text("new\n")
+    (repo / "scratch.txt").write_text("untracked\n")
+    assert report.git_commit(repo, repo / "results") == head
+    (repo / "code.py").write_text("x = 2\n")
+    assert report.git_commit(repo, repo / "results") == head + "+dirty"
