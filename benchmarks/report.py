@@ -13,7 +13,7 @@ which
 
 ``--smoke`` sets the sizes given as ``smoke`` (explicit options still override them): a few seconds of work, to check
 that the script runs, not to measure anything.  Where the file goes: ``--results-dir DIR`` when given; otherwise
-``benchmarks/results/`` for a full-size run from the command line, and nowhere for a ``--smoke`` run or for a call
+``benchmarks/results/`` for a run from the command line, and nowhere for a ``--smoke`` run or for a call
 ``main(argv)`` from Python with an explicit ``argv`` (tests run slices of the campaigns that way and must not overwrite
 the committed results).
 
@@ -41,7 +41,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-#: The committed results, rewritten by full-size runs from the command line.
+#: The committed results, rewritten by every run from the command line except ``--smoke`` runs.
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 
 T = TypeVar("T")
@@ -73,7 +73,7 @@ def main(
         "--results-dir",
         type=Path,
         default=None,
-        help=f"folder for {path.stem}.md (default: benchmarks/results/ for a full-size run from the command line)",
+        help=f"folder for {path.stem}.md (default: benchmarks/results/, except for --smoke runs)",
     )
     parser.add_argument("--smoke", action="store_true", help=f"tiny sizes, to check that it runs: {_options(smoke)}")
     given = sys.argv[1:] if argv is None else list(argv)
