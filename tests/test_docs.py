@@ -34,3 +34,9 @@ def test_relative_links_resolve(document):
         if "://" not in target and not (document.parent / target).exists():
             missing.append(target)
     assert not missing, f"{document.name} links to missing files: {missing}"
+
+
+def test_ci_runs_exactly_the_readme_test_command():
+    commands = re.findall(r"```bash\n(.+?)\n```", (ROOT / "README.md").read_text())
+    assert len(commands) >= 2 and "pytest" in commands[1]
+    assert commands[1] in (ROOT / ".ci" / "run").read_text().splitlines()
