@@ -42,6 +42,30 @@ def _chunk(job: tuple[str, str, str, int, int, int]) -> list[dict]:
     return evaluation["episodes"]
 
 
+def _paired(results: dict[tuple[str, str], list[dict]], policies: tuple[str, ...], evaders: tuple[str, ...]) -> dict:
+    """Print and return the reference's paired differences in mean emergence distance against every other policy."""
+    paired_table: dict[str, dict] = {}
+    print(
+        "\nPaired by episode (seeds where both had an emergence): reference minus the other rule, mean emergence "
+        "distance per episode (m), mean +- standard error\n"
+    )
+    print("| evader | other | episodes | difference (m) | standard error (m) |")
+    print("|---|---|---|---|---|")
+    for evader in evaders:
+        mine = _by_seed(results.get((evader, "reference"), []))
+        for other in policies:
+            if other == "reference" or (evader, other) not in results:
+                continue
+            theirs = _by_seed(results[(evader, other)])
+            diff = np.array([mine[s] - theirs[s] for s in sorted(set(mine) & set(theirs))])
+            if diff.size > 1:
+                se = diff.std(ddof=1) / np.sqrt(diff.size)
+                paired = {"episodes": int(diff.size), "difference": float(diff.mean()), "se": float(se)}
+                paired_table[f"{evader}/reference-{other}"] = paired
+                print(f"| {evader} | {other} | {diff.size} | {diff.mean():+.3f} | {se:.3f} |")
+    return paired_table
+
+
 def run(
     episodes: int = 50,
     max_steps: int = 400,
@@ -98,24 +122,7 @@ def run(
             f"{_f(a['hidden_distance_ratio'], 3)} | {_f(a['mean_emergence_distance'], 3)} | {emergences} | "
             f"{_f(a['cost_of_capture'], 3)} | {a['fallbacks']} |"
         )
-    print(
-        "\nPaired by episode (seeds where both had an emergence): reference minus the other rule, mean emergence "
-        "distance per episode (m), mean +- standard error\n"
-    )
-    print("| evader | other | episodes | difference (m) | standard error (m) |")
-    print("|---|---|---|---|---|")
-    for evader in evaders:
-        mine = _by_seed(results.get((evader, "reference"), []))
-        for other in policies:
-            if other == "reference" or (evader, other) not in results:
-                continue
-            theirs = _by_seed(results[(evader, other)])
-            diff = np.array([mine[s] - theirs[s] for s in sorted(set(mine) & set(theirs))])
-            if diff.size > 1:
-                se = diff.std(ddof=1) / np.sqrt(diff.size)
-                paired = {"episodes": int(diff.size), "difference": float(diff.mean()), "se": float(se)}
-                table[f"{evader}/reference-{other}"] = paired
-                print(f"| {evader} | {other} | {diff.size} | {diff.mean():+.3f} | {se:.3f} |")
+    table.update(_paired(results, policies, evaders))
     if json_path is not None:
         Path(json_path).write_text(json.dumps(table, indent=2))
     return table

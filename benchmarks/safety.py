@@ -22,6 +22,7 @@ import numpy as np
 import pursuit_env
 from baselines import ReferencePursuers
 from pursuit_env import checks
+from pursuit_env.geometry import ZoneMap
 from pursuit_env.scenarios import random_scenario
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # report.py beside this file, also when it is loaded by path
@@ -38,7 +39,8 @@ def episode(k: int, max_steps: int) -> dict:
     obs, _ = env.reset(seed=k)
     controller.reset()
     inside, clearance, captured, steps = 0, np.inf, False, 0
-    zones = env.unwrapped.sim.zones
+    scenario = env.unwrapped.scenario
+    zones = ZoneMap(scenario.polygons, scenario.sensor_range)
     while env.agents:
         obs, _, _, _, info = env.step(controller(obs))
         positions = env.unwrapped.ground_truth()["pursuer_states"][:, :2]
