@@ -5,9 +5,12 @@ reference, but the low level is a finite-horizon quadratic MPC on the *nominal* 
 safety-ellipse constraint.  It ignores the uncertainty set, so nothing certifies that a pursuer stays clear of the
 zones under the true model.
 
-The QP is condensed (inputs only), set up once per controller, and re-solved each step with a new linear term
-(OSQP warm-starts from the previous solution).  A QP that OSQP does not solve falls back to braking in place (the
-same hover as the reference's last fallback) and is counted in ``fallbacks["hover"]``.
+The QP is condensed (inputs only), set up once per controller, and re-solved each step with a new linear term.
+Each solve depends on its call's data only, as if the solver had just been set up: it starts from zero
+(``warm_starting=False``), and its ADMM step size ``rho``, which OSQP adapts during a solve and keeps for the next
+one, is set back to :data:`RHO` first.  So a pursuer's inputs do not depend on earlier steps or episodes.  A QP that
+OSQP does not solve falls back to braking in place (the same hover as the reference's last fallback) and is counted
+in ``fallbacks["hover"]``.
 """
 
 from __future__ import annotations
@@ -26,6 +29,9 @@ from pursuit_env.team import TeamSpec
 
 from .reference import ReferencePursuers
 from .tracking import Tracker
+
+#: OSQP's ADMM step size at setup, restored before every solve.
+RHO = 0.1
 
 
 class NominalMPCTracker(Tracker):
@@ -75,6 +81,8 @@ class NominalMPCTracker(Tracker):
                 eps_abs=1e-6,
                 eps_rel=1e-6,
                 polishing=False,
+                rho=RHO,
+                warm_starting=False,
             )
             self.solvers.append(solver)
 
@@ -89,8 +97,9 @@ class NominalMPCTracker(Tracker):
             dummies.append(plan.target)
             x = self._deviation(i, state, plan.target)
             solver = self.solvers[i]
+            solver.update_settings(rho=RHO)
             solver.update(q=self._linear @ x)
-            result = solver.solve()
+            result = solver.solve(raise_error=False)
             self.solves += 1
             if result.info.status == "solved" and np.all(np.isfinite(result.x)):
                 u[i] = np.clip(result.x[: self.n_u], -self.limits, self.limits)
