@@ -14,22 +14,18 @@ from typing import Any
 
 from .greedy import GreedyPursuers
 from .nominal_mpc import NominalMPCPursuers
-from .reference import (
-    EntryHoverPursuers,
-    LloydReferencePursuers,
-    PaperReferencePursuers,
-    ReferencePursuers,
-    UniformPerimeterPursuers,
-)
+from .reference import ReferencePursuers, entry_hover, reference_lloyd, reference_paper, uniform_perimeter
 
+#: Every pursuer controller by name: ``PURSUER_POLICIES[name](spec, **kwargs)``.  The variants of the reference are
+#: ``ReferencePursuers`` with another coverage rule (``baselines.coverage_rules``).
 PURSUER_POLICIES: dict[str, Callable[..., Any]] = {
     "reference": ReferencePursuers,
-    "reference_paper": PaperReferencePursuers,
-    "reference_lloyd": LloydReferencePursuers,
+    "reference_paper": reference_paper,
+    "reference_lloyd": reference_lloyd,
     "nominal_mpc": NominalMPCPursuers,
     "greedy": GreedyPursuers,
-    "entry_hover": EntryHoverPursuers,
-    "uniform_perimeter": UniformPerimeterPursuers,
+    "entry_hover": entry_hover,
+    "uniform_perimeter": uniform_perimeter,
 }
 
 
@@ -42,12 +38,8 @@ def make_pursuer_policy(name: str, spec: Any, **kwargs: Any) -> Any:
 
 __all__ = [
     "PURSUER_POLICIES",
-    "EntryHoverPursuers",
     "GreedyPursuers",
-    "LloydReferencePursuers",
     "NominalMPCPursuers",
-    "PaperReferencePursuers",
     "ReferencePursuers",
-    "UniformPerimeterPursuers",
     "make_pursuer_policy",
 ]

@@ -1,13 +1,14 @@
-"""The paper's strategy as a pursuer controller: ``ReferencePursuers`` and the variants that change one stage.
+"""The paper's strategy as a pursuer controller: ``ReferencePursuers``, and the registered variants that change its
+coverage rule.
 
 Each step, from the pursuers' observations only:
 
-1. Targets.  Evader visible: every pursuer's target is the evader (Sec. II).  Evader hidden in zone ``Z_j``
-   (the zone nearest its entry point): the reachable set ``R_j = B(e(tau), v_max (t - tau)) ∩ Z_j``, Lloyd's
-   iteration to a centroidal Voronoi configuration (Algorithm 2, warm-started from the previous step's result),
-   the Hungarian assignment to pursuers, and Proposition 1's projection to the nearest point a pursuer may hold.
-   The density Lloyd covers is the ``coverage`` argument (below).  The other zones stay obstacles.  If the last
-   seen point is not next to a zone (possible with ``visibility="line_of_sight"``), the target is that point.
+1. Targets.  Evader visible: every pursuer's target is the evader (Sec. II).  Evader hidden: the zone ``Z_j`` it
+   entered (the zone next to its last seen point, :func:`~baselines.area_coverage.hiding_zone`), its reachable set
+   ``R_j`` taken ``lead`` seconds ahead (:func:`~baselines.area_coverage.reachable_set`), and the coverage rule
+   (``coverage``, a :class:`~baselines.coverage_rules.CoverageRule`) gives each pursuer a point to wait at next to
+   the zone.  The other zones stay obstacles.  If the last seen point is not next to a zone (possible with
+   ``visibility="line_of_sight"``), the target is that point.
 2. Algorithm 1 (``baselines.planner.Planner``) turns each target into a dummy evader ``e_i*`` and a safety
    ellipse ``Q_eps``.
 3. The robust MPC (``baselines.rmpc.RobustMPC``, Theorem 1 + Proposition 2, with the input limits on) gives
@@ -15,32 +16,22 @@ Each step, from the pursuers' observations only:
 
 Re-solving, fallbacks and their counts are those of ``baselines.tracking.SafeTracker``.
 
-Coverage rule (our decision; README "Reference vs the other coverage rules" has the measurements).  The
-paper's Algorithm 2 covers ``R_j`` with the uniform density (``coverage="area"``, registered as
-``reference_paper``), then projects the centroids to the boundary.  But capture can only happen after the evader
-crosses ``dZ_j``, and it chooses where: what matters is how far the nearest pursuer is from the point where it comes
-out.  The default, ``coverage="minimax"``, holds the pursuers on the waiting ring (the zone dilated by the
-clearance) where they minimise the largest distance from the reachable exit points ``dZ_j ∩ R_j`` to the nearest
-pursuer: the circumcentre law of Cortes and Bullo (2005), the worst-case counterpart of Lloyd's iteration
-(``baselines.coverage.boundary_minimax``).  Two choices make it work with pursuers that take seconds to move:
+The coverage rule is where the reference departs from the paper.  The paper covers ``R_j`` itself: Algorithm 2
+with the uniform density, then the centroids projected to the boundary (``coverage="area"``, registered with
+``lead=0`` as ``reference_paper``).  But capture can only happen after the evader crosses ``dZ_j``, and it chooses
+where: what matters is how far the nearest pursuer is from the point where it comes out.  So the default,
+``coverage="minimax"`` (:class:`~baselines.coverage_rules.MinimaxCoverage`), holds the pursuers on the waiting ring
+(the zone dilated by the planner's clearance) where they minimise the largest distance from the reachable exit
+points ``dZ_j ∩ R_j`` to the nearest pursuer: the worst-case counterpart of Lloyd's iteration.
 
-* Every step the law starts from the zone's whole-boundary placement (``ExitCover.placement``: the best worst case
-  over the whole boundary, ties to the smallest mean distance), not from the last step's spots.  So the spots
-  depend only on the entry point and the elapsed time, and once the whole boundary is reachable they are that
-  placement, whatever the history.  The law is local: warm-started from the last step it settles in an optimum
-  that depends on how the reachable set grew (from an even spread along the ring of ``paper`` it ends with the
-  farthest exit 0.93 m from the nearest pursuer on average over the entries, against 0.90 m for the placement).
-* ``lead`` (seconds, ours; default 2): the exits covered are those reachable ``lead`` seconds from now,
-  ``B(e(tau), v_max (t - tau + lead))``.  The spots move while the reachable set grows, and the pursuers follow
-  them about 0.5 m behind; 2 s ahead is about the time they need to get there.  ``lead=0`` is the paper's
-  ``R_j(t)``.
+``lead`` (seconds, ours; default 2): the reachable set covered is the one ``lead`` seconds from now,
+``B(e(tau), v_max (t - tau + lead)) ∩ Z_j``.  The spots move while the reachable set grows and the pursuers take
+time to follow them, so the rule aims where the exits will be once the pursuers get there.  ``lead=0`` is the
+paper's ``R_j(t)``.
 
-Measured on ``paper`` with worst-case models, the nearest pursuer is closer at emergence than with the even spread
-along the boundary (``uniform_perimeter``) against both scripted evaders: ``hide`` (which leaves where the pursuers
-are farthest) and ``waypoints`` (which leaves toward a random point).
-``coverage="boundary"`` (registered as ``reference_lloyd``) is Lloyd's iteration in arc length along the ring over
-the same part of the boundary (Remark 1 with the density of the emergence point, ``baselines.coverage.boundary_lloyd``,
-warm-started from the last step): over the whole boundary it spreads the pursuers evenly in arc length.
+The registered variants (``baselines.PURSUER_POLICIES``), each a ``ReferencePursuers`` with another rule:
+``reference_paper`` (:func:`reference_paper`), ``reference_lloyd`` (:func:`reference_lloyd`), ``entry_hover``
+(:func:`entry_hover`) and ``uniform_perimeter`` (:func:`uniform_perimeter`).
 """
 
 from __future__ import annotations
@@ -49,25 +40,14 @@ import time
 from typing import Any
 
 import numpy as np
-import shapely
 
 from pursuit_env.checks import choice, integer, number
 from pursuit_env.team import TeamSpec
 
+from .area_coverage import hiding_zone, reachable_set
 from .common import TeamKnowledge, inputs_to_action, read_team
-from .coverage import (
-    ExitCover,
-    assign_targets,
-    boundary_lloyd,
-    centroidal_voronoi,
-    emergence_points,
-    project_to_boundary,
-    reachable_set,
-)
+from .coverage_rules import COVERAGE_RULES, CoverageRule, Hiding, WaitingRings, make_coverage_rule
 from .tracking import SafeTracker
-
-#: The ``coverage`` rules of :class:`ReferencePursuers` (see the module docstring).
-COVERAGE_RULES = ("minimax", "boundary", "area")
 
 
 class ReferencePursuers:
@@ -80,10 +60,11 @@ class ReferencePursuers:
     :param r_max: planner's upper semi-axis bound (m).
     :param eps: planner's SDP margin.
     :param max_backoffs: fallback back-off attempts per pursuer and step (>= 0).
-    :param lloyd_iterations: cap on Lloyd iterations per step (>= 1).
-    :param lloyd_tol: Lloyd convergence tolerance (m).
-    :param coverage: ``"minimax"`` (default: the worst-case exit point, see the module docstring), ``"boundary"``
-        (Lloyd on the emergence density) or ``"area"`` (the paper's uniform density on ``R_j``).
+    :param lloyd_iterations: cap on Lloyd iterations per step of a rule built by name (>= 1).
+    :param lloyd_tol: Lloyd convergence tolerance of a rule built by name (m).
+    :param coverage: the coverage rule: a name in ``baselines.coverage_rules.COVERAGE_RULES`` (default
+        ``"minimax"``, see the module docstring), built around the zones at this controller's planner clearance, or
+        a :class:`~baselines.coverage_rules.CoverageRule` (used as given; it then belongs to this controller).
     :param lead: seconds ahead the reachable set is taken (>= 0; default 2, see the module docstring; 0 is the
         paper's ``R_j(t)``).
     :param rmpc_options: extra keyword arguments of ``RobustMPC`` (e.g. ``formulation``, ``solver``).
@@ -105,7 +86,7 @@ class ReferencePursuers:
         max_backoffs: int = 2,
         lloyd_iterations: int = 50,
         lloyd_tol: float = 1e-3,
-        coverage: str = "minimax",
+        coverage: str | CoverageRule = "minimax",
         lead: float = 2.0,
         rmpc_options: dict[str, Any] | None = None,
         library: Any = "default",
@@ -115,27 +96,26 @@ class ReferencePursuers:
         self.scenario = s = spec.scenario
         self.names = list(spec.names)
         self.zones = list(spec.zones)
-        self.coverage = choice("coverage", coverage, COVERAGE_RULES)
+        if not isinstance(coverage, CoverageRule):
+            choice("coverage", coverage, COVERAGE_RULES)
         self.lead = number("lead", lead, low=0.0)
-        self.lloyd_iterations = integer("lloyd_iterations", lloyd_iterations, low=1)
-        self.lloyd_tol = number("lloyd_tol", lloyd_tol, low=0.0, low_open=True)
+        lloyd_iterations = integer("lloyd_iterations", lloyd_iterations, low=1)
+        lloyd_tol = number("lloyd_tol", lloyd_tol, low=0.0, low_open=True)
         if tracker is None:
             tracker = SafeTracker(s, spec.uncertainty, resolve, r_min, r_max, eps, max_backoffs, rmpc_options, library=library)
         self.tracker = tracker
-        # Where a pursuer may wait: outside each zone dilated by the planner's clearance (Procedure 1's threshold).
-        self.margin = 1.02 * self.planner.clearance
-        self.admissible = [zone.buffer(self.margin, quad_segs=8) for zone in self.zones]
-        self.rings = [zone.exterior for zone in self.admissible]  # the waiting rings
-        # "minimax": per zone, the waiting spots and exit points every 5 cm and the distances between them, once
-        self.exit_covers = [ExitCover(r, z.exterior, spacing=0.05) for r, z in zip(self.rings, self.zones, strict=True)]
-        # "minimax": each zone's whole-boundary placement, where every step's law starts
-        self.placements = [cover.placement(len(self.names)) for cover in self.exit_covers] if coverage == "minimax" else []
+        if not isinstance(coverage, CoverageRule):
+            waiting = WaitingRings.around(self.zones, self.planner.clearance)
+            coverage = make_coverage_rule(coverage, waiting, spec.n_pursuers, lloyd_iterations, lloyd_tol)
+        self.coverage: CoverageRule = coverage
+        # how far the evader can be from the zone it entered when last seen: two of its steps and the observation noise
+        self.reach = 2 * s.evader_speed * s.dt + 3 * s.observation_noise + 1e-9
         self.reset()
 
     # ------------------------------------------------------------------ episode state
     def reset(self) -> None:
         self.tracker.reset()
-        self.generators: np.ndarray | None = None
+        self.coverage.reset()
         self.diagnostics: dict[str, Any] = {}
 
     @property
@@ -171,69 +151,20 @@ class ReferencePursuers:
 
     # ------------------------------------------------------------------ stage 1: targets
     def targets(self, team: TeamKnowledge) -> tuple[np.ndarray, dict[str, Any]]:
-        """Each pursuer's target evader ``e_i(k)``, shape (n, 2), and coverage diagnostics."""
+        """Each pursuer's target evader ``e_i(k)``, shape (n, 2), and coverage diagnostics: the evader itself, or
+        while it hides in a zone the coverage rule's targets for its reachable set ``lead`` seconds ahead."""
         chase = np.repeat(team.evader[None], len(self.names), axis=0), {"cells": [], "centroids": None, "region": None}
-        zone_index = None if team.visible or not self.zones else self._hiding_zone(team.evader)
+        zone_index = None if team.visible else hiding_zone(self.zones, team.evader, self.reach)
         if zone_index is None:
-            self.generators = None
+            self.coverage.reset()  # not hiding: the next hiding phase starts afresh
             return chase
         elapsed = team.time_since_seen + self.lead
         region = reachable_set(self.zones[zone_index], team.evader, self.scenario.evader_speed, elapsed)
         if region.is_empty or region.area < 1e-6:
             return chase
-        targets, extra = self.hiding_targets(team, zone_index, region)
+        hiding = Hiding(zone_index, team.evader, self.scenario.evader_speed * elapsed, region)
+        targets, extra = self.coverage.targets(team.states[:, :2], hiding)
         return targets, {"region": region, "zone_index": zone_index, **extra}
-
-    def hiding_targets(self, team: TeamKnowledge, zone_index: int, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
-        """Algorithm 2 + Hungarian + Proposition 1 for the ``coverage`` rule (override to change the rule).
-
-        ``"minimax"``: :func:`~baselines.coverage.boundary_minimax` of the exit points, the points of the zone's
-        boundary within ``v_max (t - tau + lead)`` of the entry (:func:`~baselines.coverage.emergence_points` on
-        ``dZ_j``, every 5 cm), with the pursuers' spots on the waiting ring (below), through the zone's
-        :class:`~baselines.coverage.ExitCover`, started from its whole-boundary ``placement`` (``self.placements``,
-        computed once, so the spots depend on the entry and the elapsed time only).
-
-        ``"area"``: Lloyd on ``region``, then Proposition 1 projects onto the boundary of
-        ``self.admissible[zone_index]``, the zone dilated by the planner's clearance: the nearest points a pursuer
-        may actually hold (the proof applies to any closed admissible set).  Projecting onto the
-        zone itself would leave targets Algorithm 1 must move again, to the bounding ellipse ``E_Z``.
-
-        ``"boundary"``: :func:`~baselines.coverage.boundary_lloyd` on that same ring, over its points within
-        ``v_max (t - tau + lead) + margin`` of the entry (:func:`~baselines.coverage.emergence_points`).
-
-        :param zone_index: the zone ``Z_j`` the evader hides in.
-        :param region: the reachable set ``R_j`` (``lead`` seconds ahead).
-        """
-        positions = team.states[:, :2]
-        if self.coverage == "minimax":
-            radius = self.scenario.evader_speed * (team.time_since_seen + self.lead)
-            start = self.placements[zone_index]
-            spots, exits = self.exit_covers[zone_index].cover(team.evader, radius, start, restart=False)
-            assignment = assign_targets(positions, spots)
-            return spots[assignment], {"cells": [], "centroids": spots[assignment], "samples": exits}
-        start = self.generators if self.generators is not None else positions
-        if self.coverage == "boundary":
-            ring = self.rings[zone_index]
-            radius = self.scenario.evader_speed * (team.time_since_seen + self.lead) + self.margin
-            samples, arcs = emergence_points(ring, team.evader, radius)
-            spots, _ = boundary_lloyd(ring, arcs, start, max_iter=self.lloyd_iterations, tol=self.lloyd_tol)
-            self.generators = spots
-            assignment = assign_targets(positions, spots)
-            return spots[assignment], {"cells": [], "centroids": spots[assignment], "samples": samples}
-        centroids, cells = centroidal_voronoi(region, start, max_iter=self.lloyd_iterations, tol=self.lloyd_tol)
-        self.generators = centroids
-        assignment = assign_targets(positions, centroids)
-        ordered = centroids[assignment]
-        return project_to_boundary(self.admissible[zone_index], ordered), {"cells": cells, "centroids": ordered}
-
-    def _hiding_zone(self, entry: np.ndarray) -> int | None:
-        """The zone the evader entered: the nearest to its last seen point, if within two evader steps (plus the
-        observation noise); else None."""
-        point = shapely.Point(entry)
-        distances = np.array([zone.distance(point) for zone in self.zones])
-        k = int(np.argmin(distances))
-        reach = 2 * self.scenario.evader_speed * self.scenario.dt + 3 * self.scenario.observation_noise + 1e-9
-        return k if distances[k] <= reach else None
 
     # ------------------------------------------------------------------ overlay for the renderer
     def draw(self, ax: Any) -> None:
@@ -246,58 +177,29 @@ class ReferencePursuers:
                 if part.geom_type == "Polygon" and not part.is_empty:
                     xy = np.asarray(part.exterior.coords)
                     ax.plot(xy[:, 0], xy[:, 1], "-", color="tab:red", lw=0.6, alpha=0.7)
-        if d.get("samples") is not None:  # the reachable exits ("minimax") or ring points next to them ("boundary")
+        if d.get("samples") is not None:  # the points the rule covers: reachable exits or ring points next to them
             ax.plot(d["samples"][:, 0], d["samples"][:, 1], ".", color="tab:red", ms=1, alpha=0.5)
         if d.get("centroids") is not None:
             ax.plot(d["centroids"][:, 0], d["centroids"][:, 1], "+", color="tab:red", ms=6)
         self.tracker.draw(ax)
 
 
-class EntryHoverPursuers(ReferencePursuers):
-    """While the evader hides, every pursuer waits at the boundary point nearest the entry point (the rest as the
-    reference)."""
-
-    name = "entry_hover"
-
-    def hiding_targets(self, team: TeamKnowledge, zone_index: int, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
-        ring = self.admissible[zone_index].exterior
-        nearest = np.array(shapely.get_coordinates(shapely.shortest_line(ring, shapely.Point(team.evader)))[0])
-        return np.repeat(nearest[None], len(self.names), axis=0), {"cells": [], "centroids": None}
-
-
-class UniformPerimeterPursuers(ReferencePursuers):
-    """While the evader hides, the pursuers spread evenly along the zone's boundary (starting at the point nearest
-    the entry), assigned by the Hungarian algorithm (the rest as the reference)."""
-
-    name = "uniform_perimeter"
-
-    def hiding_targets(self, team: TeamKnowledge, zone_index: int, region: Any) -> tuple[np.ndarray, dict[str, Any]]:
-        ring = self.admissible[zone_index].exterior
-        n = len(self.names)
-        start = ring.project(shapely.Point(team.evader))
-        spots = np.array([ring.interpolate((start + k * ring.length / n) % ring.length).coords[0] for k in range(n)])
-        ordered = spots[assign_targets(team.states[:, :2], spots)]
-        return ordered, {"cells": [], "centroids": None}
-
-
-class LloydReferencePursuers(ReferencePursuers):
-    """The reference with Lloyd's iteration along the waiting ring (``coverage="boundary"``), the rest as the
-    reference."""
-
-    name = "reference_lloyd"
-
-    def __init__(self, spec: Any, **kwargs: Any) -> None:
-        kwargs.setdefault("coverage", "boundary")
-        super().__init__(spec, **kwargs)
-
-
-class PaperReferencePursuers(ReferencePursuers):
+def reference_paper(spec: Any, **kwargs: Any) -> ReferencePursuers:
     """The reference with the paper's coverage exactly: Algorithm 2 on the uniform density over ``R_j(t)``
-    (``coverage="area"``, ``lead=0``), the rest as the reference."""
+    (``coverage="area"``, ``lead=0``); keyword arguments as ``ReferencePursuers``."""
+    return ReferencePursuers(spec, **{"coverage": "area", "lead": 0.0, **kwargs})
 
-    name = "reference_paper"
 
-    def __init__(self, spec: Any, **kwargs: Any) -> None:
-        kwargs.setdefault("coverage", "area")
-        kwargs.setdefault("lead", 0.0)
-        super().__init__(spec, **kwargs)
+def reference_lloyd(spec: Any, **kwargs: Any) -> ReferencePursuers:
+    """The reference with Lloyd's iteration along the waiting ring (``coverage="boundary"``)."""
+    return ReferencePursuers(spec, **{"coverage": "boundary", **kwargs})
+
+
+def entry_hover(spec: Any, **kwargs: Any) -> ReferencePursuers:
+    """The reference with every pursuer waiting at the ring point nearest the entry (``coverage="entry_hover"``)."""
+    return ReferencePursuers(spec, **{"coverage": "entry_hover", **kwargs})
+
+
+def uniform_perimeter(spec: Any, **kwargs: Any) -> ReferencePursuers:
+    """The reference with the pursuers spread evenly along the waiting ring (``coverage="uniform_perimeter"``)."""
+    return ReferencePursuers(spec, **{"coverage": "uniform_perimeter", **kwargs})

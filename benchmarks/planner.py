@@ -27,7 +27,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from baselines.coverage import centroidal_voronoi, lloyd_steps, reachable_set
+from baselines.area_coverage import centroidal_voronoi, lloyd_steps, reachable_set
 from baselines.ellipsoid_sdp import SafetyEllipsoidSDP, safety_ellipsoid
 from baselines.planner import Planner
 from baselines.zone_queries import sample_boundary

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 from shapely.geometry import Point, Polygon
 
 import pursuit_env
-from baselines.coverage import centroidal_voronoi, project_to_boundary, reachable_set
+from baselines.area_coverage import centroidal_voronoi, project_to_boundary, reachable_set
 from baselines.planner import Planner
 from baselines.zone_queries import line_of_sight
 from pursuit_env.scenarios import random_scenario

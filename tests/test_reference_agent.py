@@ -1,7 +1,5 @@
 """The reference agent end to end on short episodes: safe, finite, in limits, blind to the ground truth."""
 
-import dataclasses
-
 import numpy as np
 import pytest
 import shapely
@@ -9,6 +7,18 @@ import shapely
 import baselines
 import pursuit_env
 from baselines import ReferencePursuers
+from baselines.coverage_rules import (
+    COVERAGE_RULES,
+    AreaCoverage,
+    BoundaryLloydCoverage,
+    CoverageRule,
+    EntryHover,
+    Hiding,
+    MinimaxCoverage,
+    UniformPerimeter,
+    WaitingRings,
+)
+from baselines.nominal_mpc import NominalMPCTracker
 
 
 def _episode(env, controller, seed, steps):
@@ -74,7 +84,7 @@ def test_hiding_phase_targets_lie_on_the_admissible_boundary_and_cover_the_reach
         d = controller.diagnostics
         if d.get("region") is not None:
             zone = env.unwrapped.scenario.polygons[d["zone_index"]]
-            boundary = controller.admissible[d["zone_index"]].exterior
+            boundary = controller.coverage.waiting.admissible[d["zone_index"]].exterior
             for t in d["targets"]:
                 point = shapely.Point(t)
                 assert boundary.distance(point) < 1e-9  # Proposition 1 on the clearance-dilated zone
@@ -83,7 +93,8 @@ def test_hiding_phase_targets_lie_on_the_admissible_boundary_and_cover_the_reach
                 assert sum(c.area for c in d["cells"]) == pytest.approx(d["region"].area, rel=1e-6)
             elif coverage == "boundary":  # the density: the ring's points next to the reachable part of the boundary
                 team = baselines.common.read_team(env.unwrapped.team_spec, obs)
-                radius = env.unwrapped.scenario.evader_speed * (team.time_since_seen + controller.lead) + controller.margin
+                margin = controller.coverage.waiting.margin
+                radius = env.unwrapped.scenario.evader_speed * (team.time_since_seen + controller.lead) + margin
                 assert len(d["samples"]) and np.all(np.linalg.norm(d["samples"] - team.evader, axis=1) <= radius + 1e-9)
                 assert np.allclose(shapely.distance(shapely.points(d["samples"]), boundary), 0.0, atol=1e-9)
             else:  # the exits covered: the reachable points of the zone's own boundary
@@ -108,23 +119,20 @@ def test_minimax_spots_depend_on_the_entry_and_elapsed_time_only():
     whole boundary is reachable the spots are that placement."""
     env = pursuit_env.parallel_env("paper", evader_policy="hide")
     controller = ReferencePursuers(env)
-    obs, _ = env.reset(seed=3)
-    controller.reset()
-    team = baselines.common.read_team(env.unwrapped.team_spec, obs)
+    rule = controller.coverage
+    assert isinstance(rule, MinimaxCoverage)
     zone = env.unwrapped.scenario.polygons[0]
+    speed = env.unwrapped.scenario.evader_speed
     entry = np.array(zone.exterior.interpolate(0.3 * zone.exterior.length).coords[0])
-    placement = controller.placements[0]
-    assert placement.tobytes() == controller.exit_covers[0].placement(3).tobytes()
+    placement = rule.placements[0]
+    assert placement.tobytes() == rule.covers[0].placement(3).tobytes()
     rng = np.random.default_rng(0)
     for elapsed in (0.0, 0.5, 2.0, 5.0, 30.0):
         answers = []
         for _ in range(3):  # shuffled pursuer positions and a previous call from elsewhere
-            states = team.states.copy()
-            states[:, :2] = rng.uniform(-2.0, 2.0, size=(3, 2))
-            other = dataclasses.replace(team, states=states, evader=entry + 0.3, visible=False, time_since_seen=1.0)
-            controller.hiding_targets(other, 0, zone)
-            here = dataclasses.replace(team, states=states, evader=entry, visible=False, time_since_seen=elapsed)
-            spots, _ = controller.hiding_targets(here, 0, zone)
+            positions = rng.uniform(-2.0, 2.0, size=(3, 2))
+            rule.targets(positions, Hiding(0, entry + 0.3, speed * (1.0 + controller.lead), zone))
+            spots, _ = rule.targets(positions, Hiding(0, entry, speed * (elapsed + controller.lead), zone))
             answers.append(np.sort(spots, axis=0))
         assert all(a.tobytes() == answers[0].tobytes() for a in answers)
     assert answers[0].tobytes() == np.sort(placement, axis=0).tobytes()  # 30 s: the whole boundary is reachable
@@ -221,7 +229,8 @@ def test_bad_arguments():
         ReferencePursuers(env, max_backoffs=-1)
     with pytest.raises(ValueError, match="pursuer policy must be one of"):
         baselines.make_pursuer_policy("telepathic", env)
-    with pytest.raises(ValueError, match=r"coverage must be one of \['minimax', 'boundary', 'area'\], got 'volume'"):
+    rules = r"\['minimax', 'boundary', 'area', 'entry_hover', 'uniform_perimeter'\]"
+    with pytest.raises(ValueError, match=rf"coverage must be one of {rules}, got 'volume'"):
         ReferencePursuers(env, coverage="volume")
     with pytest.raises(ValueError, match="lead must be"):
         ReferencePursuers(env, lead=-1.0)
@@ -231,3 +240,126 @@ def test_bad_arguments():
         baselines.tracking.SafeTracker(env.unwrapped.scenario, env.unwrapped.pursuer_uncertainty, pool_size=-1)
     with pytest.raises(ValueError, match="lloyd_iterations must be"):
         ReferencePursuers(env, lloyd_iterations=0)
+
+
+# ------------------------------------------------------------------ coverage rules are strategy objects
+
+VARIANTS = {  # registered name -> (rule class, lead)
+    "reference": (MinimaxCoverage, 2.0),
+    "reference_paper": (AreaCoverage, 0.0),
+    "reference_lloyd": (BoundaryLloydCoverage, 2.0),
+    "entry_hover": (EntryHover, 2.0),
+    "uniform_perimeter": (UniformPerimeter, 2.0),
+    "nominal_mpc": (MinimaxCoverage, 2.0),
+}
+
+
+@pytest.mark.parametrize("name", sorted(VARIANTS))
+def test_registered_variants_are_the_reference_with_another_rule(name):
+    controller = baselines.make_pursuer_policy(name, "paper")
+    rule, lead = VARIANTS[name]
+    assert isinstance(controller, ReferencePursuers) and type(controller.coverage) is rule
+    assert controller.lead == lead and controller.coverage.name in COVERAGE_RULES
+
+
+class _Spy(CoverageRule):
+    """Every pursuer to its own position; counts the calls."""
+
+    name = "spy"
+
+    def __init__(self):
+        self.resets = self.calls = 0
+
+    def reset(self):
+        self.resets += 1
+
+    def targets(self, positions, hiding):
+        self.calls += 1
+        assert hiding.region.area > 0 and hiding.radius > 0
+        return positions.copy(), {"cells": [], "centroids": None}
+
+
+def test_a_rule_object_is_used_as_given_and_reset_with_the_controller():
+    spy = _Spy()
+    controller = ReferencePursuers("paper", coverage=spy, lloyd_iterations=3)
+    assert controller.coverage is spy and spy.resets == 1
+    env = pursuit_env.parallel_env("paper", evader_policy="hide")
+    obs, _ = env.reset(seed=5)
+    controller.reset()
+    assert spy.resets == 2
+    hidden = steps = 0
+    while steps < 80 and env.agents:
+        hidden += not baselines.common.read_team(controller.spec, obs).visible
+        obs, *_ = env.step(controller(obs))
+        steps += 1
+    assert hidden > 0 and spy.calls == hidden  # called at every hiding step, and only then
+    assert spy.resets == 2 + steps - hidden  # and reset at every step the evader was in sight
+
+
+def _hiding(zone, fraction, radius):
+    """The evader hiding in zone 0 after entering at ``fraction`` of its exterior, ``radius`` metres ahead."""
+    entry = np.array(zone.exterior.interpolate(fraction * zone.exterior.length).coords[0])
+    return Hiding(0, entry, radius, zone.intersection(shapely.Point(entry).buffer(radius)))
+
+
+def test_warm_started_rules_forget_the_last_hiding_phase_in_reset():
+    spec = pursuit_env.TeamSpec.from_scenario("paper")
+    zone = spec.zones[0]
+    waiting = WaitingRings.around(spec.zones, 0.17)
+    positions = np.array([[-2.0, 1.5], [2.0, 1.5], [0.0, -1.8]])
+    for rule in (AreaCoverage(waiting), BoundaryLloydCoverage(waiting, lloyd_iterations=3)):
+        first, _ = rule.targets(positions, _hiding(zone, 0.1, 0.6))
+        warm, _ = rule.targets(positions, _hiding(zone, 0.1, 0.6))  # warm-started from the first answer
+        assert rule.generators is not None
+        rule.targets(positions[::-1] * 0.5, _hiding(zone, 0.6, 1.5))  # another hiding phase
+        rule.reset()
+        assert rule.generators is None
+        again, _ = rule.targets(positions, _hiding(zone, 0.1, 0.6))
+        assert first.tobytes() == again.tobytes()
+        assert np.allclose(shapely.distance(shapely.points(again), waiting.rings[0]), 0.0, atol=1e-9)
+
+
+# ------------------------------------------------------------------ no controller carries anything across episodes
+
+HISTORY_STEPS = 80  # seed 5's evader hides from step 70 on, so the coverage rules run too
+
+
+def _episode_actions(controller, seed):
+    env = pursuit_env.parallel_env("paper", evader_policy="hide")
+    obs, _ = env.reset(seed=seed)
+    controller.reset()
+    actions, hidden = [], 0
+    for _ in range(HISTORY_STEPS):
+        if not env.agents:
+            break
+        step = controller(obs)
+        actions.append(np.stack([step[a] for a in env.unwrapped.pursuers]))
+        obs, _, _, _, info = env.step(step)
+        hidden += not info["pursuer_0"]["evader_visible"]
+    return np.array(actions), hidden
+
+
+@pytest.mark.parametrize("name", sorted(baselines.PURSUER_POLICIES))
+def test_every_controller_is_history_free(name):
+    """Seed 5 after seed 3 in one controller acts as seed 5 alone in a fresh one, bit for bit.  (With OSQP's warm
+    start kept across calls, nominal_mpc's actions differed from the first step of seed 5 on, by about 1e-14.)"""
+    alone, hidden = _episode_actions(baselines.make_pursuer_policy(name, "paper"), 5)
+    controller = baselines.make_pursuer_policy(name, "paper")
+    _episode_actions(controller, 3)
+    after, _ = _episode_actions(controller, 5)
+    assert hidden >= 5  # the hiding phase was reached
+    assert alone.shape == (HISTORY_STEPS, 3, 3) and alone.tobytes() == after.tobytes()
+
+
+def test_nominal_mpc_solves_depend_on_their_data_only():
+    """OSQP adapts its step size during a solve and keeps it for the next: after solves that moved it, the tracker
+    gives a state the inputs a fresh tracker gives, bit for bit."""
+    spec = pursuit_env.TeamSpec.from_scenario("paper")
+    used, fresh = (NominalMPCTracker(spec.scenario, spec.uncertainty) for _ in range(2))
+    corners = np.array([[-2.2, 1.7], [2.2, -1.7], [-2.2, -1.7]])  # far from the zone, far from the targets
+    targets = np.array([[2.2, 1.7], [-2.2, 1.7], [2.2, -1.7]])
+    rng = np.random.default_rng(0)
+    for _ in range(10):  # fast pursuers: saturated inputs, solves long enough for OSQP to adapt its step size
+        used.track(np.column_stack([corners, spec.altitudes, rng.normal(0, 2.0, (3, 3))]), targets)
+    probe = np.column_stack([corners, spec.altitudes, rng.normal(0, 2.0, (3, 3))])
+    assert used.track(probe, targets).tobytes() == fresh.track(probe, targets).tobytes()

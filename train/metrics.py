@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.coverage import capture_cost, reachable_set
+from baselines.area_coverage import capture_cost, reachable_set
 from pursuit_env.geometry import ZoneMap
 
 

@@ -1,22 +1,22 @@
-"""Coverage of a hiding evader: reachable set, centroidal Voronoi tessellation and projected targets (paper, Section III).
+"""The paper's area coverage of a hiding evader (Section III): reachable set, Voronoi cells, Lloyd's iteration to a
+centroidal Voronoi tessellation, the cost of capture, the Hungarian assignment and the projected centroids.
 
-When the evader enters a no-fly zone ``Z_j`` at time ``tau`` through the entry point ``e(tau)``, the pursuers stop
-seeing it and reason about the set of places it can have reached,
+When the evader enters a no-fly zone ``Z_j`` (:func:`hiding_zone`) at time ``tau`` through the entry point ``e(tau)``,
+the pursuers stop seeing it and reason about the set of places it can have reached,
 
     R_j(t) = B(e(tau), v_max (t - tau)) ∩ Z_j                                  (reachable_set)
 
-They split ``R_j`` with a centroidal Voronoi tessellation computed by Lloyd's move-to-centroid iteration
-(Algorithm 2, :func:`centroidal_voronoi`), which locally minimises the cost of capture, equation (2)
-(:func:`capture_cost`).  Each centroid ``C_Vi`` is matched to a pursuer with the Hungarian algorithm
-(:func:`assign_targets`) and, since pursuers may not enter the zone, replaced by the nearest point of the zone's
-boundary (Proposition 1, :func:`project_to_boundary`), which minimises the constrained cost (4).
+They split ``R_j`` into Voronoi cells ``V_i`` (:func:`voronoi_cells`) and move the generators to the cells'
+centroids, equation (3) (:func:`cell_moments`), until they stop moving: Lloyd's iteration, Algorithm 2
+(:func:`centroidal_voronoi`, one iteration at a time :func:`lloyd_steps`), which locally minimises the cost of
+capture, equation (2) (:func:`capture_cost`).  Each centroid ``C_Vi`` is matched to a pursuer with the Hungarian
+algorithm (:func:`assign_targets`) and, since pursuers may not enter the zone, replaced by the nearest admissible
+point (Proposition 1, :func:`project_to_boundary`), which minimises the constrained cost (4).
 
-Several zones.  The evader is inside one zone at a time: the hiding zone is the zone that contains the entry point
-(:func:`hiding_zone`), and only that zone's reachable set is covered.  The other zones play no part in the
-coverage problem; they remain obstacles, which the path planner (:mod:`baselines.planner`, Algorithm 1) keeps the
-pursuers out of and away from (a projected target that happens to fall in another zone is moved by the planner's
-steps 5-6 like any other target).  Zones that overlap should be merged (``shapely.union_all``) by the caller, so
-that "the zone containing the evader" is well defined.
+Several zones.  The evader is inside one zone at a time, and only that zone's reachable set is covered.  The other
+zones remain obstacles, which the path planner (Algorithm 1) keeps the pursuers out of and away from (a projected
+target that falls in another zone is moved by the planner's steps 5-6 like any other target).  Zones that overlap
+should be merged (``shapely.union_all``) by the caller, so that "the zone containing the evader" is well defined.
 
 Conventions: points are ``numpy`` arrays in metres, shape ``(2,)`` for one point and ``(n, 2)`` for ``n`` points,
 columns ``(x, y)``; regions and zones are shapely polygons (non-convex allowed; a region may be a MultiPolygon,
@@ -34,7 +34,6 @@ for degree <= 3; smooth densities converge as ``O(h^6)`` in the small-triangle s
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -45,19 +44,19 @@ from scipy.optimize import linear_sum_assignment
 from shapely.geometry import MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
+from pursuit_env import checks
+
 Density = Callable[[np.ndarray], np.ndarray]
 """A density ``rho``: takes quadrature points of shape ``(m, 2)`` and returns non-negative values of shape ``(m,)``."""
 
 __all__ = [
+    "CellMoments",
     "Density",
-    "ExitCover",
     "LloydStep",
     "assign_targets",
-    "boundary_lloyd",
-    "boundary_minimax",
     "capture_cost",
+    "cell_moments",
     "centroidal_voronoi",
-    "emergence_points",
     "hiding_zone",
     "lloyd_steps",
     "project_to_boundary",
@@ -88,20 +87,6 @@ _QUAD_W = np.array([9 / 40] + [(155 + _S15) / 1200] * 3 + [(155 - _S15) / 1200] 
 # ----------------------------------------------------------------------------------------------------------------
 # input checking
 # ----------------------------------------------------------------------------------------------------------------
-
-
-def _points(name: str, value: object, *, single: bool | None = None) -> np.ndarray:
-    """Return ``value`` as a float array of shape (2,) (``single=True``), (n, 2) (``single=False``) or either."""
-    arr = np.asarray(value, dtype=float)
-    if single is True and arr.shape != (2,):
-        raise ValueError(f"{name} must have shape (2,), got {arr.shape}")
-    if single is False and (arr.ndim != 2 or arr.shape[1] != 2):
-        raise ValueError(f"{name} must have shape (n, 2), got {arr.shape}")
-    if single is None and arr.shape != (2,) and (arr.ndim != 2 or arr.shape[1] != 2):
-        raise ValueError(f"{name} must have shape (2,) or (n, 2), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite")
-    return arr
 
 
 def _polygonal(name: str, geom: object, *, allow_empty: bool = False) -> BaseGeometry:
@@ -149,32 +134,35 @@ def reachable_set(
     :returns: a Polygon or MultiPolygon (a non-convex zone can cut the disk in pieces); empty when the radius is 0.
     """
     _polygonal("zone", zone)
-    centre = _points("entry", entry, single=True)
-    for name, value in (("evader_speed", evader_speed), ("elapsed", elapsed)):
-        if not np.isfinite(value) or value < 0:
-            raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-    if int(quad_segs) < 1:
-        raise ValueError(f"quad_segs must be >= 1, got {quad_segs!r}")
-    radius = float(evader_speed) * float(elapsed)
+    centre = checks.point("entry", entry)
+    radius = checks.number("evader_speed", evader_speed, low=0.0) * checks.number("elapsed", elapsed, low=0.0)
+    segments = checks.integer("quad_segs", quad_segs, low=1)
     if radius == 0.0:
         return _EMPTY
-    disk = shapely.Point(centre).buffer(radius, quad_segs=int(quad_segs))
+    disk = shapely.Point(centre).buffer(radius, quad_segs=segments)
     return _only_polygons(zone.intersection(disk))
 
 
-def hiding_zone(zones: Sequence[Polygon], point: np.ndarray) -> int | None:
-    """Index of the zone that contains ``point`` (boundary included), or None when the point is in free space.
+def hiding_zone(zones: Sequence[Polygon], point: np.ndarray, reach: float = 0.0) -> int | None:
+    """The zone ``Z_j`` the evader entered: the index of the zone nearest ``point`` if it lies within ``reach`` of
+    it, else None (the point is in free space).
 
-    With overlapping zones the lowest index wins; merge overlapping zones beforehand.
+    With ``reach=0`` this is the zone that contains the point (boundary included).  The pursuers see the evader only
+    outside the zones, so its last seen point lies next to the zone it entered, not in it: a controller passes how
+    far the evader can move between two observations as ``reach``.  Ties (overlapping zones) go to the lowest index;
+    merge overlapping zones beforehand.
 
     :param zones: the no-fly zones (Polygons).
-    :param point: evader position, shape (2,).
+    :param point: the evader's last seen position, shape (2,).
+    :param reach: metres (>= 0).
     """
-    xy = _points("point", point, single=True)
-    for k, zone in enumerate(zones):
-        if shapely.intersects_xy(zone, xy[0], xy[1]):
-            return k
-    return None
+    where = shapely.Point(checks.point("point", point))
+    reach = checks.number("reach", reach, low=0.0)
+    if not zones:
+        return None
+    distances = np.array([zone.distance(where) for zone in zones])
+    k = int(np.argmin(distances))
+    return k if distances[k] <= reach else None
 
 
 def project_to_boundary(zone: Polygon, points: np.ndarray) -> np.ndarray:
@@ -190,7 +178,7 @@ def project_to_boundary(zone: Polygon, points: np.ndarray) -> np.ndarray:
     :returns: an array of the same shape.
     """
     _polygonal("zone", zone)
-    xy = _points("points", points)
+    xy = checks.points("points", points)
     flat = np.atleast_2d(xy)
     out = flat.copy()
     inside = shapely.contains_xy(zone, flat[:, 0], flat[:, 1])
@@ -214,10 +202,9 @@ def assign_targets(
     :returns: integer array ``a`` of shape (n,): pursuer ``i`` goes to ``centroids[a[i]]``; ``a[i] = -1`` for the
         pursuers left without a target when ``n > m``.
     """
-    pursuers = _points("pursuer_positions", pursuer_positions, single=False)
-    targets = _points("centroids", centroids, single=False)
-    if metric not in ("euclidean", "sqeuclidean"):
-        raise ValueError(f"metric must be 'euclidean' or 'sqeuclidean', got {metric!r}")
+    pursuers = checks.points("pursuer_positions", pursuer_positions, single=False)
+    targets = checks.points("centroids", centroids, single=False)
+    checks.choice("metric", metric, ("euclidean", "sqeuclidean"))
     diff = pursuers[:, None, :] - targets[None, :, :]
     cost = np.einsum("ijk,ijk->ij", diff, diff)
     if metric == "euclidean":
@@ -296,7 +283,7 @@ def voronoi_cells(region: BaseGeometry, generators: np.ndarray) -> list[BaseGeom
     :returns: list of ``n`` polygonal geometries (Polygon, MultiPolygon or an empty Polygon).
     """
     _polygonal("region", region)
-    pts = _points("generators", generators, single=False)
+    pts = checks.points("generators", generators, single=False)
     x0, y0, x1, y1 = region.bounds
     lo = np.minimum(pts.min(axis=0), [x0, y0])
     hi = np.maximum(pts.max(axis=0), [x1, y1])
@@ -397,6 +384,46 @@ def _moments(
     return mass, first, second
 
 
+@dataclass(frozen=True)
+class CellMoments:
+    """Equation (3) for every cell, with the cell's term of the cost of capture (2), about reference points ``r_i``.
+
+    :ivar masses: ``M_Vi = int_Vi rho(q) dq``, shape (n,).
+    :ivar centroids: ``C_Vi = int_Vi q rho(q) dq / M_Vi``, shape (n, 2); the reference point itself for a cell of
+        mass 0 (it has no centroid).
+    :ivar costs: ``int_Vi ||q - r_i||^2 rho(q) dq``, shape (n,): with the generators as reference points, the terms
+        of (2).
+    """
+
+    masses: np.ndarray
+    centroids: np.ndarray
+    costs: np.ndarray
+
+
+def cell_moments(
+    cells: Sequence[BaseGeometry], refs: np.ndarray, density: Density | None = None, *, quad_subdivisions: int = 2
+) -> CellMoments:
+    """Equation (3): the mass ``M_Vi`` and centroid ``C_Vi`` of every cell, and its cost term about ``r_i``.
+
+    The integrals are taken in coordinates relative to each cell's reference point (its generator), so they stay
+    accurate far from the origin.  Exact for the uniform density; quadrature (module docstring) otherwise.
+
+    :param cells: ``n`` polygonal geometries (Polygon, MultiPolygon or empty), e.g. from :func:`voronoi_cells`.
+    :param refs: one reference point per cell, shape (n, 2).
+    :param density: optional density ``rho`` (see :data:`Density`); None is the paper's indicator of ``R_j``.
+    :param quad_subdivisions: midpoint subdivisions of each triangle for the density quadrature (>= 0).
+    """
+    refs = checks.points("refs", refs, single=False)
+    if len(cells) != len(refs):
+        raise ValueError(f"cells must have one geometry per reference point ({len(refs)}), got {len(cells)}")
+    subdivisions = checks.integer("quad_subdivisions", quad_subdivisions, low=0)
+    mass, first, second = _moments(list(cells), refs, density, subdivisions)
+    has_mass = mass > 0.0
+    centroids = refs.copy()
+    centroids[has_mass] += first[has_mass] / mass[has_mass, None]
+    return CellMoments(mass, centroids, second)
+
+
 # ----------------------------------------------------------------------------------------------------------------
 # cost of capture and Lloyd's iteration
 # ----------------------------------------------------------------------------------------------------------------
@@ -423,19 +450,12 @@ def capture_cost(
     :param quad_subdivisions: midpoint subdivisions of each triangle for the density quadrature (>= 0).
     """
     _polygonal("region", region)
-    pts = _points("points", points, single=False)
+    pts = checks.points("points", points, single=False)
     if cells is None:
         cells = voronoi_cells(region, _separate_coincident(pts, _region_scale(region)))
     elif len(cells) != len(pts):
         raise ValueError(f"cells must have one geometry per point ({len(pts)}), got {len(cells)}")
-    _, _, second = _moments(list(cells), pts, density, _check_subdivisions(quad_subdivisions))
-    return float(np.sum(second))
-
-
-def _check_subdivisions(value: int) -> int:
-    if int(value) != value or value < 0:
-        raise ValueError(f"quad_subdivisions must be an integer >= 0, got {value!r}")
-    return int(value)
+    return float(np.sum(cell_moments(cells, pts, density, quad_subdivisions=quad_subdivisions).costs))
 
 
 @dataclass(frozen=True)
@@ -471,7 +491,7 @@ def lloyd_steps(
 ) -> Iterator[LloydStep]:
     """Iterate Lloyd's move-to-centroid map (Algorithm 2) and yield every iteration; at most ``max_iter`` steps.
 
-    Each step computes the Voronoi cells of the current generators, their masses and centroids, then moves every
+    Each step computes the Voronoi cells of the current generators, their masses and centroids (3), then moves every
     generator with a non-empty cell to its centroid.  A generator whose cell is empty (or has zero mass) has no
     centroid.  With ``empty="relocate"`` (default) the lowest-index such generator is moved, once per step, to the
     vertex of the most costly cell farthest from that cell's generator: a point of the region's closure where the new
@@ -494,32 +514,29 @@ def lloyd_steps(
     :param quad_subdivisions: quadrature refinement for a density (>= 0).
     """
     _polygonal("region", region)
-    pts = _points("generators", generators, single=False)
+    pts = checks.points("generators", generators, single=False)
     if len(pts) == 0:
         raise ValueError("generators must hold at least one point")
-    if int(max_iter) != max_iter or max_iter < 1:
-        raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
-    if empty not in ("relocate", "keep"):
-        raise ValueError(f"empty must be 'relocate' or 'keep', got {empty!r}")
-    subdivisions = _check_subdivisions(quad_subdivisions)
+    steps = checks.integer("max_iter", max_iter, low=1)
+    checks.choice("empty", empty, ("relocate", "keep"))
+    subdivisions = checks.integer("quad_subdivisions", quad_subdivisions, low=0)
     scale = _region_scale(region)
     current = pts.copy()
-    for _ in range(int(max_iter)):
+    for _ in range(steps):
         current = _separate_coincident(current, scale)
         cells = voronoi_cells(region, current)
-        mass, first, second = _moments(cells, current, density, subdivisions)
-        has_mass = mass > 0.0
+        moments = cell_moments(cells, current, density, quad_subdivisions=subdivisions)
+        has_mass = moments.masses > 0.0
         if not np.any(has_mass):
             raise ValueError("density must have a positive integral over region")
-        centroids = current.copy()
-        centroids[has_mass] += first[has_mass] / mass[has_mass, None]
+        centroids = moments.centroids
         shift = float(np.max(np.linalg.norm(centroids - current, axis=1)[has_mass], initial=0.0))
         relocated = None
         nxt = centroids.copy()
         if empty == "relocate" and not np.all(has_mass):
             relocated = int(np.flatnonzero(~has_mass)[0])
-            nxt[relocated] = _relocation_point(cells, current, second)
-        yield LloydStep(current, cells, mass, centroids, float(np.sum(second)), shift, relocated)
+            nxt[relocated] = _relocation_point(cells, current, moments.costs)
+        yield LloydStep(current, cells, moments.masses, centroids, float(np.sum(moments.costs)), shift, relocated)
         if shift == 0.0 and relocated is None:
             return
         current = nxt
@@ -560,8 +577,7 @@ def centroidal_voronoi(
         centroids ``C_Vi`` of Algorithm 2 up to ``tol``.  If ``max_iter`` is reached first, the last iterate is
         returned (its cells are still exact; use :func:`lloyd_steps` to inspect the shift).
     """
-    if not np.isfinite(tol) or tol <= 0:
-        raise ValueError(f"tol must be a finite number > 0, got {tol!r}")
+    checks.number("tol", tol, low=0.0, low_open=True)
     last: LloydStep | None = None
     for step in lloyd_steps(region, generators, density, max_iter=max_iter, empty=empty, quad_subdivisions=quad_subdivisions):
         last = step
@@ -569,290 +585,3 @@ def centroidal_voronoi(
             break
     assert last is not None  # lloyd_steps yields at least once
     return last.generators.copy(), list(last.cells)
-
-
-# ----------------------------------------------------------------------------------------------------------------
-# Remark 1 with the emergence density: the reachable part of the zone's boundary
-# ----------------------------------------------------------------------------------------------------------------
-
-
-@functools.lru_cache(maxsize=64)
-def _ring_samples(ring: shapely.LinearRing, spacing: float) -> tuple[np.ndarray, np.ndarray]:
-    """Points every ``spacing`` metres along ``ring`` and their arc positions (read-only; computed once per ring)."""
-    count = max(int(np.ceil(ring.length / spacing)), 3)
-    points = shapely.get_coordinates(shapely.line_interpolate_point(ring, np.arange(count) * (ring.length / count)))
-    arcs = shapely.line_locate_point(ring, shapely.points(points))
-    points.flags.writeable = arcs.flags.writeable = False
-    return points, arcs
-
-
-def emergence_points(
-    ring: shapely.LinearRing, entry: np.ndarray, radius: float, spacing: float = 0.02
-) -> tuple[np.ndarray, np.ndarray]:
-    """The part of a closed curve within ``radius`` of ``entry``, sampled every ``spacing`` metres of arc length:
-    the density of :func:`boundary_lloyd` (uniform in arc length over the reachable part of the curve).
-
-    With ``ring`` the boundary of the zone dilated by the clearance and ``radius = v_max (t - tau) + clearance``,
-    these are the waiting points next to every boundary point the evader can have reached, ``dZ_j ∩ R_j``: capture
-    can only happen after the evader crosses ``dZ_j``, so this is Remark 1's density for the emergence point.
-    The ring's samples are computed once per ring and spacing and reused.
-
-    :param ring: a closed curve (shapely LinearRing, e.g. ``polygon.exterior``).
-    :param entry: the entry point ``e(tau)``, shape (2,).
-    :param radius: metres (>= 0).
-    :param spacing: arc length between samples in metres (> 0).
-    :returns: ``(points, arcs)``: the samples, shape (m, 2) with m >= 1, and their arc positions along the ring,
-        shape (m,).  If no sample lies within the radius, the ring point nearest ``entry``.
-    """
-    centre = _points("entry", entry, single=True)
-    _check_radius(radius)
-    _check_spacing(spacing)
-    points, arcs = _ring_samples(ring, float(spacing))
-    near = _within(points, centre, radius)
-    if near.any():
-        return points[near], arcs[near]
-    return _nearest_ring_point(ring, centre)
-
-
-def _check_radius(radius: float) -> None:
-    if not (np.isfinite(radius) and radius >= 0):
-        raise ValueError(f"radius must be a finite number >= 0, got {radius!r}")
-
-
-def _check_spacing(spacing: float) -> None:
-    if not (np.isfinite(spacing) and spacing > 0):
-        raise ValueError(f"spacing must be a finite number > 0, got {spacing!r}")
-
-
-def _within(points: np.ndarray, centre: np.ndarray, radius: float) -> np.ndarray:
-    """Which ``points`` lie within ``radius`` of ``centre`` (the selection of :func:`emergence_points`)."""
-    return np.linalg.norm(points - centre, axis=1) <= radius
-
-
-def _nearest_ring_point(ring: shapely.LinearRing, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`emergence_points`' answer when no sample is near: the ring point nearest ``centre`` and its arc."""
-    arc = ring.project(shapely.Point(centre))
-    return shapely.get_coordinates(shapely.line_interpolate_point(ring, arc)), np.array([arc])
-
-
-def boundary_lloyd(
-    ring: shapely.LinearRing, arcs: np.ndarray, generators: np.ndarray, max_iter: int = 100, tol: float = 1e-4
-) -> tuple[np.ndarray, np.ndarray]:
-    """Lloyd's iteration (Algorithm 2) on a closed curve: the density is equally weighted samples at arc positions
-    ``arcs``, the generators live on ``ring`` and distance is arc length along it (the distance a pursuer on the
-    ring travels).
-
-    Everything happens in the arc-length coordinate ``s in [0, L)`` of the ring, circularly.  Each step assigns
-    every sample to its nearest generator and moves the generator to its cell's mean (the minimiser of the summed
-    squared arc distances), so the cost never increases; on a single arc the fixed point is the even partition,
-    and on the whole ring any evenly spaced placement.  A generator whose cell is empty (coincident starts, e.g.
-    pursuers that were chasing together) is moved to the sample farthest from every generator.
-
-    :param ring: the closed curve the generators are held on, e.g. the boundary of the zone dilated by the
-        planner's clearance (Proposition 1: the nearest points a pursuer may hold).
-    :param arcs: the samples' arc positions along ``ring``, shape (m,), m >= 1 (e.g. from :func:`emergence_points`).
-    :param generators: starting positions, shape (n, 2) (located on the ring by their nearest ring point).
-    :param max_iter: maximum number of steps (>= 1).
-    :param tol: convergence tolerance on the largest move, metres (> 0).
-    :returns: ``(targets, labels)``: final positions on the ring, shape (n, 2), and each sample's generator (m,).
-    """
-    s_samples = np.asarray(arcs, dtype=float)
-    if s_samples.ndim != 1 or not len(s_samples):
-        raise ValueError(f"arcs must have shape (m,) with m >= 1, got {s_samples.shape}")
-    if not np.all(np.isfinite(s_samples)):
-        raise ValueError("arcs must be finite")
-    g = shapely.line_locate_point(ring, shapely.points(_points("generators", generators, single=False)))
-    if int(max_iter) < 1:
-        raise ValueError(f"max_iter must be >= 1, got {max_iter!r}")
-    if not (np.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol must be a finite number > 0, got {tol!r}")
-    length = ring.length
-    n = len(g)
-
-    def offsets(g: np.ndarray) -> np.ndarray:  # signed circular offset of every sample from every generator
-        return (s_samples[:, None] - g[None, :] + length / 2) % length - length / 2
-
-    for _ in range(int(max_iter)):
-        d = offsets(g)
-        labels = np.argmin(np.abs(d), axis=1)
-        counts = np.bincount(labels, minlength=n)
-        shift = np.bincount(labels, weights=d[np.arange(len(labels)), labels], minlength=n) / np.maximum(counts, 1)
-        nxt = (g + shift) % length
-        empty = np.flatnonzero(counts == 0)
-        for k in empty:  # one at a time, so two empty generators do not restart at the same sample
-            others = np.delete(nxt, k)
-            nxt[k] = s_samples[int(np.argmax(np.min(np.abs(offsets(others)), axis=1)))] if n > 1 else nxt[k]
-        moved = float(np.max(np.abs((nxt - g + length / 2) % length - length / 2)))
-        g = nxt
-        if moved < tol and not len(empty):
-            break
-    labels = np.argmin(np.abs(offsets(g)), axis=1)
-    return shapely.get_coordinates(shapely.line_interpolate_point(ring, g)), labels
-
-
-def boundary_minimax(
-    ring: shapely.LinearRing,
-    exits: np.ndarray,
-    generators: np.ndarray,
-    spacing: float = 0.05,
-    max_iter: int = 100,
-    restart: bool = True,
-) -> tuple[np.ndarray, np.ndarray]:
-    """The circumcentre law of Cortes and Bullo (2005) on a closed curve: generators held on ``ring`` minimise the
-    largest distance from the points ``exits`` to their nearest generator -- the disk-covering (worst-case)
-    counterpart of Lloyd's mean-square cost of :func:`boundary_lloyd`.
-
-    Against an evader that picks where it comes out (``exits``: the zone-boundary points it can have reached, e.g.
-    from :func:`emergence_points` on the zone's own boundary), the largest distance is what the nearest pursuer is
-    away when it does.  Positions are ring samples every ``spacing`` metres of arc length (discrete, so each step is
-    exact).  Each step assigns every exit to its nearest generator (plane distance) and moves each generator to the
-    ring sample that minimises the largest distance to its cell (the cell's constrained circumcentre), only if that
-    is strictly smaller; a generator whose cell is empty is moved next to the exit farthest from every other
-    generator.  The first move keeps every exit of a cell within that cell's previous largest distance and the
-    second moves a generator that covered nothing, so the largest distance never increases; the iteration stops when
-    nothing moves.
-
-    The law is local: from generators far from the exits it can stop with some of them covering next to nothing.
-    So it also runs from Gonzalez's farthest-point placement (the 1-centre of all exits, then repeatedly the ring
-    sample nearest the exit farthest from those placed: the classic heuristic that is within a factor 2 of the
-    optimum when the centres may sit on the points themselves) and returns that result
-    instead when its largest distance is smaller by more than ``spacing / 2`` (the discretisation), so that a
-    warm-started caller keeps its configuration otherwise (``restart=False``: the law alone).
-
-    :param ring: the closed curve the generators are held on, e.g. the boundary of the zone dilated by the
-        planner's clearance.
-    :param exits: the points to cover, shape (m, 2), m >= 1.
-    :param generators: starting positions, shape (n, 2), n >= 1 (moved to their nearest ring sample).
-    :param spacing: arc length between the ring samples, metres (> 0).
-    :param max_iter: maximum number of steps of each run (>= 1).
-    :param restart: also run from the farthest-point placement and keep the better result.
-    :returns: ``(targets, labels)``: final positions on the ring, shape (n, 2), and each exit's generator (m,).
-    """
-    points = _points("exits", exits, single=False)
-    if not len(points):
-        raise ValueError("exits must hold at least one point")
-    _check_spacing(spacing)
-    candidates, _ = _ring_samples(ring, float(spacing))
-    distance = _distances(candidates, points)
-    g = _minimax(candidates, distance, generators, spacing, max_iter, restart)
-    return candidates[g].copy(), np.argmin(distance[g], axis=0)
-
-
-class ExitCover:
-    """:func:`boundary_minimax` of the reachable exits of one zone, with what does not change from call to call
-    computed once: the waiting spots (samples of ``ring``), the exit samples (of ``boundary``, the zone's own
-    boundary, as :func:`emergence_points` takes them) and the distance from every spot to every exit sample.
-
-    ``cover(entry, radius, generators)`` gives what ``boundary_minimax(ring, emergence_points(boundary, entry,
-    radius, spacing)[0], generators, spacing)`` gives (tested), without recomputing the distances at every call:
-    half of that call's time once the whole boundary is reachable.
-
-    :param ring: the closed curve the generators are held on (the waiting ring).
-    :param boundary: the closed curve the exits lie on (the zone's exterior).
-    :param spacing: arc length between the samples of both, metres (> 0).
-    """
-
-    def __init__(self, ring: shapely.LinearRing, boundary: shapely.LinearRing, spacing: float = 0.05) -> None:
-        _check_spacing(spacing)
-        self.ring, self.boundary, self.spacing = ring, boundary, float(spacing)
-        self.candidates, _ = _ring_samples(ring, self.spacing)
-        self.samples, _ = _ring_samples(boundary, self.spacing)
-        self.distance = _distances(self.candidates, self.samples)
-
-    def cover(
-        self, entry: np.ndarray, radius: float, generators: np.ndarray, max_iter: int = 100, restart: bool = True
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """``(targets, exits)``: the spots on the ring, shape (n, 2), for the boundary samples within ``radius`` of
-        ``entry`` (or the boundary point nearest it, when none is), which are returned too, shape (m, 2)."""
-        centre = _points("entry", entry, single=True)
-        _check_radius(radius)
-        near = _within(self.samples, centre, radius)
-        if near.any():
-            exits, distance = self.samples[near], self.distance[:, near]
-        else:
-            exits = _nearest_ring_point(self.boundary, centre)[0]
-            distance = _distances(self.candidates, exits)
-        g = _minimax(self.candidates, distance, generators, self.spacing, max_iter, restart)
-        return self.candidates[g].copy(), exits
-
-    def placement(self, n: int, phases: int = 48) -> np.ndarray:
-        """The best placement of ``n`` spots against exits anywhere on the boundary, shape (n, 2): what an evader
-        that has hidden long enough can reach, whatever its entry.
-
-        The circumcentre law is local, so it runs from ``phases`` even spreads of ``n`` spots along the ring
-        (rotated by ``1 / phases`` of the ring's length each).  The result with the smallest largest distance
-        wins.  Results within ``spacing / 2`` of it (the discretisation) tie, and the tie goes to the smallest mean
-        distance from the exit samples to their nearest spot: on the zone of ``paper`` several placements share
-        the worst case, and their means differ by several centimetres.  About 30 ms for three spots on ``paper``:
-        compute it once per zone.
-
-        :param n: number of spots (>= 1).
-        :param phases: number of even spreads to start from (>= 1).
-        """
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise ValueError(f"n must be an integer >= 1, got {n!r}")
-        if isinstance(phases, bool) or not isinstance(phases, (int, np.integer)) or phases < 1:
-            raise ValueError(f"phases must be an integer >= 1, got {phases!r}")
-        length = self.ring.length
-        starts = (np.arange(phases)[:, None] / phases + np.arange(n)[None, :] / n) * length
-        results = []
-        for arcs in starts:
-            spread = shapely.get_coordinates(shapely.line_interpolate_point(self.ring, arcs))
-            nearest = np.argmin(_distances(self.candidates, spread), axis=0)
-            results.append(_circumcentre_steps(self.distance, nearest, max_iter=100))
-        nearest_distance = np.array([self.distance[g].min(axis=0) for g in results])
-        largest, mean = nearest_distance.max(axis=1), nearest_distance.mean(axis=1)
-        tied = largest <= largest.min() + self.spacing / 2
-        return self.candidates[results[int(np.argmin(np.where(tied, mean, np.inf)))]]
-
-
-def _distances(candidates: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Plane distance from every candidate to every point, shape (candidates, points)."""
-    return np.linalg.norm(candidates[:, None, :] - points[None, :, :], axis=2)
-
-
-def _minimax(
-    candidates: np.ndarray, distance: np.ndarray, generators: np.ndarray, spacing: float, max_iter: int, restart: bool
-) -> np.ndarray:
-    """:func:`boundary_minimax` on the candidate-to-exit ``distance`` matrix: the final candidate indices (n,)."""
-    start = _points("generators", generators, single=False)
-    if not len(start):
-        raise ValueError("generators must hold at least one point")
-    if int(max_iter) < 1:
-        raise ValueError(f"max_iter must be >= 1, got {max_iter!r}")
-    nearest = np.argmin(_distances(candidates, start), axis=0)
-    g = warm = _circumcentre_steps(distance, nearest, max_iter)
-    if restart:
-        placed = [int(np.argmin(distance.max(axis=1)))]
-        while len(placed) < len(start):
-            placed.append(int(np.argmin(distance[:, int(np.argmax(distance[placed].min(axis=0)))])))
-        fresh = _circumcentre_steps(distance, np.array(placed), max_iter)
-        if distance[fresh].min(axis=0).max() < distance[warm].min(axis=0).max() - spacing / 2:
-            g = fresh
-    return g
-
-
-def _circumcentre_steps(distance: np.ndarray, g: np.ndarray, max_iter: int) -> np.ndarray:
-    """:func:`boundary_minimax`'s iteration on the candidate-to-exit ``distance`` matrix from candidate indices
-    ``g``; returns the final indices."""
-    n = len(g)
-    for _ in range(int(max_iter)):
-        labels = np.argmin(distance[g], axis=0)
-        nxt = g.copy()
-        for k in range(n):
-            own = labels == k
-            if not own.any():
-                continue
-            radii = distance[:, own].max(axis=1)
-            best = int(np.argmin(radii))
-            if radii[best] < radii[g[k]]:
-                nxt[k] = best
-        for k in np.flatnonzero(np.bincount(labels, minlength=n) == 0):  # one at a time, as in boundary_lloyd
-            others = np.delete(nxt, k)
-            if len(others):
-                farthest = int(np.argmax(distance[others].min(axis=0)))
-                nxt[k] = int(np.argmin(distance[:, farthest]))
-        if np.array_equal(nxt, g):
-            break
-        g = nxt
-    return g
