@@ -363,3 +363,22 @@ def test_nominal_mpc_solves_depend_on_their_data_only():
         used.track(np.column_stack([corners, spec.altitudes, rng.normal(0, 2.0, (3, 3))]), targets)
     probe = np.column_stack([corners, spec.altitudes, rng.normal(0, 2.0, (3, 3))])
     assert used.track(probe, targets).tobytes() == fresh.track(probe, targets).tobytes()
+
+
+@pytest.mark.parametrize("name", ["reference", "reference_paper"])
+def test_the_overlay_draws_the_hiding_phase(name):
+    """``draw(ax)`` on a rendered frame while the evader hides: the rule's cells or covered points, its targets."""
+    env = pursuit_env.parallel_env("paper", render_mode="rgb_array", evader_policy="hide")
+    controller = baselines.make_pursuer_policy(name, env)
+    env.unwrapped.set_overlay(controller.draw)
+    obs, _ = env.reset(seed=5)
+    controller.reset()
+    for _ in range(100):  # seed 5's evader hides from step 70 on
+        obs, *_ = env.step(controller(obs))
+        if controller.diagnostics.get("region") is not None:
+            break
+    d = controller.diagnostics
+    assert d.get("region") is not None
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3
+    assert (len(d["cells"]) == 3) if name == "reference_paper" else (len(d["samples"]) > 0)
