@@ -19,6 +19,7 @@ from baselines.coverage_rules import (
     WaitingRings,
 )
 from baselines.nominal_mpc import NominalMPCTracker
+from pursuit_env.team import TeamSpec
 
 
 def _episode(env, controller, seed, steps):
@@ -35,30 +36,15 @@ def _episode(env, controller, seed, steps):
     return violations, np.array(actions_seen)
 
 
-class _Blindfold:
-    """Make ground_truth() fail while the controller runs (it may only use observations)."""
-
-    def __init__(self, env):
-        self.env = env
-
-    def __enter__(self):
-        self.saved = self.env.unwrapped.ground_truth
-        self.env.unwrapped.ground_truth = lambda: pytest.fail("controller read the ground truth")
-
-    def __exit__(self, *exc):
-        self.env.unwrapped.ground_truth = self.saved
-
-
 @pytest.mark.parametrize("name", ["reference", "reference_lloyd", "reference_paper", "entry_hover", "uniform_perimeter"])
 def test_coverage_variants_stay_out_of_zones_while_the_evader_hides(name):
     env = pursuit_env.parallel_env("paper", evader_policy="hide", uncertainty="worst")
-    controller = baselines.make_pursuer_policy(name, env)
+    controller = baselines.make_pursuer_policy(name, TeamSpec.from_scenario(env.unwrapped.scenario))  # no env inside
     obs, _ = env.reset(seed=1)
     controller.reset()
     hidden = 0
     for _ in range(150):
-        with _Blindfold(env):
-            actions = controller(obs)
+        actions = controller(obs)
         for a in actions.values():
             assert a.shape == (3,) and a.dtype == np.float32 and np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1)
         obs, _, _, _, info = env.step(actions)
@@ -69,7 +55,7 @@ def test_coverage_variants_stay_out_of_zones_while_the_evader_hides(name):
     assert hidden > 20  # the coverage stage really ran
     d = controller.diagnostics
     assert d["dummy_evaders"].shape == (3, 2) and len(d["ellipses"]) == 3
-    assert not env.unwrapped.sim.zones.inside(d["dummy_evaders"]).any()
+    assert not shapely.intersects_xy(env.unwrapped.scenario.polygons[0], *d["dummy_evaders"].T).any()
 
 
 @pytest.mark.parametrize("coverage", ["minimax", "boundary", "area"])

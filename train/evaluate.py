@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 import pursuit_env
+from pursuit_env.checks import integer
 from pursuit_env.scenario import UNCERTAINTY_MODES
 
 from .metrics import EpisodeRecorder, EpisodeTrace, aggregate
@@ -63,8 +64,7 @@ def evaluate(
     video: str | Path | None = None,
 ) -> tuple[dict[str, Any], list[EpisodeTrace]]:
     """Evaluate and return ``({"aggregate": ..., "episodes": [...], "config": ...}, traces)``."""
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    integer("episodes", episodes, low=1)
     overrides: dict[str, Any] = {}
     if uncertainty is not None:
         overrides["uncertainty"] = uncertainty

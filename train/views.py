@@ -369,9 +369,7 @@ class GymnasiumVectorEnv(VectorEnv):
         if options:
             raise ValueError(f"options are not supported by this env, got {options!r}")
         if seed is not None:
-            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-                raise ValueError(f"seed must be an int (world w gets seed + w) or None, got {seed!r}")
-            self.venv.seed(int(seed))
+            self.venv.seed(integer("seed", seed))  # world w gets seed + w
         return self.venv.reset(), {}
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
