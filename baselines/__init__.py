@@ -14,13 +14,22 @@ from typing import Any
 
 from .greedy import GreedyPursuers
 from .nominal_mpc import NominalMPCPursuers
-from .reference import ReferencePursuers, entry_hover, reference_lloyd, reference_paper, uniform_perimeter
+from .reference import (
+    ReferencePursuers,
+    entry_hover,
+    reference_literal,
+    reference_lloyd,
+    reference_minimax,
+    uniform_perimeter,
+)
 
-#: Every pursuer controller by name: ``PURSUER_POLICIES[name](spec, **kwargs)``.  The variants of the reference are
-#: ``ReferencePursuers`` with another coverage rule (``baselines.coverage_rules``).
+#: Every pursuer controller by name: ``PURSUER_POLICIES[name](spec, **kwargs)``.  ``reference`` is the paper's
+#: strategy; its variants are ``ReferencePursuers`` with other deviation keywords (``reference_literal``: all at the
+#: paper's setting) or another coverage rule (``baselines.coverage_rules``).
 PURSUER_POLICIES: dict[str, Callable[..., Any]] = {
     "reference": ReferencePursuers,
-    "reference_paper": reference_paper,
+    "reference_literal": reference_literal,
+    "reference_minimax": reference_minimax,
     "reference_lloyd": reference_lloyd,
     "nominal_mpc": NominalMPCPursuers,
     "greedy": GreedyPursuers,

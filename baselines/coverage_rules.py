@@ -19,7 +19,9 @@ The rules, by their names in :data:`COVERAGE_RULES` (``ReferencePursuers(spec, c
 * ``"uniform_perimeter"`` (:class:`UniformPerimeter`): an even spread along the ring from the point nearest the
   entry.
 
-Every rule's targets lie on the waiting ring or outside it, so they keep the planner's clearance from the zone.
+Every rule's targets lie on the waiting ring or outside it.  With the default rings (the zones dilated by the
+planner's clearance, :meth:`WaitingRings.around`) they keep that clearance from the zone; with the zones' own
+boundaries (:meth:`WaitingRings.on_boundaries`, the paper's Proposition 1 as written) Algorithm 1 moves them off.
 """
 
 from __future__ import annotations
@@ -82,6 +84,13 @@ class WaitingRings:
         admissible = tuple(zone.buffer(margin, quad_segs=8) for zone in zones)
         return cls(tuple(zones), margin, admissible, tuple(region.exterior for region in admissible))
 
+    @classmethod
+    def on_boundaries(cls, zones: Sequence[Polygon]) -> WaitingRings:
+        """The zones' own boundaries as the rings (margin 0): Proposition 1 as written projects onto ``dZ_j``, and
+        Algorithm 1 then moves each target off the zone (steps 5-6 and Procedure 1)."""
+        zones = tuple(zones)
+        return cls(zones, 0.0, zones, tuple(zone.exterior for zone in zones))
+
 
 @dataclass(frozen=True)
 class Hiding:
@@ -123,9 +132,10 @@ class AreaCoverage(CoverageRule):
     phase from the previous step's centroids (from the pursuers' positions at its first step), the Hungarian
     assignment of the centroids to the pursuers, and Proposition 1's projection.
 
-    Proposition 1 projects onto the boundary of the zone dilated by the margin (``waiting.admissible``), the nearest
-    points a pursuer may actually hold: its proof holds for any closed admissible set.  Projecting onto the zone
-    itself would leave targets Algorithm 1 must move again, to the bounding ellipse ``E_Z``.
+    Proposition 1 projects onto the boundary of ``waiting.admissible``: by default the zone dilated by the margin,
+    the nearest points a pursuer may actually hold (the proof holds for any closed admissible set); with
+    :meth:`WaitingRings.on_boundaries` the zone itself, as the paper writes it, which leaves targets Algorithm 1
+    must move again, to the bounding ellipse ``E_Z``.
 
     :param waiting: the zones' waiting rings.
     :param lloyd_iterations: cap on Lloyd iterations per step (>= 1).

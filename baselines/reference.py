@@ -1,37 +1,30 @@
-"""The paper's strategy as a pursuer controller: ``ReferencePursuers``, and the registered variants that change its
-coverage rule.
+"""The paper's strategy as a pursuer controller: ``ReferencePursuers``, with one keyword per deviation from it.
 
 Each step, from the pursuers' observations only:
 
 1. Targets.  Evader visible: every pursuer's target is the evader (Sec. II).  Evader hidden: the zone ``Z_j`` it
    entered (the zone next to its last seen point, :func:`~baselines.area_coverage.hiding_zone`), its reachable set
-   ``R_j`` taken ``lead`` seconds ahead (:func:`~baselines.area_coverage.reachable_set`), and the coverage rule
-   (``coverage``, a :class:`~baselines.coverage_rules.CoverageRule`) gives each pursuer a point to wait at next to
-   the zone.  The other zones stay obstacles.  If the last seen point is not next to a zone (possible with
-   ``visibility="line_of_sight"``), the target is that point.
-2. Algorithm 1 (``baselines.planner.Planner``) turns each target into a dummy evader ``e_i*`` and a safety
-   ellipse ``Q_eps``.
-3. The robust MPC (``baselines.rmpc.RobustMPC``, Theorem 1 + Proposition 2, with the input limits on) gives
-   ``u = F x`` for ``x`` = the pursuer's state minus the hover point ``(e_i*, h_i, 0)``.
+   ``R_j = B(e(tau), v_max (t - tau)) ∩ Z_j`` (:func:`~baselines.area_coverage.reachable_set`), and the coverage
+   rule (a :class:`~baselines.coverage_rules.CoverageRule`): by default the paper's, Algorithm 2 with the uniform
+   density on ``R_j``, the Hungarian assignment and Proposition 1's projection.  The other zones stay obstacles.
+   If the last seen point is not next to a zone (possible with ``visibility="line_of_sight"``), the target is that
+   point.
+2. Algorithm 1 with Procedure 1 (``baselines.planner.Planner``) turns each target into a dummy evader ``e_i*`` and
+   a safety ellipse ``Q_eps``, the SDP (2).
+3. The robust MPC (``baselines.rmpc.RobustMPC``, Theorem 1 + Proposition 2) gives ``u = F x`` for ``x`` = the
+   pursuer's state minus the hover point ``(e_i*, h_i, 0)``.
 
 Re-solving, fallbacks and their counts are those of ``baselines.tracking.SafeTracker``.
 
-The coverage rule is where the reference departs from the paper.  The paper covers ``R_j`` itself: Algorithm 2
-with the uniform density, then the centroids projected to the boundary (``coverage="area"``, registered with
-``lead=0`` as ``reference_paper``).  But capture can only happen after the evader crosses ``dZ_j``, and it chooses
-where: what matters is how far the nearest pursuer is from the point where it comes out.  So the default,
-``coverage="minimax"`` (:class:`~baselines.coverage_rules.MinimaxCoverage`), holds the pursuers on the waiting ring
-(the zone dilated by the planner's clearance) where they minimise the largest distance from the reachable exit
-points ``dZ_j ∩ R_j`` to the nearest pursuer: the worst-case counterpart of Lloyd's iteration.
+The defaults are the paper's strategy with the project's engineering choices that keep its guarantee (each gain in
+use is certified by Theorem 1 + Proposition 2 for the current state, ellipse and every model of the box): certified
+re-solving with the team pool and the shipped library, ellipse reuse, the detour choice on ``E_Z``, the waiting
+ring and the input-limit LMI.  Each is a keyword; :data:`LITERAL` sets every one to the paper's choice
+(``reference_literal``).  ``docs/paper-map.md`` lists them with their measured effect.
 
-``lead`` (seconds, ours; default 2): the reachable set covered is the one ``lead`` seconds from now,
-``B(e(tau), v_max (t - tau + lead)) ∩ Z_j``.  The spots move while the reachable set grows and the pursuers take
-time to follow them, so the rule aims where the exits will be once the pursuers get there.  ``lead=0`` is the
-paper's ``R_j(t)``.
-
-The registered variants (``baselines.PURSUER_POLICIES``), each a ``ReferencePursuers`` with another rule:
-``reference_paper`` (:func:`reference_paper`), ``reference_lloyd`` (:func:`reference_lloyd`), ``entry_hover``
-(:func:`entry_hover`) and ``uniform_perimeter`` (:func:`uniform_perimeter`).
+The registered variants (``baselines.PURSUER_POLICIES``), each a ``ReferencePursuers``: :func:`reference_literal`,
+:func:`reference_minimax` (the worst-case exit rule, ours), :func:`reference_lloyd`, :func:`entry_hover` and
+:func:`uniform_perimeter`.
 """
 
 from __future__ import annotations
@@ -41,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from pursuit_env.checks import choice, integer, number
+from pursuit_env.checks import choice, flag, integer, number
 from pursuit_env.team import TeamSpec
 
 from .area_coverage import hiding_zone, reachable_set
@@ -55,23 +48,37 @@ class ReferencePursuers:
 
     :param spec: the team's :class:`~pursuit_env.team.TeamSpec` (or anything ``TeamSpec.of`` takes: a scenario,
         its name, an env): map, altitudes, limits, agent names, observation layout, nominal model and interval set.
-    :param resolve: ``"every_step"`` (the paper) or ``"certified"`` (re-solve only when the certificate fails).
+    One keyword per deviation from the paper (the paper's setting in :data:`LITERAL`):
+
+    :param coverage: the coverage rule: a name in ``baselines.coverage_rules.COVERAGE_RULES`` (default ``"area"``,
+        the paper's), built around the zones' waiting rings, or a :class:`~baselines.coverage_rules.CoverageRule`
+        (used as given; it then belongs to this controller).
+    :param lead: seconds ahead the reachable set is taken (>= 0; default 0, the paper's ``R_j(t)``).
+    :param resolve: ``"certified"`` (default: keep a solution while its certificate holds, re-solve when it fails)
+        or ``"every_step"`` (the paper: a solve every step, no pool or library).
+    :param library: certified mode: the ``SolutionLibrary`` tried before a solve (``"default"``: the shipped one when
+        it fits the controller; ``None``: none; see ``baselines.solution_library``).
+    :param keep_ellipse: reuse the last safety ellipse while it satisfies (2) (default: with ``"certified"``).
+    :param detour: Algorithm 1's shortest clear route on ``E_Z`` (True, default) or the literal Procedure 1 (False).
+    :param waiting_ring: the rules' targets on the zone dilated by the planner's clearance (True, default) or on the
+        zone's boundary, Proposition 1 as written (False).
+    :param limit_inputs: the input-limit LMI in Theorem 1 (True, default) or the paper's problem without it.
+
+    Other parameters:
+
+    :param spec: the team's :class:`~pursuit_env.team.TeamSpec` (or anything ``TeamSpec.of`` takes: a scenario,
+        its name, an env): map, altitudes, limits, agent names, observation layout, nominal model and interval set.
     :param r_min: planner's lower semi-axis bound (m).
     :param r_max: planner's upper semi-axis bound (m).
     :param eps: planner's SDP margin.
     :param max_backoffs: fallback back-off attempts per pursuer and step (>= 0).
     :param lloyd_iterations: cap on Lloyd iterations per step of a rule built by name (>= 1).
     :param lloyd_tol: Lloyd convergence tolerance of a rule built by name (m).
-    :param coverage: the coverage rule: a name in ``baselines.coverage_rules.COVERAGE_RULES`` (default
-        ``"minimax"``, see the module docstring), built around the zones at this controller's planner clearance, or
-        a :class:`~baselines.coverage_rules.CoverageRule` (used as given; it then belongs to this controller).
-    :param lead: seconds ahead the reachable set is taken (>= 0; default 2, see the module docstring; 0 is the
-        paper's ``R_j(t)``).
     :param rmpc_options: extra keyword arguments of ``RobustMPC`` (e.g. ``formulation``, ``solver``).
-    :param library: certified mode: the ``SolutionLibrary`` tried before a solve (``"default"``: the shipped one when
-        it fits the controller; ``None``: none; see ``baselines.solution_library``).
     :param tracker: the low level (default: a ``SafeTracker`` from the arguments above); anything with
-        ``reset()``, ``track(states, targets) -> inputs``, ``diagnostics``, ``fallbacks`` and ``draw(ax)``.
+        ``reset()``, ``track(states, targets) -> inputs``, ``diagnostics``, ``fallbacks``, ``planner`` and
+        ``draw(ax)``.  The tracker's own keywords (``resolve``, ``library``, ``keep_ellipse``, ``detour``,
+        ``limit_inputs``) are then ignored.
     """
 
     name = "reference"
@@ -79,17 +86,21 @@ class ReferencePursuers:
     def __init__(
         self,
         spec: Any,
+        coverage: str | CoverageRule = "area",
+        lead: float = 0.0,
         resolve: str = "certified",
+        library: Any = "default",
+        keep_ellipse: bool | None = None,
+        detour: bool = True,
+        waiting_ring: bool = True,
+        limit_inputs: bool = True,
         r_min: float = 0.15,
         r_max: float = 1.0,
         eps: float = 0.05,
         max_backoffs: int = 2,
         lloyd_iterations: int = 50,
         lloyd_tol: float = 1e-3,
-        coverage: str | CoverageRule = "minimax",
-        lead: float = 2.0,
         rmpc_options: dict[str, Any] | None = None,
-        library: Any = "default",
         tracker: Any = None,
     ) -> None:
         self.spec = spec = TeamSpec.of(spec)
@@ -99,13 +110,20 @@ class ReferencePursuers:
         if not isinstance(coverage, CoverageRule):
             choice("coverage", coverage, COVERAGE_RULES)
         self.lead = number("lead", lead, low=0.0)
+        self.waiting_ring = flag("waiting_ring", waiting_ring)
         lloyd_iterations = integer("lloyd_iterations", lloyd_iterations, low=1)
         lloyd_tol = number("lloyd_tol", lloyd_tol, low=0.0, low_open=True)
         if tracker is None:
-            tracker = SafeTracker(s, spec.uncertainty, resolve, r_min, r_max, eps, max_backoffs, rmpc_options, library=library)
+            tracker = SafeTracker(
+                s, spec.uncertainty, resolve, r_min, r_max, eps, max_backoffs, rmpc_options,
+                keep_ellipse=keep_ellipse, library=library, detour=detour, limit_inputs=limit_inputs,
+            )  # fmt: skip
         self.tracker = tracker
         if not isinstance(coverage, CoverageRule):
-            waiting = WaitingRings.around(self.zones, self.planner.clearance)
+            if self.waiting_ring:
+                waiting = WaitingRings.around(self.zones, self.planner.clearance)
+            else:
+                waiting = WaitingRings.on_boundaries(self.zones)
             coverage = make_coverage_rule(coverage, waiting, spec.n_pursuers, lloyd_iterations, lloyd_tol)
         self.coverage: CoverageRule = coverage
         # how far the evader can be from the zone it entered when last seen: two of its steps and the observation noise
@@ -184,22 +202,45 @@ class ReferencePursuers:
         self.tracker.draw(ax)
 
 
-def reference_paper(spec: Any, **kwargs: Any) -> ReferencePursuers:
-    """The reference with the paper's coverage exactly: Algorithm 2 on the uniform density over ``R_j(t)``
-    (``coverage="area"``, ``lead=0``); keyword arguments as ``ReferencePursuers``."""
-    return ReferencePursuers(spec, **{"coverage": "area", "lead": 0.0, **kwargs})
+LITERAL: dict[str, Any] = {
+    "coverage": "area",
+    "lead": 0.0,
+    "resolve": "every_step",
+    "library": None,
+    "keep_ellipse": False,
+    "detour": False,
+    "waiting_ring": False,
+    "limit_inputs": False,
+}
+"""Every deviation keyword of :class:`ReferencePursuers` at the paper's setting: the area rule on ``R_j(t)``, the RMPC
+and the min-trace SDP (2) solved at every step with no pool, library or kept solution, the literal Procedure 1,
+Proposition 1 onto the zone's boundary, no input-limit LMI.  Where the paper is silent the controller keeps its
+smallest documented choice: the hiding zone is the one next to the last seen point, the hover point is at the
+pursuer's own altitude, the fallbacks are counted and brake in place (``docs/design.md``)."""
+
+
+def reference_literal(spec: Any, **kwargs: Any) -> ReferencePursuers:
+    """The paper's strategy with every deviation off (:data:`LITERAL`); keyword arguments as ``ReferencePursuers``."""
+    return ReferencePursuers(spec, **{**LITERAL, **kwargs})
+
+
+def reference_minimax(spec: Any, **kwargs: Any) -> ReferencePursuers:
+    """The reference with the worst-case exit rule on the waiting ring, covering the exits reachable 2 s ahead
+    (``coverage="minimax"``, ``lead=2``; ours, see ``docs/design.md``)."""
+    return ReferencePursuers(spec, **{"coverage": "minimax", "lead": 2.0, **kwargs})
 
 
 def reference_lloyd(spec: Any, **kwargs: Any) -> ReferencePursuers:
-    """The reference with Lloyd's iteration along the waiting ring (``coverage="boundary"``)."""
-    return ReferencePursuers(spec, **{"coverage": "boundary", **kwargs})
+    """The reference with Lloyd's iteration along the waiting ring over the exits reachable 2 s ahead
+    (``coverage="boundary"``, ``lead=2``)."""
+    return ReferencePursuers(spec, **{"coverage": "boundary", "lead": 2.0, **kwargs})
 
 
 def entry_hover(spec: Any, **kwargs: Any) -> ReferencePursuers:
     """The reference with every pursuer waiting at the ring point nearest the entry (``coverage="entry_hover"``)."""
-    return ReferencePursuers(spec, **{"coverage": "entry_hover", **kwargs})
+    return ReferencePursuers(spec, **{"coverage": "entry_hover", "lead": 2.0, **kwargs})
 
 
 def uniform_perimeter(spec: Any, **kwargs: Any) -> ReferencePursuers:
     """The reference with the pursuers spread evenly along the waiting ring (``coverage="uniform_perimeter"``)."""
-    return ReferencePursuers(spec, **{"coverage": "uniform_perimeter", **kwargs})
+    return ReferencePursuers(spec, **{"coverage": "uniform_perimeter", "lead": 2.0, **kwargs})

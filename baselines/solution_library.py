@@ -15,9 +15,17 @@ depends on its seed only (unlike a pool kept across episodes).
 
 When it is used.  Only by a controller whose model, box, weights, input limits and output matrix are the ones it
 was built for (a SHA-256 :func:`fingerprint` of them is stored and compared); otherwise :meth:`SolutionLibrary.load`
-returns None and the tracker solves as before.  The file also stores a SHA-256 of its arrays, checked on load, so
-a damaged file is refused (``ValueError``) rather than used.  ``tests/test_solution_library.py`` checks every
-stored solution against Theorem 1's LMI at every vertex of the box and against the input-limit LMI.
+warns (once per file and controller) and returns None, and the tracker solves as before.
+
+Verified, not trusted.  A checksum only says the file is the one that was written.  So before a file's solutions are
+used in a process, :func:`verify` checks every one against Theorem 1's LMI at every vertex of the box and against
+the input-limit LMI, with plain linear algebra; a file with a failing solution is refused with a ``ValueError``
+naming it, whatever its checksum says.  The symmetric images the search also uses are exact transforms that map the
+box onto itself (:func:`symmetries`), so they hold when the stored solutions hold.  From the command line::
+
+    python -m baselines.solution_library --verify [PATH]
+
+prints a one-line verdict and exits non-zero, naming the first failing solution, when one fails.
 
 Rebuild it (deterministic) after changing the model, the weights or the limits::
 
@@ -26,8 +34,11 @@ Rebuild it (deterministic) after changing the model, the weights or the limits::
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 import itertools
+import sys
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
@@ -35,9 +46,11 @@ from typing import NamedTuple
 import numpy as np
 
 from pursuit_env.checks import flag, integer, matrix
+from pursuit_env.scenarios import load_scenario, scenario_names
+from pursuit_env.team import input_limits, model_set
 
 from .certificate import RMPCResult, scaled_result
-from .rmpc import RobustMPC
+from .rmpc import RobustMPC, default_weights
 
 LIBRARY_PATH = Path(__file__).with_name("data") / "rmpc_solutions.npz"
 _FORMAT = "pursuit-env rmpc solutions v1"
@@ -53,6 +66,64 @@ def fingerprint(rmpc: RobustMPC) -> str:
         h.update(str(a.shape).encode())
         h.update(a.tobytes())
     return h.hexdigest()
+
+
+VERIFY_TOL = 1e-7
+"""The smallest eigenvalue of Theorem 1's LMI a stored solution may have, relative to the matrix's largest entry
+(the solver's accuracy; a violation this small is covered by the certified checks' own tolerance)."""
+
+
+def _box_vertices(rmpc: RobustMPC) -> np.ndarray:
+    """``[A | B]`` at every vertex of the interval box (8), shape (2^n_delta, n_x, n_x + n_u)."""
+    nominal = np.hstack([rmpc.A, rmpc.B])
+    vertices = []
+    for signs in itertools.product((-1.0, 1.0), repeat=rmpc.n_delta):
+        D = nominal.copy()
+        for sign, (i, j) in zip(signs, rmpc.entries, strict=True):
+            D[i, j] += sign * rmpc.delta[i, j]
+        vertices.append(D)
+    return np.array(vertices)
+
+
+def theorem1_margins(rmpc: RobustMPC, Q: np.ndarray, G: np.ndarray, gamma: np.ndarray) -> np.ndarray:
+    """For each solution ``(Q[k], G[k], gamma[k])``, the smallest eigenvalue of Theorem 1's LMI ``L_0(D)`` over
+    every vertex ``D`` of the box, relative to the matrix's largest entry; shape (K,).  ``>= -VERIFY_TOL`` holds the
+    LMI at every model of the box (it is affine in ``D``, so the vertices suffice)."""
+    n_x = rmpc.n_x
+    w, V = np.linalg.eigh(rmpc.state_weight)
+    Qh = (V * np.sqrt(w)) @ V.T
+    Rh = np.linalg.cholesky(rmpc.input_weight).T
+    vertices = _box_vertices(rmpc)
+    r_q, r_u = Qh.shape[0], Rh.shape[0]
+    offsets = [0, n_x, 2 * n_x, 2 * n_x + r_q, 2 * n_x + r_q + r_u]
+    margins = np.empty(len(Q))
+    for k, (Qk, Gk, gk) in enumerate(zip(Q, G, gamma, strict=True)):
+        M = np.zeros((len(vertices), offsets[-1], offsets[-1]))
+        blocks = {(0, 0): Qk, (1, 0): vertices @ np.vstack([Qk, Gk]), (1, 1): Qk, (2, 0): Qh @ Qk, (3, 0): Rh @ Gk}
+        for (r, c), block in blocks.items():
+            M[..., offsets[r] : offsets[r + 1], offsets[c] : offsets[c + 1]] = block
+            M[..., offsets[c] : offsets[c + 1], offsets[r] : offsets[r + 1]] = np.swapaxes(block, -1, -2)
+        M[:, offsets[2] :, offsets[2] :] += gk * np.eye(r_q + r_u)
+        scale = np.maximum(1.0, np.abs(M).max(axis=(1, 2)))
+        margins[k] = float((np.linalg.eigvalsh(M)[:, 0] / scale).min())
+    return margins
+
+
+def verify(rmpc: RobustMPC, Q: np.ndarray, G: np.ndarray, gamma: np.ndarray) -> str | None:
+    """None if every stored solution satisfies Theorem 1's LMI at every vertex of the box (:func:`theorem1_margins`)
+    and the input-limit LMI (its inputs over ``E(Q)`` within the limits), else a sentence naming the first that
+    fails and how."""
+    if not (len(Q) == len(G) == len(gamma)) or np.any(~np.isfinite(gamma)) or np.any(gamma <= 0):
+        return "the solutions' arrays have different lengths or a gamma that is not a finite number > 0"
+    margins = theorem1_margins(rmpc, Q, G, gamma)
+    F = np.linalg.solve(np.swapaxes(Q, -1, -2), np.swapaxes(G, -1, -2)).swapaxes(-1, -2)  # G Q^-1
+    usages = rmpc.input_usages(F, Q)
+    for k in range(len(Q)):
+        if not margins[k] >= -VERIFY_TOL:
+            return f"solution {k} fails Theorem 1's LMI at a vertex of the box (smallest eigenvalue {margins[k]:.3g})"
+        if not usages[k] <= 1.0 + 1e-9:
+            return f"solution {k} fails the input-limit LMI (its largest input is {np.sqrt(usages[k]):.4g} x the limit)"
+    return None
 
 
 def _checksum(Q: np.ndarray, G: np.ndarray, gamma: np.ndarray) -> str:
@@ -340,27 +411,101 @@ class SolutionLibrary(SolutionSet):
 
     @classmethod
     def load(cls, rmpc: RobustMPC, path: str | Path = LIBRARY_PATH) -> SolutionLibrary | None:
-        """The library at ``path`` if it was built for ``rmpc`` (same :func:`fingerprint`), else None (also when
-        the file does not exist).  A file whose arrays do not match their checksum raises ``ValueError``."""
+        """The library at ``path`` if it was built for ``rmpc`` (same :func:`fingerprint`) and every solution in it
+        passes :func:`verify`; None when the file does not exist, or (with a warning, once per file and controller)
+        when it was built for another controller.  A damaged file (its arrays do not match their checksum) or one
+        with a failing solution raises ``ValueError``.  A file is read and verified once per process."""
         path = Path(path)
         if not path.is_file():
             return None
         key = (str(path.resolve()), path.stat().st_mtime_ns, fingerprint(rmpc))
         arrays = _LOADED.get(key)
         if arrays is None:
-            with np.load(path, allow_pickle=False) as data:
-                if str(data["format"]) != _FORMAT:
-                    raise ValueError(f"{path}: not a solution library of format {_FORMAT!r}")
-                if str(data["fingerprint"]) != key[2]:
-                    return None
-                arrays = (data["Q"], data["G"], data["gamma"])
-                if str(data["checksum"]) != _checksum(*arrays):
-                    raise ValueError(f"{path}: the stored solutions do not match their checksum (damaged file)")
+            arrays = _read(path, key[2])
+            if arrays is None:
+                if key not in _WARNED:
+                    _WARNED.add(key)
+                    warnings.warn(
+                        f"{path} was built for another controller (model, box, weights or input limits); "
+                        "it is not used, and the certified mode solves without it",
+                        stacklevel=3,
+                    )
+                return None
+            failure = verify(rmpc, *arrays)
+            if failure is not None:
+                raise ValueError(f"{path}: {failure}; the library is refused")
             _LOADED[key] = arrays
         return cls(rmpc, *arrays)
 
 
+def _read(path: Path, expected_fingerprint: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The stored ``(Q, G, gamma)`` of a library file built for the controller with ``expected_fingerprint`` (None
+    for another controller); ``ValueError`` for another format or a checksum that does not match."""
+    with np.load(path, allow_pickle=False) as data:
+        if str(data["format"]) != _FORMAT:
+            raise ValueError(f"{path}: not a solution library of format {_FORMAT!r}")
+        if str(data["fingerprint"]) != expected_fingerprint:
+            return None
+        arrays = (data["Q"], data["G"], data["gamma"])
+        if str(data["checksum"]) != _checksum(*arrays):
+            raise ValueError(f"{path}: the stored solutions do not match their checksum (damaged file)")
+    return arrays
+
+
 _LOADED: dict[tuple[str, int, str], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+_WARNED: set[tuple[str, int, str]] = set()
 
 
-__all__ = ["LIBRARY_PATH", "SolutionLibrary", "SolutionSet", "Symmetry", "fingerprint", "symmetries"]
+def _builtin_controllers() -> list[RobustMPC]:
+    """The reference's RMPC for every built-in scenario (what a library file may have been built for)."""
+    controllers = []
+    for name in scenario_names():
+        s = load_scenario(name)
+        controllers.append(RobustMPC.from_uncertainty(model_set(s), *default_weights(), input_limits=input_limits(s)))
+    return controllers
+
+
+def verify_file(path: str | Path = LIBRARY_PATH) -> str:
+    """The verdict on a library file, as one line; ``ValueError`` naming what fails (a damaged file, a failing
+    solution, or no built-in controller it fits)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file")
+    for rmpc in _builtin_controllers():
+        arrays = _read(path, fingerprint(rmpc))
+        if arrays is not None:
+            failure = verify(rmpc, *arrays)
+            if failure is not None:
+                raise ValueError(f"{path}: {failure}")
+            return f"{path}: all {len(arrays[0])} solutions satisfy Theorem 1 at every vertex of the box and the input limits"
+    raise ValueError(f"{path}: built for none of the built-in scenarios' controllers ({', '.join(scenario_names())})")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m baselines.solution_library --verify [PATH]``: the one-line verdict; exit status 1 on a failure."""
+    parser = argparse.ArgumentParser(prog="python -m baselines.solution_library", description=verify_file.__doc__)
+    parser.add_argument("--verify", nargs="?", const=str(LIBRARY_PATH), metavar="PATH", required=True)
+    args = parser.parse_args(argv)
+    try:
+        print(verify_file(args.verify))
+    except ValueError as exc:
+        print(f"refused: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+__all__ = [
+    "LIBRARY_PATH",
+    "SolutionLibrary",
+    "SolutionSet",
+    "Symmetry",
+    "fingerprint",
+    "symmetries",
+    "theorem1_margins",
+    "verify",
+    "verify_file",
+]
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -54,16 +54,23 @@ class Tracker:
     :param r_min: planner's lower semi-axis bound (m).
     :param r_max: planner's upper semi-axis bound (m).
     :param eps: planner's SDP margin.
+    :param detour: Algorithm 1's choice on ``E_Z`` (``Planner(detour=...)``).
     """
 
     fallback_kinds: tuple[str, ...] = ("planner", "hover")
 
     def __init__(
-        self, scenario: Scenario, uncertainty: UncertaintySet, r_min: float = 0.15, r_max: float = 1.0, eps: float = 0.05
+        self,
+        scenario: Scenario,
+        uncertainty: UncertaintySet,
+        r_min: float = 0.15,
+        r_max: float = 1.0,
+        eps: float = 0.05,
+        detour: bool = True,
     ) -> None:
         self.scenario = scenario
         self.altitudes = scenario.altitudes
-        self.planner = Planner(list(scenario.polygons), r_min=r_min, r_max=r_max, eps=eps)
+        self.planner = Planner(list(scenario.polygons), r_min=r_min, r_max=r_max, eps=eps, detour=detour)
         self.limits = input_limits(scenario)
         self.state_weight, self.input_weight = default_weights()
         self.lqr_gain, self.riccati = discrete_lqr(uncertainty.A, uncertainty.B, self.state_weight, self.input_weight)
@@ -133,6 +140,11 @@ class SafeTracker(Tracker):
     :param keep_ellipse: pass the last safety ellipse to Algorithm 1 to reuse while it still satisfies (2) at the new
         dummy evader (``Planner.plan(reuse=...)``); default: on with ``resolve="certified"``, off with the paper's
         ``"every_step"`` (which solves (2) every step).
+    :param detour: Algorithm 1's choice on ``E_Z`` (``Planner(detour=...)``): the shortest clear route (True, ours)
+        or the literal Procedure 1 and steps 13-15 (False).
+    :param limit_inputs: add the input-limit LMI to Theorem 1 (True, ours: the gain's inputs stay within the
+        actuator limits, so the certificate covers the inputs actually applied) or solve the paper's problem without
+        it (False).
     """
 
     def __init__(
@@ -148,17 +160,19 @@ class SafeTracker(Tracker):
         keep_ellipse: bool | None = None,
         pool_size: int = 32,
         library: Any = "default",
+        detour: bool = True,
+        limit_inputs: bool = True,
     ) -> None:
         self.pool_size = integer("pool_size", pool_size, low=0)
         self.resolve = choice("resolve", resolve, RESOLVE_MODES)
         self.keep_ellipse = resolve == "certified" if keep_ellipse is None else flag("keep_ellipse", keep_ellipse)
         self.max_backoffs = integer("max_backoffs", max_backoffs, low=0)
+        self.limit_inputs = flag("limit_inputs", limit_inputs)
+        options = {"input_limits": input_limits(scenario) if self.limit_inputs else None, **(rmpc_options or {})}
         # built before Tracker.__init__ resets the episode state, which holds a pool of this controller's solutions
-        self.rmpc = RobustMPC.from_uncertainty(
-            uncertainty, *default_weights(), input_limits=input_limits(scenario), **(rmpc_options or {})
-        )
+        self.rmpc = RobustMPC.from_uncertainty(uncertainty, *default_weights(), **options)
         self.library: SolutionLibrary | None = _library_for(self.rmpc, library)
-        super().__init__(scenario, uncertainty, r_min, r_max, eps)
+        super().__init__(scenario, uncertainty, r_min, r_max, eps, detour)
 
     fallback_kinds = FALLBACK_KINDS
 

@@ -1,15 +1,15 @@
-"""The reference's coverage rule against the other rules, on the same seeded episodes.
+"""The reference (the paper's strategy) against its variants, on the same seeded episodes.
 
     python benchmarks/coverage_comparison.py [--episodes 50] [--seed 0] [--max-steps 400] [--uncertainty worst]
-                                             [--workers 2] [--chunk 5] [--json PATH] [--policies NAME ...]
-                                             [--evaders NAME ...] [--smoke] [--results-dir DIR]
+                                             [--scenarios NAME ...] [--workers 2] [--chunk 5] [--json PATH]
+                                             [--policies NAME ...] [--evaders NAME ...] [--smoke] [--results-dir DIR]
 
-For each evader (`waypoints`, `hide`) and each pursuer policy (`reference`, `reference_lloyd`, `reference_paper`,
-`entry_hover`, `uniform_perimeter`, which share the planner and the RMPC and differ only while the evader hides), runs
-``--episodes`` episodes with seeds ``--seed``.. through ``train.evaluate``, prints one markdown table of the
-aggregates and one of the paired differences, and writes them to ``benchmarks/results/coverage_comparison.md`` (see
-``report.py``).  Episodes run in ``--workers`` processes, ``--chunk`` episodes per job (the results do not depend on
-either).
+For each scenario (default `paper`), each evader (`waypoints`, `hide`) and each pursuer policy (default: `reference`,
+`reference_minimax`, `reference_lloyd`, `reference_literal`, `entry_hover`, `uniform_perimeter`), runs ``--episodes``
+episodes with seeds ``--seed``.. through ``train.evaluate``, prints one markdown table of the aggregates and one of
+the paired differences (the reference minus each other policy, per episode), and writes them to
+``benchmarks/results/coverage_comparison.md`` (see ``report.py``).  Episodes run in ``--workers`` processes,
+``--chunk`` episodes per job (the results do not depend on either).
 """
 
 from __future__ import annotations
@@ -30,39 +30,42 @@ from train.metrics import aggregate
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # report.py beside this file, also when it is loaded by path
 import report
 
-POLICIES = ("reference", "reference_lloyd", "reference_paper", "entry_hover", "uniform_perimeter")
+POLICIES = ("reference", "reference_minimax", "reference_lloyd", "reference_literal", "entry_hover", "uniform_perimeter")
 EVADERS = ("waypoints", "hide")
 
 
-def _chunk(job: tuple[str, str, str, int, int, int]) -> list[dict]:
-    pursuers, evader, uncertainty, seed, episodes, max_steps = job
+Row = tuple[str, str, str]  # (scenario, evader, policy)
+
+
+def _chunk(job: tuple[str, str, str, str, int, int, int]) -> list[dict]:
+    scenario, evader, pursuers, uncertainty, seed, episodes, max_steps = job
     evaluation, _ = evaluate(
-        pursuers, evader, "paper", uncertainty=uncertainty, seed=seed, episodes=episodes, max_steps=max_steps
+        pursuers, evader, scenario, uncertainty=uncertainty, seed=seed, episodes=episodes, max_steps=max_steps
     )
     return evaluation["episodes"]
 
 
-def _paired(results: dict[tuple[str, str], list[dict]], policies: tuple[str, ...], evaders: tuple[str, ...]) -> dict:
+def _paired(results: dict[Row, list[dict]], policies: tuple[str, ...]) -> dict:
     """Print and return the reference's paired differences in mean emergence distance against every other policy."""
     paired_table: dict[str, dict] = {}
     print(
-        "\nPaired by episode (seeds where both had an emergence): reference minus the other rule, mean emergence "
+        "\nPaired by episode (seeds where both had an emergence): reference minus the other policy, mean emergence "
         "distance per episode (m), mean +- standard error\n"
     )
-    print("| evader | other | episodes | difference (m) | standard error (m) |")
-    print("|---|---|---|---|---|")
-    for evader in evaders:
-        mine = _by_seed(results.get((evader, "reference"), []))
+    print("| scenario | evader | other | episodes | difference (m) | standard error (m) |")
+    print("|---|---|---|---|---|---|")
+    for scenario, evader in dict.fromkeys((row[0], row[1]) for row in results):
+        mine = _by_seed(results.get((scenario, evader, "reference"), []))
         for other in policies:
-            if other == "reference" or (evader, other) not in results:
+            if other == "reference" or (scenario, evader, other) not in results:
                 continue
-            theirs = _by_seed(results[(evader, other)])
+            theirs = _by_seed(results[(scenario, evader, other)])
             diff = np.array([mine[s] - theirs[s] for s in sorted(set(mine) & set(theirs))])
             if diff.size > 1:
                 se = diff.std(ddof=1) / np.sqrt(diff.size)
                 paired = {"episodes": int(diff.size), "difference": float(diff.mean()), "se": float(se)}
-                paired_table[f"{evader}/reference-{other}"] = paired
-                print(f"| {evader} | {other} | {diff.size} | {diff.mean():+.3f} | {se:.3f} |")
+                paired_table[f"{scenario}/{evader}/reference-{other}"] = paired
+                print(f"| {scenario} | {evader} | {other} | {diff.size} | {diff.mean():+.3f} | {se:.3f} |")
     return paired_table
 
 
@@ -76,9 +79,11 @@ def run(
     json_path: Path | None = None,
     policies: tuple[str, ...] = POLICIES,
     evaders: tuple[str, ...] = EVADERS,
+    scenarios: tuple[str, ...] = ("paper",),
 ) -> dict:
-    """Run every (evader, policy) pair, print both tables, return the aggregates by ``evader/policy`` (and the paired
-    differences by ``evader/reference-other``); ``json_path`` also writes that dict to a file."""
+    """Run every (scenario, evader, policy) row, print both tables, return the aggregates by
+    ``scenario/evader/policy`` (and the paired differences by ``scenario/evader/reference-other``); ``json_path``
+    also writes that dict to a file."""
     checks.integer("episodes", episodes, 1)
     checks.integer("max_steps", max_steps, 1)
     checks.integer("workers", workers, 1)
@@ -86,7 +91,8 @@ def run(
     for evader in evaders:
         checks.choice("evaders", evader, EVADERS)
     jobs = [
-        (p, e, uncertainty, seed + s, min(chunk, episodes - s), max_steps)
+        (scenario, e, p, uncertainty, seed + s, min(chunk, episodes - s), max_steps)
+        for scenario in scenarios
         for e in evaders
         for p in policies
         for s in range(0, episodes, chunk)
@@ -97,32 +103,32 @@ def run(
             chunks = list(pool.map(_chunk, jobs))
     else:
         chunks = [_chunk(job) for job in jobs]
-    results: dict[tuple[str, str], list[dict]] = {}
+    results: dict[Row, list[dict]] = {}
     for job, done in zip(jobs, chunks, strict=True):
-        results.setdefault((job[1], job[0]), []).extend(done)
+        results.setdefault(job[:3], []).extend(done)
     print(
-        f"`paper`, uncertainty `{uncertainty}`, {episodes} episodes "
+        f"{', '.join(f'`{name}`' for name in scenarios)}, uncertainty `{uncertainty}`, {episodes} episodes "
         f"(seeds {seed}..{seed + episodes - 1}) of at most {max_steps} steps per row; "
         f"wall time {time.perf_counter() - start:.0f} s with {workers} workers\n"
     )
     print(
-        "| evader | pursuers | capture rate | mean time to capture (s) | pursuer-steps in zones | min clearance (m) |"
-        " mean hidden distance (m) | hidden / v_max(t-tau) | mean emergence distance (m) | emergences |"
-        " cost of capture | fallbacks |"
+        "| scenario | evader | pursuers | capture rate | mean time to capture (s) | pursuer-steps in zones |"
+        " min clearance (m) | mean hidden distance (m) | hidden / v_max(t-tau) | mean emergence distance (m) |"
+        " emergences | cost of capture | fallbacks |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     table = {}
-    for (evader, pursuers), done in results.items():
+    for (scenario, evader, pursuers), done in results.items():
         a = aggregate(done)
-        table[f"{evader}/{pursuers}"] = a
+        table[f"{scenario}/{evader}/{pursuers}"] = a
         emergences = sum(e["emergences"] for e in done)
         print(
-            f"| {evader} | {pursuers} | {a['capture_rate']:.2f} | {_f(a['mean_time_to_capture'], 1)} | "
+            f"| {scenario} | {evader} | {pursuers} | {a['capture_rate']:.2f} | {_f(a['mean_time_to_capture'], 1)} | "
             f"{a['zone_violations']} | {_f(a['min_clearance'], 3)} | {_f(a['mean_hidden_distance'], 3)} | "
             f"{_f(a['hidden_distance_ratio'], 3)} | {_f(a['mean_emergence_distance'], 3)} | {emergences} | "
             f"{_f(a['cost_of_capture'], 3)} | {a['fallbacks']} |"
         )
-    table.update(_paired(results, policies, evaders))
+    table.update(_paired(results, policies))
     if json_path is not None:
         Path(json_path).write_text(json.dumps(table, indent=2))
     return table
@@ -141,6 +147,7 @@ def main(argv: list[str] | None = None) -> dict:
     )
     parser.add_argument("--policies", nargs="+", default=list(POLICIES), help="pursuer policies to compare")
     parser.add_argument("--evaders", nargs="+", default=list(EVADERS), choices=EVADERS, help="scripted evaders to run")
+    parser.add_argument("--scenarios", nargs="+", default=["paper"], help="scenarios to run (the same seeds on each)")
     smoke = {"episodes": 1, "max_steps": 20, "workers": 1, "chunk": 1, "policies": ["reference", "uniform_perimeter"]}
     return report.main(__file__, parser, run, argv, smoke=smoke)
 

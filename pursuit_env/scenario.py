@@ -37,55 +37,68 @@ Box4 = tuple[float, float, float, float]
 class Scenario:
     """One pursuit-evasion world.  All lengths in metres, times in seconds, angles in radians.
 
-    =========================  ======================  ===========================================================
-    field                      default                 meaning (and where the default comes from)
-    =========================  ======================  ===========================================================
-    ``name``                   ``"custom"``            label used in logs and plots
-    ``arena``                  ``(-2.5, -2, 2.5, 2)``  ``[xmin, ymin, xmax, ymax]``; the paper's lab (about 5 x 4 m,
-                                                       OptiTrack volume of Sec. V)
-    ``zones``                  ``()``                  no-fly polygons, each a list of ``[x, y]`` vertices; may be
-                                                       non-convex, must be simple, inside the arena and disjoint
-    ``n_pursuers``             ``3``                   the paper's three KMEL Nano+ quadrotors
-    ``pursuer_altitudes``      ``None``                one altitude per pursuer; ``None`` spreads them evenly over
-                                                       ``altitude_range`` (gives the paper's 0.8/1.0/1.2 m for 3)
-    ``altitude_range``         ``(0.8, 1.2)``          the paper's altitudes
-    ``pursuer_spawns``         ``None``                fixed ``[x, y]`` per pursuer; ``None`` draws them at random
-    ``evader_spawn``           ``None``                fixed ``[x, y]``; ``None`` draws it at random
-    ``pursuer_spawn_region``   ``None``                ``[xmin, ymin, xmax, ymax]`` for random pursuer spawns
-                                                       (``None``: the arena)
-    ``evader_spawn_region``    ``None``                the same for the evader
-    ``spawn_clearance``        ``0.3``                 random spawns keep this distance from every zone (above the
-                                                       reference planner's r_min = 0.15 m)
-    ``min_spawn_distance``     ``1.0``                 random pursuer spawns keep this horizontal distance from the
-                                                       evader, so no episode starts captured
-    ``evader_speed``           ``0.25``                m/s, the ground robot's bound (the paper's m3pi, Sec. V)
-    ``dt``                     ``0.1``                 sample time T_s of eq. (6)
-    ``capture_radius``         ``0.1``                 horizontal capture distance (the paper ends "within 10 cm")
-    ``max_steps``              ``600``                 truncation: 60 s at dt = 0.1
-    ``g``                      ``9.81``                gravitational acceleration in eq. (6)
-    ``hover_thrust``           ``1.0``                 U* of eq. (6); thrust deviations are in units of it
-    ``max_tilt``               ``0.3``                 roll/pitch command limit (about 17 deg, a conservative limit
-                                                       that keeps the small-angle linearization of eq. (6) fair)
-    ``max_thrust_deviation``   ``0.3``                 |dU| limit, fraction of U* (about +-0.3 g vertical)
-    ``uncertainty``            ``"episode"``           how the true model is drawn from eq. (8): ``nominal``,
-                                                       ``episode`` (once per reset), ``time_varying`` (every step,
-                                                       the paper's LTV view), ``worst`` (a random vertex per reset)
-    ``uncertainty_a``          ``0.05``                relative bound on A's T_s entries (Delta of eq. 8)
-    ``uncertainty_b``          ``0.10``                relative bound on B's non-zero entries
-    ``disturbance``            ``0.0``                 bound (m/s) of a uniform additive velocity disturbance per step
-    ``capture_reward``         ``10.0``                team reward on capture (the evader gets the negative)
-    ``distance_weight``        ``1.0``                 shaping: minus this times the nearest pursuer's horizontal
-                                                       distance (m) times dt, every step
-    ``zone_penalty``           ``1.0``                 minus this per pursuer inside a zone, every step
-    ``terminate_on_violation`` ``False``               end the episode when a pursuer enters a zone
-    ``visibility``             ``"zones"``             ``zones``: seen iff outside every zone (the paper);
-                                                       ``line_of_sight``: and some pursuer's segment to it crosses
-                                                       no zone (the paper's future work)
-    ``observation_noise``      ``0.0``                 std of Gaussian noise on the observed evader position (m)
-    ``n_rays``                 ``8``                   range readings to zone edges per agent (evenly spaced, world
-                                                       frame, the first along +x)
-    ``ray_range``              ``None``                range-reading cap; ``None``: the arena diagonal
-    =========================  ======================  ===========================================================
+    The source column says where each default comes from: the paper's text (``paper``, with the section), its
+    figures (``paper Fig.``), physics, or our choice (``ours``, with the reason).  The paper gives no arena size, no
+    altitudes, no speeds, no sample time and no sizes for the interval box of eq. (8): those defaults are ours.
+
+    ========================  ====================  ============================================  =============================
+    field                     default               meaning                                       source
+    ========================  ====================  ============================================  =============================
+    name                      "custom"              label used in logs and plots                  ours
+    arena                     (-2.5, -2, 2.5, 2)    [xmin, ymin, xmax, ymax]                      ours: a lab floor (the paper
+                                                                                                  gives no size)
+    zones                     ()                    no-fly polygons (lists of [x, y]); may be     ours
+                                                    non-convex, must be simple, inside the arena
+                                                    and disjoint
+    n_pursuers                3                     number of quadrotors                          paper (Sec. V)
+    pursuer_altitudes         None                  one altitude per pursuer; None spreads them   ours
+                                                    evenly over altitude_range
+    altitude_range            (0.8, 1.2)            altitudes to spread over; the paper asks      ours
+                                                    only h_pi != h_pj (Sec. II)
+    pursuer_spawns            None                  fixed [x, y] per pursuer; None draws them at  ours
+                                                    random
+    evader_spawn              None                  fixed [x, y]; None draws it at random         ours
+    pursuer_spawn_region      None                  box for random pursuer spawns (None: the      ours
+                                                    arena)
+    evader_spawn_region       None                  the same for the evader                       ours
+    spawn_clearance           0.3                   random spawns keep this from every zone       ours: above the planner's
+                                                                                                  r_min
+    min_spawn_distance        1.0                   random pursuers keep this from the evader     ours: no capture at reset
+    evader_speed              0.25                  m/s, the ground robot's bound v_max           ours (the m3pi's speed is not
+                                                                                                  stated)
+    dt                        0.1                   sample time T_s of eq. (6)                    ours (not stated)
+    capture_radius            0.1                   horizontal capture distance                   ours, after the paper's
+                                                                                                  "within 10 cm" (Sec. V)
+    max_steps                 600                   truncation (60 s at dt = 0.1)                 ours
+    g                         9.81                  gravitational acceleration in eq. (6)         physics
+    hover_thrust              1.0                   U* of eq. (6); thrust is in units of it       ours (units)
+    max_tilt                  0.3                   roll/pitch command limit (about 17 deg)       ours: keeps the small-angle
+                                                                                                  model fair
+    max_thrust_deviation      0.3                   |dU| limit, fraction of U*                    ours
+    uncertainty               "episode"             how the true model is drawn from eq. (8):     ours; time_varying is the
+                                                    nominal, episode (once per reset),            paper's LTV view (Sec. IV)
+                                                    time_varying (every step), worst (a random
+                                                    vertex per reset)
+    uncertainty_a             0.05                  relative bound on A's T_s entries (eq. (8))   ours: eq. (8) gives the form,
+                                                                                                  not the size
+    uncertainty_b             0.10                  relative bound on B's non-zero entries        ours, as uncertainty_a
+    disturbance               0.0                   bound (m/s) of a uniform additive velocity    ours
+                                                    disturbance per step
+    capture_reward            10.0                  team reward on capture (the evader gets the   ours (the paper has no
+                                                    negative)                                     rewards)
+    distance_weight           1.0                   minus this x the nearest pursuer's distance   ours
+                                                    x dt, every step
+    zone_penalty              1.0                   minus this per pursuer inside a zone, every   ours
+                                                    step
+    terminate_on_violation    False                 end the episode when a pursuer enters a zone  ours
+    visibility                "zones"               zones: seen iff outside every zone;           paper (Sec. III);
+                                                    line_of_sight: and some pursuer's segment to  line_of_sight is its future
+                                                    it crosses no zone                            work
+    observation_noise         0.0                   std of noise on the seen evader position (m)  ours
+    n_rays                    8                     range readings to zone edges per agent        ours
+                                                    (world frame, the first along +x)
+    ray_range                 None                  range-reading cap; None: the arena diagonal   ours
+    ========================  ====================  ============================================  =============================
     """
 
     name: str = "custom"

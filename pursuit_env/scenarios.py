@@ -3,8 +3,10 @@
 ======================  ==========================================================================================
 name                    world
 ======================  ==========================================================================================
-``paper`` (default)     the paper's lab: 5 x 4 m arena, one non-convex (L-shaped) zone near the middle as in its
-                        Figs. 1 and 5, three pursuers at 0.8/1.0/1.2 m, evader 0.25 m/s, dt 0.1 s, capture 0.1 m
+``paper`` (default)     the paper's setting as far as its text and figures give it: three pursuers (Sec. V) and one
+                        non-convex zone near the middle (Figs. 1 and 5); the 5 x 4 m arena, the L-shaped outline,
+                        the altitudes 0.8/1.0/1.2 m, the evader's 0.25 m/s, dt 0.1 s and the 0.1 m capture radius are
+                        ours (the paper states none of them; ``Scenario`` says why each)
 ``open``                the same arena with no zone (pure pursuit; every reference stage but coverage idles)
 ``two_zones``           the same arena with an L-shaped and a U-shaped zone, for hopping between hiding places
 ``urban``               a 10 x 8 m block of six buildings (rectangles, an L, a U and a T), four pursuers,
@@ -28,8 +30,8 @@ from .checks import integer, number
 from .scenario import Scenario
 
 PAPER_ZONE = ((-0.9, -0.7), (0.9, -0.7), (0.9, 0.0), (0.1, 0.0), (0.1, 0.8), (-0.9, 0.8))
-"""An L-shaped zone about 1.8 x 1.5 m, off-centre so that x/y mix-ups show (the paper's Fig. 5 shows one
-non-convex building in the middle of the lab; its exact outline is not given)."""
+"""An L-shaped zone about 1.8 x 1.5 m, off-centre so that x/y mix-ups show (ours: the paper's Figs. 1 and 5 show one
+non-convex building in the middle of the lab, with no outline or size given)."""
 
 
 def paper() -> Scenario:

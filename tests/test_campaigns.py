@@ -21,6 +21,6 @@ def test_safety_campaign_slice_has_no_zone_violations(capsys):
 
 def test_coverage_comparison_slice_runs_every_policy_safely(capsys):
     table = _load("coverage_comparison").main(["--episodes", "1", "--max-steps", "80", "--workers", "1", "--chunk", "1"])
-    assert len(table) == 2 * 5  # both evaders x reference, reference_lloyd, reference_paper, entry_hover, uniform_perimeter
+    assert len(table) == 2 * len(_load("coverage_comparison").POLICIES)  # both evaders x every policy
     assert all(row["zone_violations"] == 0 for row in table.values())
-    assert "| hide | reference |" in capsys.readouterr().out
+    assert "| paper | hide | reference |" in capsys.readouterr().out

@@ -149,3 +149,16 @@ def test_a_file_that_is_not_a_model_is_rejected_by_name(tmp_path, capsys):
         evaluate.cli(["--evader", str(bogus), "--no-progress", "--plot", ""])
     err = capsys.readouterr().err
     assert "notes.zip" in err and "not a loadable SB3 model" in err
+
+
+def test_the_plot_shows_the_first_episode_in_which_the_evader_hid(tmp_path, capsys):
+    """Seeds 12 and 13 are captured before the evader reaches a zone; seed 14's hides."""
+    options = ["--pursuers", "greedy", "--evader", "waypoints", "--episodes", "4", "--max-steps", "150", "--seed", "12"]
+    report = evaluate.cli([*options, "--plot", str(tmp_path / "f.png"), "--no-progress"])
+    hidden = [e["hidden_steps"] > 0 for e in report["episodes"]]
+    assert hidden[:3] == [False, False, True] and report["featured"] == 2
+    out = capsys.readouterr().out
+    assert "Figure 4 of episode 2 (seed 14; the first in which the evader hid)" in out
+    assert out.startswith("pursuers: greedy (Every pursuer flies at the last known evader position)")
+    alone, _ = evaluate.evaluate("greedy", "waypoints", "paper", seed=12, episodes=1, max_steps=150)
+    assert alone["featured"] == 0 and alone["episodes"][0]["hidden_steps"] == 0  # none hid: episode 0

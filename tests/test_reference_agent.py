@@ -19,6 +19,7 @@ from baselines.coverage_rules import (
     WaitingRings,
 )
 from baselines.nominal_mpc import NominalMPCTracker
+from baselines.reference import LITERAL
 from pursuit_env.team import TeamSpec
 
 
@@ -36,7 +37,7 @@ def _episode(env, controller, seed, steps):
     return violations, np.array(actions_seen)
 
 
-@pytest.mark.parametrize("name", ["reference", "reference_lloyd", "reference_paper", "entry_hover", "uniform_perimeter"])
+@pytest.mark.parametrize("name", ["reference", "reference_minimax", "reference_lloyd", "entry_hover", "uniform_perimeter"])
 def test_coverage_variants_stay_out_of_zones_while_the_evader_hides(name):
     env = pursuit_env.parallel_env("paper", evader_policy="hide", uncertainty="worst")
     controller = baselines.make_pursuer_policy(name, TeamSpec.from_scenario(env.unwrapped.scenario))  # no env inside
@@ -100,11 +101,11 @@ def test_hiding_phase_targets_lie_on_the_admissible_boundary_and_cover_the_reach
 
 
 def test_minimax_spots_depend_on_the_entry_and_elapsed_time_only():
-    """The default rule starts every step from the zone's whole-boundary placement: the same entry and elapsed time
+    """The minimax rule starts every step from the zone's whole-boundary placement: the same entry and elapsed time
     give the same spots whatever came before (other pursuer positions change only who goes where), and once the
     whole boundary is reachable the spots are that placement."""
     env = pursuit_env.parallel_env("paper", evader_policy="hide")
-    controller = ReferencePursuers(env)
+    controller = baselines.make_pursuer_policy("reference_minimax", env)
     rule = controller.coverage
     assert isinstance(rule, MinimaxCoverage)
     zone = env.unwrapped.scenario.polygons[0]
@@ -231,12 +232,13 @@ def test_bad_arguments():
 # ------------------------------------------------------------------ coverage rules are strategy objects
 
 VARIANTS = {  # registered name -> (rule class, lead)
-    "reference": (MinimaxCoverage, 2.0),
-    "reference_paper": (AreaCoverage, 0.0),
+    "reference": (AreaCoverage, 0.0),
+    "reference_literal": (AreaCoverage, 0.0),
+    "reference_minimax": (MinimaxCoverage, 2.0),
     "reference_lloyd": (BoundaryLloydCoverage, 2.0),
     "entry_hover": (EntryHover, 2.0),
     "uniform_perimeter": (UniformPerimeter, 2.0),
-    "nominal_mpc": (MinimaxCoverage, 2.0),
+    "nominal_mpc": (AreaCoverage, 0.0),
 }
 
 
@@ -351,7 +353,7 @@ def test_nominal_mpc_solves_depend_on_their_data_only():
     assert used.track(probe, targets).tobytes() == fresh.track(probe, targets).tobytes()
 
 
-@pytest.mark.parametrize("name", ["reference", "reference_paper"])
+@pytest.mark.parametrize("name", ["reference", "reference_minimax"])
 def test_the_overlay_draws_the_hiding_phase(name):
     """``draw(ax)`` on a rendered frame while the evader hides: the rule's cells or covered points, its targets."""
     env = pursuit_env.parallel_env("paper", render_mode="rgb_array", evader_policy="hide")
@@ -367,4 +369,43 @@ def test_the_overlay_draws_the_hiding_phase(name):
     assert d.get("region") is not None
     frame = env.render()
     assert frame.dtype == np.uint8 and frame.ndim == 3
-    assert (len(d["cells"]) == 3) if name == "reference_paper" else (len(d["samples"]) > 0)
+    assert (len(d["cells"]) == 3) if name == "reference" else (len(d["samples"]) > 0)
+
+
+# ------------------------------------------------------------------ the paper's controller and its deviations
+
+
+def test_reference_literal_sets_every_switch_to_the_papers_choice():
+    literal = baselines.make_pursuer_policy("reference_literal", "paper")
+    assert set(LITERAL) == {"coverage", "lead", "resolve", "library", "keep_ellipse", "detour", "waiting_ring", "limit_inputs"}
+    assert type(literal.coverage) is AreaCoverage and literal.lead == 0.0  # Algorithm 2 on R_j(t)
+    assert literal.coverage.waiting.margin == 0.0 and literal.coverage.waiting.admissible == tuple(literal.zones)  # (5)
+    assert not literal.waiting_ring
+    tracker = literal.tracker
+    assert tracker.resolve == "every_step" and tracker.library is None and not tracker.keep_ellipse
+    assert not literal.planner.detour  # the literal Procedure 1
+    assert literal.rmpc.input_limits is None and not tracker.limit_inputs  # Theorem 1 + Proposition 2 alone
+
+
+def test_the_reference_is_the_papers_strategy_with_the_engineering_choices_on():
+    reference = baselines.make_pursuer_policy("reference", "paper")
+    assert type(reference.coverage) is AreaCoverage and reference.lead == 0.0
+    assert reference.coverage.waiting.margin > 0 and reference.waiting_ring
+    tracker = reference.tracker
+    assert tracker.resolve == "certified" and tracker.library is not None and tracker.keep_ellipse
+    assert reference.planner.detour and reference.rmpc.input_limits is not None
+    minimax = baselines.make_pursuer_policy("reference_minimax", "paper")
+    assert type(minimax.coverage) is MinimaxCoverage and minimax.lead == 2.0
+
+
+def test_reference_literal_solves_every_step_and_stays_out_of_zones():
+    env = pursuit_env.parallel_env("paper", evader_policy="hide", uncertainty="worst", max_steps=40)
+    literal = baselines.make_pursuer_policy("reference_literal", env)
+    obs, _ = env.reset(seed=2)
+    literal.reset()
+    steps = 0
+    while env.agents:
+        obs, _, _, _, info = env.step(literal(obs))
+        steps += 1
+        assert info["pursuer_0"]["pursuers_in_zones"] == 0
+    assert literal.solves >= 3 * steps - literal.fallback_count  # a solve per pursuer and step (back-offs add more)

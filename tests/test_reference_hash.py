@@ -1,6 +1,7 @@
 """The reference's actions, hashed over fixed episodes: a refactoring that changes one bit of them fails here.
 
-Every built-in scenario, against the scripted ``hide`` and ``waypoints`` evaders, 200 steps each from seed 11
+The reference on every built-in scenario, against the scripted ``hide`` and ``waypoints`` evaders, and its variants
+(``reference_literal`` on ``paper`` only: it solves at every step) against ``hide``; 200 steps each from seed 11
 (an episode that ends sooner is followed by the next seed's), with worst-case models.  The hash covers the exact
 bytes of every action returned.  When a change is *meant* to change the behaviour, the new hash is written here in
 that change's commit, with the reason in its message.
@@ -24,24 +25,25 @@ SEED = 11
 EXPECTED = {
     ("open", "hide"): "88bb2d34a312848cb47edc90e66a21361e3f9fe1108e23beb50df1b5ca610cf8",
     ("open", "waypoints"): "0ea11fa00383c8f73b25930454c6f85d026f88fd2d9b88224a94665bd67f2ff4",
-    ("paper", "hide"): "2440160972d82d54fcc6cb7c7c69d20db3ffb8ca436af4f8109e0709a770faaa",
-    ("paper", "waypoints"): "f85312e739e83f5b380db80faafc4af9c671deb8bffaa55218aef6943a66fde7",
-    ("two_zones", "hide"): "8181aefe5b49986ad491371f14789db186fc33b2284fc6007c9ebc4aedb674e9",
-    ("two_zones", "waypoints"): "7b3fd4cded0d84027f690bbe4eb50833b2bea605808cacef015d2816b0c7bef0",
-    ("urban", "hide"): "65d87adbd94d9f945a8f3be7f3c4b2f4d800cdcefb040a2524f6bc376b6d9da2",
-    ("urban", "waypoints"): "1d0c53ba2335850814d07bde9f3075f16deb2253a398c2a12a68df596184b125",
+    ("paper", "hide"): "15e3c344769e04a23fbaa2d8fbdcb1d1210e564ad6a3c5561912c7f33750a520",
+    ("paper", "waypoints"): "a7fe34554c471154b95edd3acf2310e8fa6c0fb7fec0602a84d31351f477ea5c",
+    ("two_zones", "hide"): "5196a0733775df915eb558aa3fc40df9172498e7f91bf31bea5a2746280add1a",
+    ("two_zones", "waypoints"): "acc64c14dd039c8d3a9aa9090e0e0d2b1abb2391a8384e09ab653068f84365a3",
+    ("urban", "hide"): "51730b94ab7b58998083404efe4e2e192b41b65fe5f6d614c625dcecfa737c26",
+    ("urban", "waypoints"): "9f8f26d767c0bda09d999a558bfe1f2da467ee54a8353aea72794ed948a5c859",
 }
 
 
 VARIANTS = {
-    ("reference_paper", "paper"): "15e3c344769e04a23fbaa2d8fbdcb1d1210e564ad6a3c5561912c7f33750a520",
-    ("reference_paper", "two_zones"): "5196a0733775df915eb558aa3fc40df9172498e7f91bf31bea5a2746280add1a",
+    ("reference_minimax", "paper"): "2440160972d82d54fcc6cb7c7c69d20db3ffb8ca436af4f8109e0709a770faaa",
+    ("reference_minimax", "two_zones"): "8181aefe5b49986ad491371f14789db186fc33b2284fc6007c9ebc4aedb674e9",
     ("reference_lloyd", "paper"): "a7c44fdf4a9b26a62dfa178802b3223b3384e3559e8e748a0a3b9c747ae93663",
     ("reference_lloyd", "two_zones"): "f663cc04c68cdb0470abb59bc40ef74502f822679662430eaadf4b142543533a",
     ("entry_hover", "paper"): "881812fa99d681c4078f5fafd471d4125bf06cfa237098ef72ebeb3a74ba2c28",
     ("entry_hover", "two_zones"): "503fa6ef4c2449e0fc2336dabd96e1541bbac6385cd5c5b0b25cc8acdff29610",
     ("uniform_perimeter", "paper"): "1a961a0e6e8783c2f457452d4686ffd22714543cca332167206d9cbd8c916697",
     ("uniform_perimeter", "two_zones"): "ba9cce70e91d4635723fecd7a576519be2bdd582d50a5f68c17692df44fc79dc",
+    ("reference_literal", "paper"): "f5080960eab1f7db1914c1b2a42507926c69881f11f92b62c50edb842f777202",
 }
 
 

@@ -1,10 +1,13 @@
 """Scenario loading, defaults and validation (every bad input names its field)."""
 
+import re
+
 import numpy as np
 import pytest
 
 import pursuit_env
 from pursuit_env import Scenario, load_scenario
+from pursuit_env.scenario import field_names
 
 L_ZONE = [[0.0, 0.0], [1.2, 0.0], [1.2, 0.4], [0.4, 0.4], [0.4, 1.0], [0.0, 1.0]]
 
@@ -149,3 +152,20 @@ def test_bad_actions_and_call_order():
     broken.reset(seed=0)
     with pytest.raises(ValueError, match="evader_policy for agent 'evader' must be finite"):
         broken.step({a: np.zeros(3) for a in broken.agents})
+
+
+def test_every_default_says_where_it_comes_from():
+    """The Scenario docstring's table has a row per field whose source is the paper, physics or ours."""
+    doc = Scenario.__doc__.splitlines()
+    rule = next(i for i, line in enumerate(doc) if line.strip().startswith("===="))
+    starts = [m.start() for m in re.finditer(r"=+", doc[rule])]
+    sources = {}
+    for line in doc[rule + 3 :]:
+        if line.strip().startswith("===="):
+            break
+        field = line[starts[0] : starts[1]].strip()
+        if field:
+            sources[field] = line[starts[3] :].strip()
+    assert list(sources) == field_names()
+    for field, source in sources.items():
+        assert source.split(":")[0].split(" ")[0].rstrip(",;") in ("paper", "ours", "physics"), (field, source)

@@ -4,6 +4,7 @@ damaged file is refused, and what it returns keeps the guarantees of a solve."""
 from __future__ import annotations
 
 import itertools
+import warnings
 
 import numpy as np
 import pytest
@@ -12,7 +13,15 @@ import pursuit_env
 from baselines import library_build
 from baselines.certificate import scaled_result
 from baselines.rmpc import RMPCResult, RobustMPC, default_weights
-from baselines.solution_library import LIBRARY_PATH, SolutionLibrary, SolutionSet, fingerprint, symmetries
+from baselines import solution_library
+from baselines.solution_library import (
+    LIBRARY_PATH,
+    SolutionLibrary,
+    SolutionSet,
+    fingerprint,
+    symmetries,
+    theorem1_margins,
+)
 from baselines.tracking import SafeTracker
 
 
@@ -38,30 +47,7 @@ def test_the_shipped_library_fits_every_built_in_scenario(scenario):
 def _theorem1_worst(rmpc: RobustMPC, Q: np.ndarray, G: np.ndarray, gamma: np.ndarray) -> float:
     """Smallest eigenvalue (relative to the matrix size) of Theorem 1's LMI over every vertex of the box and every
     solution ``(Q[k], G[k], gamma[k])``."""
-    n_x = rmpc.n_x
-    w, V = np.linalg.eigh(rmpc.state_weight)
-    Qh = (V * np.sqrt(w)) @ V.T
-    Rh = np.linalg.cholesky(rmpc.input_weight).T
-    vertices = []
-    for signs in itertools.product((-1.0, 1.0), repeat=rmpc.n_delta):
-        D = np.hstack([rmpc.A, rmpc.B])
-        for s, (i, j) in zip(signs, rmpc.entries, strict=True):
-            D[i, j] += s * rmpc.delta[i, j]
-        vertices.append(D)
-    vertices = np.array(vertices)
-    r_q, r_u = Qh.shape[0], Rh.shape[0]
-    offsets = [0, n_x, 2 * n_x, 2 * n_x + r_q, 2 * n_x + r_q + r_u]
-    worst = np.inf
-    for Qk, Gk, gk in zip(Q, G, gamma, strict=True):
-        M = np.zeros((len(vertices), offsets[-1], offsets[-1]))
-        blocks = {(0, 0): Qk, (1, 0): vertices @ np.vstack([Qk, Gk]), (1, 1): Qk, (2, 0): Qh @ Qk, (3, 0): Rh @ Gk}
-        for (r, c), block in blocks.items():
-            M[..., offsets[r] : offsets[r + 1], offsets[c] : offsets[c + 1]] = block
-            M[..., offsets[c] : offsets[c + 1], offsets[r] : offsets[r + 1]] = np.swapaxes(block, -1, -2)
-        M[:, offsets[2] :, offsets[2] :] += gk * np.eye(r_q + r_u)
-        scale = np.maximum(1.0, np.abs(M).max(axis=(1, 2)))
-        worst = min(worst, float((np.linalg.eigvalsh(M)[:, 0] / scale).min()))
-    return worst
+    return float(theorem1_margins(rmpc, Q, G, gamma).min())
 
 
 def test_every_stored_solution_satisfies_theorem_1_at_every_vertex_and_the_input_limits(shipped):
@@ -197,7 +183,8 @@ def test_the_library_is_used_only_for_the_controller_it_was_built_for(shipped, t
     rmpc = shipped.rmpc
     other = RobustMPC(rmpc.A, rmpc.B, rmpc.delta * 2, state_weight, input_weight, rmpc.input_limits)
     assert fingerprint(other) != fingerprint(shipped.rmpc)
-    assert SolutionLibrary.load(other) is None
+    with pytest.warns(UserWarning, match="built for another controller"):
+        assert SolutionLibrary.load(other) is None
     assert SolutionLibrary.load(shipped.rmpc, tmp_path / "missing.npz") is None
     with pytest.raises(ValueError, match="different controller"):
         _tracker(library=SolutionLibrary(other, *_arrays(shipped)))
@@ -279,3 +266,38 @@ def _random_step(rng: np.random.Generator, reach: float, speed: float, smallest_
 
 def _arrays(library: SolutionLibrary) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return library.Q.copy(), library.G.copy(), library.gamma.copy()
+
+
+def _perturbed_copy(shipped: SolutionLibrary, path, k: int = 7) -> None:
+    """The shipped solutions with solution ``k``'s gain tripled, saved with a checksum that matches them."""
+    G = shipped.G.copy()
+    G[k] *= 3.0
+    SolutionLibrary(shipped.rmpc, shipped.Q, G, shipped.gamma).save(path)
+
+
+def test_a_consistent_file_with_a_wrong_solution_is_refused_by_name(shipped, tmp_path):
+    path = tmp_path / "perturbed.npz"
+    _perturbed_copy(shipped, path)
+    assert str(np.load(path)["checksum"]) == solution_library._checksum(shipped.Q, np.load(path)["G"], shipped.gamma)
+    with pytest.raises(ValueError, match=r"solution 7 fails Theorem 1.*refused"):
+        SolutionLibrary.load(shipped.rmpc, path)
+
+
+def test_verify_command_exits_nonzero_naming_the_solution_and_zero_on_the_shipped_file(shipped, tmp_path, capsys):
+    path = tmp_path / "perturbed.npz"
+    _perturbed_copy(shipped, path)
+    assert solution_library.main(["--verify", str(path)]) == 1
+    assert "solution 7 fails" in capsys.readouterr().err
+    assert solution_library.main(["--verify"]) == 0
+    assert f"all {len(shipped)} solutions satisfy Theorem 1" in capsys.readouterr().out
+    missing = tmp_path / "missing.npz"
+    assert solution_library.main(["--verify", str(missing)]) == 1
+
+
+def test_a_library_for_another_controller_warns_once(shipped):
+    other = RobustMPC(shipped.rmpc.A, shipped.rmpc.B, 2.5 * shipped.rmpc.delta, *default_weights(), shipped.rmpc.input_limits)
+    with pytest.warns(UserWarning, match="built for another controller"):
+        assert SolutionLibrary.load(other) is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert SolutionLibrary.load(other) is None  # the second time: no warning

@@ -24,7 +24,7 @@ from pursuit_env.checks import integer
 from pursuit_env.scenario import UNCERTAINTY_MODES
 
 from .metrics import EpisodeRecorder, EpisodeTrace, aggregate
-from .policies import describe_policies, make_evader, make_pursuers
+from .policies import describe_policies, describe_pursuers, make_evader, make_pursuers
 
 DEFAULT_EPISODES = 5
 DEFAULT_MAX_STEPS = 400
@@ -48,8 +48,26 @@ def run_episode(
         recorder.observe(elapsed, captured=bool(infos[env.unwrapped.pursuers[0]]["captured"]))
         if frames is not None:
             frames.append(env.render())
-    summary = recorder.summary(seed, getattr(pursuers, "fallback_count", 0))
+    summary = recorder.summary(seed, getattr(pursuers, "fallback_count", 0), getattr(pursuers, "solves", 0))
     return summary, recorder.trace, np.array(recorder.controller_seconds) * 1e3
+
+
+def _run_episodes(env: Any, policy: Any, seed: int, indices: Any, record: bool) -> tuple:
+    """Episodes ``seed + k`` for ``k`` in ``indices``: ``(summaries, traces, controller ms per step, featured, frames)``,
+    where ``featured`` is the first episode in which the evader hid (else 0) and, with ``record``, ``frames`` are its
+    rendered frames (frames are rendered until that episode is known)."""
+    results, traces, controller_ms = [], [], []
+    featured, featured_frames = None, None
+    for k in indices:
+        frames = [] if record and featured is None else None
+        summary, trace, step_ms = run_episode(env, policy, seed + k, frames)
+        results.append(summary)
+        traces.append(trace)
+        controller_ms.append(step_ms)
+        if featured is None and (summary["hidden_steps"] or k == 0):
+            featured_frames = frames
+            featured = k if summary["hidden_steps"] else None
+    return results, traces, controller_ms, 0 if featured is None else featured, featured_frames
 
 
 def evaluate(
@@ -63,7 +81,10 @@ def evaluate(
     progress: bool = False,
     video: str | Path | None = None,
 ) -> tuple[dict[str, Any], list[EpisodeTrace]]:
-    """Evaluate and return ``({"aggregate": ..., "episodes": [...], "config": ...}, traces)``."""
+    """Evaluate and return ``({"aggregate": ..., "episodes": [...], "config": ..., "featured": k}, traces)``.
+
+    ``featured`` is the episode the plot and the video show: the first in which the evader hid (the paper's Fig. 4
+    shows a hiding phase), else episode 0.  With ``video`` frames are rendered until that episode is known."""
     integer("episodes", episodes, low=1)
     overrides: dict[str, Any] = {}
     if uncertainty is not None:
@@ -75,18 +96,12 @@ def evaluate(
     policy = make_pursuers(pursuers, env.unwrapped.team_spec)
     if video is not None and hasattr(policy, "draw"):
         env.unwrapped.set_overlay(policy.draw)
-    results, traces, controller_ms = [], [], []
     iterator = range(episodes)
     if progress:
         from tqdm import tqdm
 
         iterator = tqdm(iterator, desc=f"{pursuers} vs {evader}", unit="episode", file=sys.stderr)
-    frames: list | None = [] if video is not None else None
-    for k in iterator:
-        summary, trace, step_ms = run_episode(env, policy, seed + k, frames if k == 0 else None)
-        results.append(summary)
-        traces.append(trace)
-        controller_ms.append(step_ms)
+    results, traces, controller_ms, featured, frames = _run_episodes(env, policy, seed, iterator, video is not None)
     env.close()
     if video is not None:
         from pursuit_env.rendering import save_video
@@ -104,6 +119,7 @@ def evaluate(
         },
         "aggregate": aggregate(results, np.concatenate(controller_ms)),
         "episodes": results,
+        "featured": featured,
     }
     return report, traces
 
@@ -112,6 +128,7 @@ def format_table(report: dict[str, Any]) -> str:
     """The aggregate as a markdown table."""
     c = report["config"]
     lines = [
+        f"pursuers: {describe_pursuers(c['pursuers'])}",
         f"{c['pursuers']} vs {c['evader']} on {c['scenario']} ({c['episodes']} episodes, seeds {c['seed']}.."
         f"{c['seed'] + c['episodes'] - 1}, uncertainty {c['uncertainty']}, max {c['max_steps']} steps)",
         "",
@@ -189,8 +206,12 @@ def cli(argv: list[str] | None = None) -> dict[str, Any]:
         from .plots import plot_episode
 
         scenario = pursuit_env.load_scenario(args.scenario)
-        plot_episode(traces[0], scenario, args.plot, title=f"{args.pursuers} vs {args.evader}, seed {args.seed}")
-        print(f"\nFigure 4 of episode 0 written to {args.plot}")
+        k = report["featured"]
+        seed = args.seed + k
+        plot_episode(traces[k], scenario, args.plot, title=f"{args.pursuers} vs {args.evader}, seed {seed}")
+        hid = report["episodes"][k]["hidden_steps"] > 0
+        why = "the first in which the evader hid" if hid else "no episode had the evader hide"
+        print(f"\nFigure 4 of episode {k} (seed {seed}; {why}) written to {args.plot}")
     return report
 
 

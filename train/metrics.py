@@ -15,6 +15,8 @@ The recorder reads the env's ground truth (an evaluator may; controllers may not
   ``B(e(tau), v_max (t - tau)) ∩ Z_j``, averaged over the hidden steps (uniform density, exact).
 - ``controller_ms_mean`` / ``controller_ms_p95``: wall time of the pursuer policy call per step.
 - ``fallbacks``: solver fallbacks the policy reported (``policy.fallback_count``).
+- ``solves`` / ``solves_per_step``: RMPC solves the policy reported (``policy.solves``), per episode and per env step
+  (all pursuers together).
 """
 
 from __future__ import annotations
@@ -99,7 +101,7 @@ class EpisodeRecorder:
         t.min_distance.append(distance)
         t.bound.append(bound)
 
-    def summary(self, seed: int, fallbacks: int) -> dict[str, Any]:
+    def summary(self, seed: int, fallbacks: int, solves: int = 0) -> dict[str, Any]:
         ms = np.array(self.controller_seconds) * 1e3 if self.controller_seconds else np.zeros(1)
         hidden_mean = _mean(self.hidden_distances)
         bound_mean = _mean(self.hidden_bounds)
@@ -120,6 +122,7 @@ class EpisodeRecorder:
                 controller_ms_mean=float(ms.mean()),
                 controller_ms_p95=float(np.percentile(ms, 95)),
                 fallbacks=int(fallbacks),
+                solves=int(solves),
             )
         )
 
@@ -141,6 +144,7 @@ class EpisodeSummary:
     controller_ms_mean: float
     controller_ms_p95: float
     fallbacks: int
+    solves: int
 
 
 def aggregate(episodes: list[dict[str, Any]], controller_ms: np.ndarray | None = None) -> dict[str, Any]:
@@ -160,7 +164,7 @@ def aggregate(episodes: list[dict[str, Any]], controller_ms: np.ndarray | None =
         "episodes": len(episodes),
         "capture_rate": float(np.mean([e["captured"] for e in episodes])),
         "mean_time_to_capture": _mean(_defined(episodes, "time_to_capture")),
-        "zone_violations": int(sum(e["zone_violations"] for e in episodes)),
+        "zone_violations": _total(episodes, "zone_violations"),
         "min_clearance": float(min(clearances)) if clearances else None,
         "mean_hidden_distance": _mean(_defined(episodes, "mean_hidden_distance")),
         "hidden_distance_ratio": _mean(_defined(episodes, "hidden_distance_ratio")),
@@ -168,8 +172,13 @@ def aggregate(episodes: list[dict[str, Any]], controller_ms: np.ndarray | None =
         "cost_of_capture": _mean(_defined(episodes, "cost_of_capture")),
         "controller_ms_mean": ms_mean,
         "controller_ms_p95": ms_p95,
-        "fallbacks": int(sum(e["fallbacks"] for e in episodes)),
+        "fallbacks": _total(episodes, "fallbacks"),
+        "solves_per_step": _total(episodes, "solves") / max(1, _total(episodes, "steps")),
     }
+
+
+def _total(episodes: list[dict[str, Any]], key: str) -> int:
+    return int(sum(e[key] for e in episodes))
 
 
 def _defined(episodes: list[dict[str, Any]], key: str) -> list[float]:

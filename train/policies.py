@@ -24,6 +24,18 @@ def describe_policies() -> str:
     )
 
 
+def describe_pursuers(spec: Any) -> str:
+    """One line naming a pursuer policy: a registered name with the first sentence of its docstring, a saved model's
+    path, or a callable's type."""
+    if isinstance(spec, str) and spec in baselines.PURSUER_POLICIES:
+        doc = (baselines.PURSUER_POLICIES[spec].__doc__ or "").strip()
+        first = " ".join(doc.split("\n\n")[0].split()).split(". ")[0].rstrip(".")
+        return f"{spec} ({first})" if first else spec
+    if isinstance(spec, (str, Path)):
+        return f"saved model {spec}"
+    return type(spec).__name__
+
+
 def load_model(path: str | Path) -> Any:
     """Load a saved Stable-Baselines3 model, whichever of PPO/SAC/TD3/A2C saved it."""
     path = Path(path)
