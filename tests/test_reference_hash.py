@@ -1,7 +1,7 @@
 """The reference's actions, hashed over fixed episodes: a refactoring that changes one bit of them fails here.
 
 The reference on every built-in scenario, against the scripted ``hide`` and ``waypoints`` evaders, and its variants
-(``reference_literal`` on ``paper`` only: it solves at every step) against ``hide``; 200 steps each from seed 11
+(``reference_literal`` on ``paper`` only, 100 steps: it solves at every step) against ``hide``; 200 steps each from seed 11
 (an episode that ends sooner is followed by the next seed's), with worst-case models.  The hash covers the exact
 bytes of every action returned.  When a change is *meant* to change the behaviour, the new hash is written here in
 that change's commit, with the reason in its message.
@@ -43,7 +43,7 @@ VARIANTS = {
     ("entry_hover", "two_zones"): "503fa6ef4c2449e0fc2336dabd96e1541bbac6385cd5c5b0b25cc8acdff29610",
     ("uniform_perimeter", "paper"): "1a961a0e6e8783c2f457452d4686ffd22714543cca332167206d9cbd8c916697",
     ("uniform_perimeter", "two_zones"): "ba9cce70e91d4635723fecd7a576519be2bdd582d50a5f68c17692df44fc79dc",
-    ("reference_literal", "paper"): "f5080960eab1f7db1914c1b2a42507926c69881f11f92b62c50edb842f777202",
+    ("reference_literal", "paper"): "c94bdb8b81b4132e0829a30d1cf0a98ef9861aeb90868669a7e3b893b081a436",
 }
 
 
@@ -78,4 +78,5 @@ def test_reference_actions_unchanged(scenario, evader):
 @pytest.mark.parametrize(("policy", "scenario"), sorted(VARIANTS))
 def test_variant_actions_unchanged(policy, scenario):
     """The variants that change the coverage stage, while the evader hides."""
-    assert action_hash(policy, scenario, "hide") == VARIANTS[(policy, scenario)]
+    steps = 100 if policy == "reference_literal" else STEPS
+    assert action_hash(policy, scenario, "hide", steps=steps) == VARIANTS[(policy, scenario)]
