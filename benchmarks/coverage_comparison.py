@@ -18,7 +18,7 @@ import argparse
 import json
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -69,6 +69,47 @@ def _paired(results: dict[Row, list[dict]], policies: tuple[str, ...]) -> dict:
     return paired_table
 
 
+def _scenario_count(text: str, episodes: int) -> tuple[str, int]:
+    """``("paper", 200)`` from ``"paper:200"``; a bare name gets ``episodes``."""
+    name, _, count = text.partition(":") if not text.startswith("random:") else (text, "", "")
+    return name, checks.integer(f"episodes of {name}", int(count), low=1) if count else episodes
+
+
+def _job_file(cache: Path, job: tuple) -> Path:
+    scenario, evader, pursuers, uncertainty, seed, episodes, max_steps = job
+    return cache / f"{scenario}-{evader}-{pursuers}-{uncertainty}-seed{seed}-n{episodes}-steps{max_steps}.json"
+
+
+def _cached(jobs: list[tuple], cache: Path) -> dict[int, list[dict]]:
+    """The episodes of the jobs (by index) whose files are in ``cache``."""
+    cache.mkdir(parents=True, exist_ok=True)
+    files = {k: _job_file(cache, job) for k, job in enumerate(jobs)}
+    return {k: json.loads(path.read_text())["episodes"] for k, path in files.items() if path.is_file()}
+
+
+def _run_jobs(jobs: list[tuple], workers: int, cache: Path | None) -> list[list[dict]]:
+    """Each job's episodes, in order: read from ``cache`` where a job's file is there, else run (in ``workers``
+    processes) and, with ``cache``, written there as soon as it finishes."""
+    done = _cached(jobs, cache) if cache is not None else {}
+    commit = report.git_commit(Path(__file__).resolve().parent, cache) if cache is not None else None
+
+    def keep(k: int, episodes: list[dict]) -> None:
+        done[k] = episodes
+        if cache is not None:
+            _job_file(cache, jobs[k]).write_text(json.dumps({"commit": commit, "episodes": episodes}))
+
+    todo = [k for k in range(len(jobs)) if k not in done]
+    if workers > 1 and len(todo) > 1:
+        with ProcessPoolExecutor(workers) as pool:
+            futures = {pool.submit(_chunk, jobs[k]): k for k in todo}
+            for future in as_completed(futures):
+                keep(futures[future], future.result())
+    else:
+        for k in todo:
+            keep(k, _chunk(jobs[k]))
+    return [done[k] for k in range(len(jobs))]
+
+
 def run(
     episodes: int = 50,
     max_steps: int = 400,
@@ -80,36 +121,40 @@ def run(
     policies: tuple[str, ...] = POLICIES,
     evaders: tuple[str, ...] = EVADERS,
     scenarios: tuple[str, ...] = ("paper",),
+    cache: Path | None = None,
 ) -> dict:
     """Run every (scenario, evader, policy) row, print both tables, return the aggregates by
     ``scenario/evader/policy`` (and the paired differences by ``scenario/evader/reference-other``); ``json_path``
-    also writes that dict to a file."""
+    also writes that dict to a file.
+
+    A scenario may be given as ``NAME:EPISODES`` to run another number of episodes on it.  With ``cache`` every job's
+    episodes are kept in that folder (one JSON file per job, named by its arguments, holding the commit that ran it)
+    and a job whose file exists is read instead of run, so a long campaign can be run in pieces."""
     checks.integer("episodes", episodes, 1)
     checks.integer("max_steps", max_steps, 1)
     checks.integer("workers", workers, 1)
     checks.integer("chunk", chunk, 1)
     for evader in evaders:
         checks.choice("evaders", evader, EVADERS)
+    counts = dict(_scenario_count(name, episodes) for name in scenarios)
     jobs = [
-        (scenario, e, p, uncertainty, seed + s, min(chunk, episodes - s), max_steps)
-        for scenario in scenarios
+        (scenario, e, p, uncertainty, seed + s, min(chunk, n - s), max_steps)
+        for scenario, n in counts.items()
         for e in evaders
         for p in policies
-        for s in range(0, episodes, chunk)
+        for s in range(0, n, chunk)
     ]
     start = time.perf_counter()
-    if workers > 1:
-        with ProcessPoolExecutor(workers) as pool:
-            chunks = list(pool.map(_chunk, jobs))
-    else:
-        chunks = [_chunk(job) for job in jobs]
+    chunks = _run_jobs(jobs, workers, cache)
     results: dict[Row, list[dict]] = {}
     for job, done in zip(jobs, chunks, strict=True):
         results.setdefault(job[:3], []).extend(done)
+    runs = ", ".join(f"`{name}` {n} episodes (seeds {seed}..{seed + n - 1})" for name, n in counts.items())
     print(
-        f"{', '.join(f'`{name}`' for name in scenarios)}, uncertainty `{uncertainty}`, {episodes} episodes "
-        f"(seeds {seed}..{seed + episodes - 1}) of at most {max_steps} steps per row; "
-        f"wall time {time.perf_counter() - start:.0f} s with {workers} workers\n"
+        f"{runs}, uncertainty `{uncertainty}`, at most {max_steps} steps per episode; "
+        f"wall time {time.perf_counter() - start:.0f} s with {workers} workers"
+        + (f" (jobs found in `{cache}` were read, not run)" if cache is not None else "")
+        + "\n"
     )
     print(
         "| scenario | evader | pursuers | capture rate | mean time to capture (s) | pursuer-steps in zones |"
@@ -147,7 +192,10 @@ def main(argv: list[str] | None = None) -> dict:
     )
     parser.add_argument("--policies", nargs="+", default=list(POLICIES), help="pursuer policies to compare")
     parser.add_argument("--evaders", nargs="+", default=list(EVADERS), choices=EVADERS, help="scripted evaders to run")
-    parser.add_argument("--scenarios", nargs="+", default=["paper"], help="scenarios to run (the same seeds on each)")
+    parser.add_argument(
+        "--scenarios", nargs="+", default=["paper"], help="scenarios (the same seeds on each); NAME:EPISODES for another count"
+    )
+    parser.add_argument("--cache", type=Path, default=None, help="keep each job's episodes here and reuse them")
     smoke = {"episodes": 1, "max_steps": 20, "workers": 1, "chunk": 1, "policies": ["reference", "uniform_perimeter"]}
     return report.main(__file__, parser, run, argv, smoke=smoke)
 
