@@ -9,9 +9,9 @@ the evader is not hiding, so a rule's targets depend on the current hiding phase
 
 The rules, by their names in :data:`COVERAGE_RULES` (``ReferencePursuers(spec, coverage=name)``):
 
-* ``"area"`` (:class:`AreaCoverage`): the paper's (Sec. III, Algorithm 2): a centroidal Voronoi tessellation of
-  ``R_j`` with the uniform density, the Hungarian assignment and Proposition 1's projection.
-* ``"minimax"`` (:class:`MinimaxCoverage`, the reference's default): the spots on the waiting ring that minimise the
+* ``"area"`` (:class:`AreaCoverage`, the reference's default): the paper's (Sec. III, Algorithm 2): a centroidal
+  Voronoi tessellation of ``R_j`` with the uniform density, the Hungarian assignment and Proposition 1's projection.
+* ``"minimax"`` (:class:`MinimaxCoverage`, ours, ``reference_minimax``): the spots on the waiting ring that minimise the
   largest distance from the reachable exit points ``dZ_j ∩ R_j`` to the nearest pursuer.
 * ``"boundary"`` (:class:`BoundaryLloydCoverage`): Lloyd's iteration in arc length along the waiting ring over the
   ring's points next to the reachable exits.

@@ -33,9 +33,9 @@ __all__ = [
 ]
 
 DEFAULT_R_MIN = 0.15
-"""Smallest semi-axis of a safety ellipse, metres (the paper's scenario)."""
+"""Smallest semi-axis of a safety ellipse, metres (ours, sized for the ``paper`` scenario; the paper gives none)."""
 DEFAULT_R_MAX = 1.0
-"""Largest semi-axis of a safety ellipse, metres (the paper's scenario)."""
+"""Largest semi-axis of a safety ellipse, metres (ours, as ``DEFAULT_R_MIN``)."""
 DEFAULT_EPS = 0.05
 """Margin of (2)'s sample and pursuer constraints."""
 

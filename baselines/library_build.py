@@ -1,8 +1,10 @@
 """Build the shipped RMPC solution library (``baselines/data/rmpc_solutions.npz``) by recording solves.
 
 The reference (certified mode) runs on episodes that no test or benchmark uses (:data:`BUILD_EPISODES`), and every
-feasible solve of its robust MPC is kept, observed through ``RobustMPC.on_solve``.  Deterministic; run it after
-changing the model, the weights or the limits::
+feasible solve of its robust MPC is kept, observed through ``RobustMPC.on_solve``.  The recording controller's
+coverage rule is fixed (:data:`RECORDING_RULE`, the rule the shipped file was recorded with), so a rebuild gives the
+same file whatever the reference's default rule is; a solution certifies any step whatever rule led there.
+Deterministic; run it after changing the model, the weights or the limits::
 
     python -m baselines.library_build [--out PATH]
 """
@@ -22,6 +24,9 @@ from .certificate import RMPCResult, scaled_result
 from .reference import ReferencePursuers
 from .rmpc import RobustMPC
 from .solution_library import LIBRARY_PATH, SolutionLibrary
+
+#: The coverage keywords of the recording controller.
+RECORDING_RULE: dict[str, Any] = {"coverage": "minimax", "lead": 2.0}
 
 #: Episodes recorded by :func:`build`, in order: (scenario, evader, first seed, episodes, steps per episode).  Seeds
 #: from 900000 on are used by nothing else (tests and benchmarks use small seeds and 1000-1049, 10000-10019).  The
@@ -89,7 +94,7 @@ def build(episodes: tuple[tuple[str, str, int, int, int], ...] = BUILD_EPISODES)
     for scenario, evader, seed, count, max_steps in episodes:
         policy = JitterEvader() if evader == "jitter" else evader
         env = pursuit_env.parallel_env(scenario, evader_policy=policy, uncertainty="worst", max_steps=max_steps)
-        pursuers = ReferencePursuers(env, library=library)
+        pursuers = ReferencePursuers(env, library=library, **RECORDING_RULE)
         recorder = SolveRecorder(pursuers.rmpc, solutions)
         pursuers.rmpc.on_solve.append(recorder)
         _run(env, pursuers, seed, count)

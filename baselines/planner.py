@@ -5,7 +5,8 @@ The paper's Section II, as a :class:`Planner` built once per zone set, on top of
 (:mod:`baselines.ellipsoid_sdp`) and the free-space queries (:mod:`baselines.free_space`).  No environment inside:
 points are numpy arrays in metres, zones shapely Polygons (non-convex allowed).
 
-Defaults (the paper's scenario: a 5 m x 4 m arena, a zone about 1.5 m across, evader at 0.25 m/s, dt = 0.1 s):
+Defaults (ours, sized for the ``paper`` scenario: a 5 m x 4 m arena, a zone about 1.5 m across, evader at 0.25 m/s,
+dt = 0.1 s; the paper gives no values):
 ``r_min = 0.15`` m, ``r_max = 1.0`` m, ``eps = 0.05``, boundary sample spacing 0.05 m, ``theta_p = 0.5``, at most
 10 outer iterations of Algorithm 1 and 30 back-off steps (step 21 halves the evader-pursuer distance, so 30 steps
 reach ``1e-9`` of it).  Procedure 1's clearance ``1.05 r_min sqrt(1 + eps)`` and the margin of ``E_Z``,

@@ -48,6 +48,9 @@ class ReferencePursuers:
 
     :param spec: the team's :class:`~pursuit_env.team.TeamSpec` (or anything ``TeamSpec.of`` takes: a scenario,
         its name, an env): map, altitudes, limits, agent names, observation layout, nominal model and interval set.
+    :param spec: the team's :class:`~pursuit_env.team.TeamSpec` (or anything ``TeamSpec.of`` takes: a scenario,
+        its name, an env): map, altitudes, limits, agent names, observation layout, nominal model and interval set.
+
     One keyword per deviation from the paper (the paper's setting in :data:`LITERAL`):
 
     :param coverage: the coverage rule: a name in ``baselines.coverage_rules.COVERAGE_RULES`` (default ``"area"``,
@@ -66,8 +69,6 @@ class ReferencePursuers:
 
     Other parameters:
 
-    :param spec: the team's :class:`~pursuit_env.team.TeamSpec` (or anything ``TeamSpec.of`` takes: a scenario,
-        its name, an env): map, altitudes, limits, agent names, observation layout, nominal model and interval set.
     :param r_min: planner's lower semi-axis bound (m).
     :param r_max: planner's upper semi-axis bound (m).
     :param eps: planner's SDP margin.
@@ -107,6 +108,10 @@ class ReferencePursuers:
         self.scenario = s = spec.scenario
         self.names = list(spec.names)
         self.zones = list(spec.zones)
+        if isinstance(coverage, CoverageRule) and (not waiting_ring or lloyd_iterations != 50 or lloyd_tol != 1e-3):
+            raise ValueError(
+                "waiting_ring, lloyd_iterations and lloyd_tol shape a rule built by name; a rule object has its own"
+            )
         if not isinstance(coverage, CoverageRule):
             choice("coverage", coverage, COVERAGE_RULES)
         self.lead = number("lead", lead, low=0.0)

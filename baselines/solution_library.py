@@ -361,6 +361,16 @@ class SolutionLibrary(SolutionSet):
         self._image_usage = np.tile(self._usage, len(self.maps))  # the same for every image
         self._R = np.stack([m.R for m in self.maps])  # (M, n_y, n_y)
         self._Rt = np.swapaxes(self._R, 1, 2)
+        self.verified = False  # set by check(); load() checks the file before it builds a library
+
+    def check(self) -> SolutionLibrary:
+        """Verify every stored solution (:func:`verify`) once; ``ValueError`` naming the first that fails."""
+        if not self.verified:
+            failure = verify(self.rmpc, self.Q, self.G, self.gamma)
+            if failure is not None:
+                raise ValueError(f"library: {failure}; the library is refused")
+            self.verified = True
+        return self
 
     def image(self, index: int, symmetry: int) -> RMPCResult:
         """Stored solution ``index`` mapped by ``self.maps[symmetry]`` (the stored result itself for the identity)."""
@@ -435,7 +445,9 @@ class SolutionLibrary(SolutionSet):
             if failure is not None:
                 raise ValueError(f"{path}: {failure}; the library is refused")
             _LOADED[key] = arrays
-        return cls(rmpc, *arrays)
+        library = cls(rmpc, *arrays)
+        library.verified = True  # the file's solutions passed verify() above
+        return library
 
 
 def _read(path: Path, expected_fingerprint: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:

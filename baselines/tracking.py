@@ -171,7 +171,7 @@ class SafeTracker(Tracker):
         options = {"input_limits": input_limits(scenario) if self.limit_inputs else None, **(rmpc_options or {})}
         # built before Tracker.__init__ resets the episode state, which holds a pool of this controller's solutions
         self.rmpc = RobustMPC.from_uncertainty(uncertainty, *default_weights(), **options)
-        self.library: SolutionLibrary | None = _library_for(self.rmpc, library)
+        self.library: SolutionLibrary | None = _library_for(self.rmpc, library, self.resolve)
         super().__init__(scenario, uncertainty, r_min, r_max, eps, detour)
 
     fallback_kinds = FALLBACK_KINDS
@@ -275,20 +275,27 @@ class SafeTracker(Tracker):
         return found
 
     def _remember(self, i: int, result: RMPCResult) -> None:
-        """Pursuer ``i``'s new feasible solution, also offered to the team (the pool keeps the newest)."""
+        """Pursuer ``i``'s new feasible solution, also offered to the team in the certified mode (the pool keeps the
+        newest; the every-step mode never searches it)."""
         self.previous[i] = result
-        self.pool.add([result])
+        if self.resolve == "certified":
+            self.pool.add([result])
 
 
-def _library_for(rmpc: RobustMPC, library: Any) -> SolutionLibrary | None:
+def _library_for(rmpc: RobustMPC, library: Any, resolve: str) -> SolutionLibrary | None:
     """The ``library`` argument of :class:`SafeTracker` for ``rmpc``: ``"default"`` loads the shipped one (None if it
-    was built for another controller), a ``SolutionLibrary`` must fit ``rmpc``, ``None`` is none."""
+    was built for another controller, or with ``resolve="every_step"``, which solves instead), a ``SolutionLibrary``
+    must fit ``rmpc`` and passes its verification before first use, ``None`` is none."""
     if isinstance(library, str):
         if library != "default":
             raise ValueError(f"library must be 'default', None or a SolutionLibrary, got {library!r}")
-        return SolutionLibrary.load(rmpc)
-    if library is not None and not isinstance(library, SolutionLibrary):
+        return SolutionLibrary.load(rmpc) if resolve == "certified" else None
+    if library is None:
+        return None
+    if not isinstance(library, SolutionLibrary):
         raise ValueError(f"library must be 'default', None or a SolutionLibrary, got {type(library).__name__}")
-    if library is not None and library.rmpc is not rmpc and fingerprint(library.rmpc) != fingerprint(rmpc):
+    if resolve != "certified":
+        raise ValueError("library is tried only with resolve='certified'; resolve='every_step' solves at every step")
+    if library.rmpc is not rmpc and fingerprint(library.rmpc) != fingerprint(rmpc):
         raise ValueError("library was built for a different controller (model, box, weights or limits)")
-    return library
+    return library.check()

@@ -188,12 +188,7 @@ class PursuitEvasionEnv(ParallelEnv):
     def _parse_actions(self, actions: dict[str, Any]) -> tuple[np.ndarray, np.ndarray | None]:
         """``(pursuer_actions (1, n, 3), evader_actions (1, 2) or None)`` from the live agents' actions; an unknown or
         missing agent, or a malformed action, raises ``ValueError`` naming the agent."""
-        for agent in actions:
-            if agent not in self.agents:
-                raise ValueError(f"action given for agent {agent!r}, which is not live; live agents: {self.agents}")
-        missing = [a for a in self.agents if a not in actions]
-        if missing:
-            raise ValueError(f"no action for live agent {missing[0]!r}")
+        self._check_agents(actions)
         scripted = self.evader_policy is not None
         fast = self._well_formed(actions, scripted)
         if fast is not None:

@@ -1,6 +1,6 @@
 """The scenario: a typed, validated description of one pursuit-evasion world.
 
-Every field has a default, so ``Scenario()`` is a valid world (the paper's lab arena with no zone), and a TOML
+Every field has a default, so ``Scenario()`` is a valid world (a lab-sized arena with no zone), and a TOML
 file or a constructor call only names what differs.  TOML keys are the field names; see ``Scenario.from_toml``.
 """
 

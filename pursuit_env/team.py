@@ -51,7 +51,10 @@ class TeamSpec:
     """What the pursuer team knows a priori (see the module docstring).  Build it with :meth:`from_scenario` or
     :meth:`of`; the fields are derived from the scenario and must not be given by hand.
 
-    :ivar scenario: the world's description (map, limits, speeds, rewards); never a world's state.
+    :ivar scenario: the world's description (map, limits, speeds, rewards, how models and spawns are drawn); never a
+        world's state.  It is the experiment's setup, which the team is told as the paper's pursuers know their lab;
+        what the draws produce (the true models, the spawns, the evader's path) reaches a controller only through the
+        observations.
     :ivar names: the pursuers' agent names, in the order of every per-pursuer array.
     :ivar layout: the layout of one pursuer's observation (``layout.split(obs)`` names its fields).
     :ivar uncertainty: the nominal model and its interval set (what a robust controller may assume).

@@ -158,7 +158,7 @@ def test_the_plot_shows_the_first_episode_in_which_the_evader_hid(tmp_path, caps
     hidden = [e["hidden_steps"] > 0 for e in report["episodes"]]
     assert hidden[:3] == [False, False, True] and report["featured"] == 2
     out = capsys.readouterr().out
-    assert "Figure 4 of episode 2 (seed 14; the first in which the evader hid)" in out
+    assert "Figure 4 / video of episode 2 (seed 14; the first in which the evader hid)" in out
     assert out.startswith("pursuers: greedy (Every pursuer flies at the last known evader position)")
     alone, _ = evaluate.evaluate("greedy", "waypoints", "paper", seed=12, episodes=1, max_steps=150)
     assert alone["featured"] == 0 and alone["episodes"][0]["hidden_steps"] == 0  # none hid: episode 0

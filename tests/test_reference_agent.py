@@ -269,7 +269,9 @@ class _Spy(CoverageRule):
 
 def test_a_rule_object_is_used_as_given_and_reset_with_the_controller():
     spy = _Spy()
-    controller = ReferencePursuers("paper", coverage=spy, lloyd_iterations=3)
+    with pytest.raises(ValueError, match="shape a rule built by name; a rule object has its own"):
+        ReferencePursuers("paper", coverage=spy, lloyd_iterations=3)  # would be ignored: refused
+    controller = ReferencePursuers("paper", coverage=spy)
     assert controller.coverage is spy and spy.resets == 1
     env = pursuit_env.parallel_env("paper", evader_policy="hide")
     obs, _ = env.reset(seed=5)
@@ -408,4 +410,5 @@ def test_reference_literal_solves_every_step_and_stays_out_of_zones():
         obs, _, _, _, info = env.step(literal(obs))
         steps += 1
         assert info["pursuer_0"]["pursuers_in_zones"] == 0
-    assert literal.solves >= 3 * steps - literal.fallback_count  # a solve per pursuer and step (back-offs add more)
+    assert literal.solves >= 3 * steps  # a solve per pursuer and step (back-offs add more)
+    assert literal.tracker.reused == literal.tracker.library_hits == 0 and len(literal.tracker.pool) == 0

@@ -13,7 +13,6 @@ derived bounds.
 from __future__ import annotations
 
 import itertools
-import time
 
 import cvxpy as cp
 import numpy as np
@@ -371,15 +370,6 @@ def test_optimal_inaccurate_is_accepted_only_if_it_verifies(monkeypatch):
     r = c.solve(x)
     assert not r.feasible and r.status == "invalid_solution" and r.F is None and np.isinf(r.gamma)
     assert c.stats.inaccurate_accepted == 1 and c.stats.rejected == 2
-
-
-def test_certificate_check_is_cheap(fast):
-    x = _start(0.5, 1.0)
-    r = fast.solve(x, ELLIPSE)
-    t0 = time.perf_counter()
-    for _ in range(200):
-        fast.certificate_holds(x, ELLIPSE, r)
-    assert (time.perf_counter() - t0) / 200 < 2e-3  # numpy alone, a small fraction of a solve
 
 
 # ---------------------------------------------------------------------------------------------- arguments

@@ -283,6 +283,16 @@ def test_a_consistent_file_with_a_wrong_solution_is_refused_by_name(shipped, tmp
         SolutionLibrary.load(shipped.rmpc, path)
 
 
+def test_a_library_built_in_memory_is_verified_before_first_use(shipped):
+    G = shipped.G.copy()
+    G[7] *= 3.0
+    with pytest.raises(ValueError, match=r"solution 7 fails Theorem 1"):
+        _tracker(library=SolutionLibrary(shipped.rmpc, shipped.Q, G, shipped.gamma))
+    with pytest.raises(ValueError, match=r"tried only with resolve='certified'"):
+        _tracker(resolve="every_step", library=shipped)
+    assert _tracker(resolve="every_step").library is None  # the every-step mode solves: no library to load
+
+
 def test_verify_command_exits_nonzero_naming_the_solution_and_zero_on_the_shipped_file(shipped, tmp_path, capsys):
     path = tmp_path / "perturbed.npz"
     _perturbed_copy(shipped, path)

@@ -27,7 +27,7 @@ from typing import Any
 import pursuit_env
 from pursuit_env.checks import choice, integer
 
-from .evaluate import _non_negative_int, _positive_int, evaluate
+from .evaluate import evaluate, non_negative_int, positive_int
 from .policies import check_spec, describe_policies
 
 ALGORITHMS = ("ppo", "sac")
@@ -337,14 +337,14 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--algo", choices=ALGORITHMS, default="ppo")
-    common.add_argument("--timesteps", type=_positive_int, default=20_000)
+    common.add_argument("--timesteps", type=positive_int, default=20_000)
     common.add_argument("--scenario", default="paper")
-    common.add_argument("--seed", type=_non_negative_int, default=0)
-    common.add_argument("--n-envs", type=_positive_int, default=2)
+    common.add_argument("--seed", type=non_negative_int, default=0)
+    common.add_argument("--n-envs", type=positive_int, default=2)
     common.add_argument("--out", type=Path, required=True)
-    common.add_argument("--eval-episodes", type=_non_negative_int, default=10)
-    common.add_argument("--eval-seed", type=_non_negative_int, default=10_000)
-    common.add_argument("--max-steps", type=_positive_int, default=None, help="override the scenario's episode length")
+    common.add_argument("--eval-episodes", type=non_negative_int, default=10)
+    common.add_argument("--eval-seed", type=non_negative_int, default=10_000)
+    common.add_argument("--max-steps", type=positive_int, default=None, help="override the scenario's episode length")
     common.add_argument("--uncertainty", default=None, help="override the scenario's model draw")
     common.add_argument("--no-progress", action="store_true")
     for side in SIDES:
@@ -353,14 +353,14 @@ def build_parser() -> argparse.ArgumentParser:
             "--opponent", default=None, help="pursuer policy (for evader) or evader (for pursuers); name or saved model"
         )
         p.add_argument("--resume", action="store_true")
-        p.add_argument("--n-steps", type=_positive_int, default=256, help="PPO rollout length per env")
-        p.add_argument("--checkpoint-every", type=_positive_int, default=10_000)
+        p.add_argument("--n-steps", type=positive_int, default=256, help="PPO rollout length per env")
+        p.add_argument("--checkpoint-every", type=positive_int, default=10_000)
         if side == "pursuers":
             p.add_argument("--action-mode", choices=("direct", "waypoint"), default="direct")
     r = sub.add_parser("rounds", parents=[common], help="alternate evader and pursuer training")
-    r.add_argument("--rounds", type=_positive_int, default=2)
+    r.add_argument("--rounds", type=positive_int, default=2)
     r.add_argument("--action-mode", choices=("direct", "waypoint"), default="waypoint")
-    r.add_argument("--n-steps", type=_positive_int, default=256, help="PPO rollout length per env")
+    r.add_argument("--n-steps", type=positive_int, default=256, help="PPO rollout length per env")
     return parser
 
 

@@ -160,15 +160,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--evader", default="waypoints", help="scripted evader name or saved SB3 model (.zip)")
     parser.add_argument("--scenario", default="paper", help=f"one of {pursuit_env.scenario_names()} or a .toml path")
     parser.add_argument("--uncertainty", choices=UNCERTAINTY_MODES, default=None, help="override the scenario's model draw")
-    parser.add_argument("--seed", type=_non_negative_int, default=0, help="seed of the first episode")
-    parser.add_argument("--episodes", type=_positive_int, default=DEFAULT_EPISODES)
-    parser.add_argument("--max-steps", type=_positive_int, default=DEFAULT_MAX_STEPS, help="truncate episodes after this")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of the first episode")
+    parser.add_argument("--episodes", type=positive_int, default=DEFAULT_EPISODES)
+    parser.add_argument("--max-steps", type=positive_int, default=DEFAULT_MAX_STEPS, help="truncate episodes after this")
     parser.add_argument("--json", type=Path, default=None, help="write {aggregate, episodes, config} here")
     parser.add_argument("--csv", type=Path, default=None, help="write one row per episode here")
     parser.add_argument(
-        "--plot", type=_optional_path, default=Path("eval_fig4.png"), help="Figure 4 of the first episode ('' to skip)"
+        "--plot",
+        type=_optional_path,
+        default=Path("eval_fig4.png"),
+        help="Figure 4 of the first episode in which the evader hid ('' to skip)",
     )
-    parser.add_argument("--video", type=Path, default=None, help="GIF/MP4 of the first episode")
+    parser.add_argument("--video", type=Path, default=None, help="GIF/MP4 of the first episode in which the evader hid")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return parser
 
@@ -202,16 +205,18 @@ def cli(argv: list[str] | None = None) -> dict[str, Any]:
         args.json.write_text(json.dumps(report, indent=2))
     if args.csv is not None:
         write_csv(report, args.csv)
+    k = report["featured"]
+    seed = args.seed + k
     if args.plot is not None:
         from .plots import plot_episode
 
         scenario = pursuit_env.load_scenario(args.scenario)
-        k = report["featured"]
-        seed = args.seed + k
         plot_episode(traces[k], scenario, args.plot, title=f"{args.pursuers} vs {args.evader}, seed {seed}")
+    written = [str(path) for path in (args.plot, args.video) if path is not None]
+    if written:
         hid = report["episodes"][k]["hidden_steps"] > 0
         why = "the first in which the evader hid" if hid else "no episode had the evader hide"
-        print(f"\nFigure 4 of episode {k} (seed {seed}; {why}) written to {args.plot}")
+        print(f"\nFigure 4 / video of episode {k} (seed {seed}; {why}) written to {' and '.join(written)}")
     return report
 
 
@@ -223,18 +228,21 @@ def _optional_path(text: str) -> Path | None:
     return Path(text) if text else None
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
-    return value
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    return _integer_at_least(text, 1)
 
 
-def _non_negative_int(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
-    return value
+def non_negative_int(text: str) -> int:
+    """An argparse type: an integer >= 0."""
+    return _integer_at_least(text, 0)
+
+
+def _integer_at_least(text: str, low: int) -> int:
+    try:
+        return integer("value", int(text), low=low)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= {low}, got {text!r}") from None
 
 
 if __name__ == "__main__":
