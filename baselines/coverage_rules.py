@@ -127,7 +127,29 @@ class CoverageRule:
         raise NotImplementedError
 
 
-class AreaCoverage(CoverageRule):
+class _LloydRule(CoverageRule):
+    """What the two rules that run Lloyd's iteration share: its caps and the warm start within a hiding phase
+    (``generators``: the previous step's result; the pursuers' positions at a phase's first step).
+
+    :param waiting: the zones' waiting rings.
+    :param lloyd_iterations: cap on Lloyd iterations per step (>= 1).
+    :param lloyd_tol: Lloyd convergence tolerance, metres (> 0).
+    """
+
+    def __init__(self, waiting: WaitingRings, lloyd_iterations: int = 50, lloyd_tol: float = 1e-3) -> None:
+        self.waiting = waiting
+        self.lloyd_iterations = checks.integer("lloyd_iterations", lloyd_iterations, low=1)
+        self.lloyd_tol = checks.number("lloyd_tol", lloyd_tol, low=0.0, low_open=True)
+        self.reset()
+
+    def reset(self) -> None:
+        self.generators: np.ndarray | None = None
+
+    def _start(self, positions: np.ndarray) -> np.ndarray:
+        return self.generators if self.generators is not None else positions
+
+
+class AreaCoverage(_LloydRule):
     """The paper's rule (Sec. III): Algorithm 2 on the uniform density over ``R_j``, warm-started within a hiding
     phase from the previous step's centroids (from the pursuers' positions at its first step), the Hungarian
     assignment of the centroids to the pursuers, and Proposition 1's projection.
@@ -144,17 +166,8 @@ class AreaCoverage(CoverageRule):
 
     name = "area"
 
-    def __init__(self, waiting: WaitingRings, lloyd_iterations: int = 50, lloyd_tol: float = 1e-3) -> None:
-        self.waiting = waiting
-        self.lloyd_iterations = checks.integer("lloyd_iterations", lloyd_iterations, low=1)
-        self.lloyd_tol = checks.number("lloyd_tol", lloyd_tol, low=0.0, low_open=True)
-        self.reset()
-
-    def reset(self) -> None:
-        self.generators: np.ndarray | None = None
-
     def targets(self, positions: np.ndarray, hiding: Hiding) -> tuple[np.ndarray, dict[str, Any]]:
-        start = self.generators if self.generators is not None else positions
+        start = self._start(positions)
         centroids, cells = centroidal_voronoi(hiding.region, start, max_iter=self.lloyd_iterations, tol=self.lloyd_tol)
         self.generators = centroids
         ordered = centroids[assign_targets(positions, centroids)]
@@ -193,7 +206,7 @@ class MinimaxCoverage(CoverageRule):
         return ordered, {"cells": [], "centroids": ordered, "samples": exits}
 
 
-class BoundaryLloydCoverage(CoverageRule):
+class BoundaryLloydCoverage(_LloydRule):
     """Lloyd's iteration in arc length along the waiting ring (:func:`~baselines.boundary_coverage.boundary_lloyd`)
     over the ring's points within ``radius + margin`` of the entry (the waiting points next to every exit the evader
     can have reached: Remark 1 with the density of the emergence point), warm-started within a hiding phase from
@@ -207,20 +220,10 @@ class BoundaryLloydCoverage(CoverageRule):
 
     name = "boundary"
 
-    def __init__(self, waiting: WaitingRings, lloyd_iterations: int = 50, lloyd_tol: float = 1e-3) -> None:
-        self.waiting = waiting
-        self.lloyd_iterations = checks.integer("lloyd_iterations", lloyd_iterations, low=1)
-        self.lloyd_tol = checks.number("lloyd_tol", lloyd_tol, low=0.0, low_open=True)
-        self.reset()
-
-    def reset(self) -> None:
-        self.generators: np.ndarray | None = None
-
     def targets(self, positions: np.ndarray, hiding: Hiding) -> tuple[np.ndarray, dict[str, Any]]:
-        start = self.generators if self.generators is not None else positions
         ring = self.waiting.rings[hiding.zone_index]
         samples, arcs = emergence_points(ring, hiding.entry, hiding.radius + self.waiting.margin)
-        spots, _ = boundary_lloyd(ring, arcs, start, max_iter=self.lloyd_iterations, tol=self.lloyd_tol)
+        spots, _ = boundary_lloyd(ring, arcs, self._start(positions), max_iter=self.lloyd_iterations, tol=self.lloyd_tol)
         self.generators = spots
         ordered = spots[assign_targets(positions, spots)]
         return ordered, {"cells": [], "centroids": ordered, "samples": samples}
