@@ -80,18 +80,27 @@ def _job_file(cache: Path, job: tuple) -> Path:
     return cache / f"{scenario}-{evader}-{pursuers}-{uncertainty}-seed{seed}-n{episodes}-steps{max_steps}.json"
 
 
-def _cached(jobs: list[tuple], cache: Path) -> dict[int, list[dict]]:
-    """The episodes of the jobs (by index) whose files are in ``cache``."""
+def _cached(jobs: list[tuple], cache: Path, commits: set[str]) -> dict[int, list[dict]]:
+    """The episodes of the jobs (by index) whose files are in ``cache``; the commits that ran them go to ``commits``."""
     cache.mkdir(parents=True, exist_ok=True)
-    files = {k: _job_file(cache, job) for k, job in enumerate(jobs)}
-    return {k: json.loads(path.read_text())["episodes"] for k, path in files.items() if path.is_file()}
+    found = {}
+    for k, job in enumerate(jobs):
+        path = _job_file(cache, job)
+        if path.is_file():
+            data = json.loads(path.read_text())
+            found[k] = data["episodes"]
+            commits.add(data["commit"])
+    return found
 
 
-def _run_jobs(jobs: list[tuple], workers: int, cache: Path | None) -> list[list[dict]]:
+def _run_jobs(jobs: list[tuple], workers: int, cache: Path | None, commits: set[str]) -> list[list[dict]]:
     """Each job's episodes, in order: read from ``cache`` where a job's file is there, else run (in ``workers``
-    processes) and, with ``cache``, written there as soon as it finishes."""
-    done = _cached(jobs, cache) if cache is not None else {}
-    commit = report.git_commit(Path(__file__).resolve().parent, cache) if cache is not None else None
+    processes) and, with ``cache``, written there as soon as it finishes.  ``commits`` collects the commits of
+    the jobs read and run (a cache is meant for one behaviour of the policies: clear it when one changes)."""
+    commit = report.git_commit(Path(__file__).resolve().parent, cache)
+    done = _cached(jobs, cache, commits) if cache is not None else {}
+    if len(done) < len(jobs):
+        commits.add(commit)
 
     def keep(k: int, episodes: list[dict]) -> None:
         done[k] = episodes
@@ -145,7 +154,8 @@ def run(
         for s in range(0, n, chunk)
     ]
     start = time.perf_counter()
-    chunks = _run_jobs(jobs, workers, cache)
+    commits: set[str] = set()
+    chunks = _run_jobs(jobs, workers, cache, commits)
     results: dict[Row, list[dict]] = {}
     for job, done in zip(jobs, chunks, strict=True):
         results.setdefault(job[:3], []).extend(done)
@@ -154,6 +164,7 @@ def run(
         f"{runs}, uncertainty `{uncertainty}`, at most {max_steps} steps per episode; "
         f"wall time {time.perf_counter() - start:.0f} s with {workers} workers"
         + (f" (jobs found in `{cache}` were read, not run)" if cache is not None else "")
+        + f"; episodes run at commit {', '.join(sorted(commits))}"
         + "\n"
     )
     print(
