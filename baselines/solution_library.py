@@ -441,6 +441,10 @@ class SolutionLibrary(SolutionSet):
                         stacklevel=3,
                     )
                 return None
+            try:
+                arrays = _solutions(*arrays, rmpc.n_x, rmpc.n_u)  # shapes first: verify() names solutions by index
+            except ValueError as exc:
+                raise ValueError(f"{path}: {exc}; the library is refused") from None
             failure = verify(rmpc, *arrays)
             if failure is not None:
                 raise ValueError(f"{path}: {failure}; the library is refused")
@@ -486,7 +490,7 @@ def verify_file(path: str | Path = LIBRARY_PATH) -> str:
     for rmpc in _builtin_controllers():
         arrays = _read(path, fingerprint(rmpc))
         if arrays is not None:
-            failure = verify(rmpc, *arrays)
+            failure = verify(rmpc, *_solutions(*arrays, rmpc.n_x, rmpc.n_u))
             if failure is not None:
                 raise ValueError(f"{path}: {failure}")
             return f"{path}: all {len(arrays[0])} solutions satisfy Theorem 1 at every vertex of the box and the input limits"
