@@ -303,17 +303,23 @@ class RobustModel:
         :param result: a result of this controller's ``solve``, or a stored solution for its model.
         :param tol: relative slack on the inequalities.
         """
-        L = self._factor(result)
+        L, alpha = self._scale(x, result)
         if L is None:
             return None
-        x = self.check_state(x)
-        v = np.linalg.solve(L, x)
-        alpha = max(float(v @ v), 1e-12)
+        alpha = max(alpha, 1e-12)
         if alpha * self.input_usage(result) > 1.0 + tol:
             return None
         if ellipsoid is not None and alpha * self._output_gain(ellipsoid, L, result.F) > 1.0 + tol:
             return None
         return scaled_result(result, alpha)
+
+    def _scale(self, x: object, result: RMPCResult) -> tuple[np.ndarray | None, float]:
+        """``(L, x^T Q^-1 x)`` for a feasible ``result`` (``L`` its Cholesky factor); ``(None, nan)`` otherwise."""
+        L = self._factor(result)
+        if L is None:
+            return None, float("nan")
+        v = np.linalg.solve(L, self.check_state(x))
+        return L, float(v @ v)
 
     def certificate_holds(self, x: np.ndarray, ellipsoid: np.ndarray | None, result: RMPCResult, tol: float = 1e-7) -> bool:
         """Whether an earlier feasible ``result`` certifies the state ``x`` and the safety ellipsoid as it is
@@ -326,12 +332,10 @@ class RobustModel:
         :param result: a result of this controller's ``solve``.
         :param tol: relative slack on both inequalities.
         """
-        L = self._factor(result)
+        L, alpha = self._scale(x, result)
         if L is None:
             return False
-        x = self.check_state(x)
-        v = np.linalg.solve(L, x)
-        if float(v @ v) > 1.0 + tol:
+        if alpha > 1.0 + tol:
             return False
         return ellipsoid is None or self._output_gain(ellipsoid, L, result.F) <= 1.0 + tol
 
