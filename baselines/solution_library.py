@@ -50,6 +50,8 @@ from pursuit_env.scenarios import load_scenario, scenario_names
 from pursuit_env.team import input_limits, model_set
 
 from .certificate import RMPCResult, scaled_result
+from .certified_search import ellipse_factors, smallest_certified
+from .library_verify import theorem1_margins, verify
 from .rmpc import RobustMPC, default_weights
 
 LIBRARY_PATH = Path(__file__).with_name("data") / "rmpc_solutions.npz"
@@ -66,64 +68,6 @@ def fingerprint(rmpc: RobustMPC) -> str:
         h.update(str(a.shape).encode())
         h.update(a.tobytes())
     return h.hexdigest()
-
-
-VERIFY_TOL = 1e-7
-"""The smallest eigenvalue of Theorem 1's LMI a stored solution may have, relative to the matrix's largest entry
-(the solver's accuracy; a violation this small is covered by the certified checks' own tolerance)."""
-
-
-def _box_vertices(rmpc: RobustMPC) -> np.ndarray:
-    """``[A | B]`` at every vertex of the interval box (8), shape (2^n_delta, n_x, n_x + n_u)."""
-    nominal = np.hstack([rmpc.A, rmpc.B])
-    vertices = []
-    for signs in itertools.product((-1.0, 1.0), repeat=rmpc.n_delta):
-        D = nominal.copy()
-        for sign, (i, j) in zip(signs, rmpc.entries, strict=True):
-            D[i, j] += sign * rmpc.delta[i, j]
-        vertices.append(D)
-    return np.array(vertices)
-
-
-def theorem1_margins(rmpc: RobustMPC, Q: np.ndarray, G: np.ndarray, gamma: np.ndarray) -> np.ndarray:
-    """For each solution ``(Q[k], G[k], gamma[k])``, the smallest eigenvalue of Theorem 1's LMI ``L_0(D)`` over
-    every vertex ``D`` of the box, relative to the matrix's largest entry; shape (K,).  ``>= -VERIFY_TOL`` holds the
-    LMI at every model of the box (it is affine in ``D``, so the vertices suffice)."""
-    n_x = rmpc.n_x
-    w, V = np.linalg.eigh(rmpc.state_weight)
-    Qh = (V * np.sqrt(w)) @ V.T
-    Rh = np.linalg.cholesky(rmpc.input_weight).T
-    vertices = _box_vertices(rmpc)
-    r_q, r_u = Qh.shape[0], Rh.shape[0]
-    offsets = [0, n_x, 2 * n_x, 2 * n_x + r_q, 2 * n_x + r_q + r_u]
-    margins = np.empty(len(Q))
-    for k, (Qk, Gk, gk) in enumerate(zip(Q, G, gamma, strict=True)):
-        M = np.zeros((len(vertices), offsets[-1], offsets[-1]))
-        blocks = {(0, 0): Qk, (1, 0): vertices @ np.vstack([Qk, Gk]), (1, 1): Qk, (2, 0): Qh @ Qk, (3, 0): Rh @ Gk}
-        for (r, c), block in blocks.items():
-            M[..., offsets[r] : offsets[r + 1], offsets[c] : offsets[c + 1]] = block
-            M[..., offsets[c] : offsets[c + 1], offsets[r] : offsets[r + 1]] = np.swapaxes(block, -1, -2)
-        M[:, offsets[2] :, offsets[2] :] += gk * np.eye(r_q + r_u)
-        scale = np.maximum(1.0, np.abs(M).max(axis=(1, 2)))
-        margins[k] = float((np.linalg.eigvalsh(M)[:, 0] / scale).min())
-    return margins
-
-
-def verify(rmpc: RobustMPC, Q: np.ndarray, G: np.ndarray, gamma: np.ndarray) -> str | None:
-    """None if every stored solution satisfies Theorem 1's LMI at every vertex of the box (:func:`theorem1_margins`)
-    and the input-limit LMI (its inputs over ``E(Q)`` within the limits), else a sentence naming the first that
-    fails and how."""
-    if not (len(Q) == len(G) == len(gamma)) or np.any(~np.isfinite(gamma)) or np.any(gamma <= 0):
-        return "the solutions' arrays have different lengths or a gamma that is not a finite number > 0"
-    margins = theorem1_margins(rmpc, Q, G, gamma)
-    F = np.linalg.solve(np.swapaxes(Q, -1, -2), np.swapaxes(G, -1, -2)).swapaxes(-1, -2)  # G Q^-1
-    usages = rmpc.input_usages(F, Q)
-    for k in range(len(Q)):
-        if not margins[k] >= -VERIFY_TOL:
-            return f"solution {k} fails Theorem 1's LMI at a vertex of the box (smallest eigenvalue {margins[k]:.3g})"
-        if not usages[k] <= 1.0 + 1e-9:
-            return f"solution {k} fails the input-limit LMI (its largest input is {np.sqrt(usages[k]):.4g} x the limit)"
-    return None
 
 
 def _checksum(Q: np.ndarray, G: np.ndarray, gamma: np.ndarray) -> str:
@@ -294,7 +238,35 @@ class SolutionSet:
         """The candidate that certifies deviation ``x`` and ``ellipsoid`` at the smallest scale (the first of equal
         scales), rescaled to it (``RobustMPC.rescaled``'s result), or None.  The candidates are the stored solutions
         (a :class:`SolutionLibrary` adds their images).  ``skip``: a stored result not to consider (already tried)."""
+        found = self.search(x, ellipsoid, skip, tol)
+        return None if found is None else scaled_result(*found)
+
+    def search(
+        self, x: np.ndarray, ellipsoid: np.ndarray | None, skip: RMPCResult | None = None, tol: float = 1e-7
+    ) -> tuple[RMPCResult, float] | None:
+        """:meth:`find`'s candidate unscaled, with its scale: ``(candidate, alpha)``, or None.
+
+        With a two-dimensional output and the exact vertex check (the quadrotor's case) the search is one compiled
+        loop (``baselines.certified_search.smallest_certified``); otherwise the numpy formulation below, which
+        gives the same candidate."""
         x = self.rmpc.check_state(x)
+        if self._output.ndim == 4 and self.rmpc.n_y == 2:
+            return self._search_compiled(x, ellipsoid, skip, tol)
+        return self._search_numpy(x, ellipsoid, skip, tol)
+
+    def _search_compiled(
+        self, x: np.ndarray, ellipsoid: np.ndarray | None, skip: RMPCResult | None, tol: float
+    ) -> tuple[RMPCResult, float] | None:
+        factors = _NO_FACTORS if ellipsoid is None else self._ellipse_factors(ellipsoid)
+        index, alpha = smallest_certified(
+            self._inverse_factors, self._usage, self._output, self._states(x), factors, ellipsoid is not None,
+            tol, self._skip_index(skip),
+        )  # fmt: skip
+        return None if index < 0 else (self._candidate(index), float(alpha))
+
+    def _search_numpy(
+        self, x: np.ndarray, ellipsoid: np.ndarray | None, skip: RMPCResult | None, tol: float
+    ) -> tuple[RMPCResult, float] | None:
         alpha, usage = self._scales(x)
         scale = np.where(alpha * usage <= 1.0 + tol, alpha, np.inf)  # inf: does not fit
         self._exclude(scale, skip)
@@ -304,8 +276,31 @@ class SolutionSet:
                 chunk = chunk[scale[chunk] * gains(chunk) <= 1.0 + tol]
             if chunk.size:
                 k = int(chunk[np.argmin(scale[chunk])])
-                return scaled_result(self._candidate(k), float(alpha[k]))
+                return self._candidate(k), float(alpha[k])
         return None
+
+    def clear(self) -> None:
+        """Forget every stored solution."""
+        del self.results[:]
+        self._inverse_factors = self._inverse_factors[:0]
+        self._usage = self._usage[:0]
+        self._output = self._output[:0]
+
+    # -- what the compiled search asks of the candidates (SolutionLibrary overrides these for the images)
+    def _states(self, x: np.ndarray) -> np.ndarray:
+        """The deviation each image sees, shape (M, n_x): here the one identity image."""
+        return x[None]
+
+    def _ellipse_factors(self, ellipsoid: np.ndarray) -> np.ndarray:
+        """Lower Cholesky factors of the ellipse each image sees, (M, 2, 2) (``ValueError`` for an invalid one)."""
+        return _checked_factors(self.rmpc, ellipsoid, _IDENTITY2)
+
+    def _skip_index(self, skip: RMPCResult | None) -> int:
+        if skip is not None:
+            for k, r in enumerate(self.results):
+                if r is skip:
+                    return k
+        return -1
 
     # -- what find() asks of the candidates (SolutionLibrary overrides these to search the images too)
     def _scales(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -391,6 +386,16 @@ class SolutionLibrary(SolutionSet):
         if skip is not None:
             raise ValueError("skip is not supported by a SolutionLibrary")
 
+    def _states(self, x: np.ndarray) -> np.ndarray:
+        return np.einsum("ijm,j->mi", self._mirrors, x)  # T^T x for every map (exact: signed permutations)
+
+    def _ellipse_factors(self, ellipsoid: np.ndarray) -> np.ndarray:
+        return _checked_factors(self.rmpc, ellipsoid, self._R)
+
+    def _skip_index(self, skip: RMPCResult | None) -> int:
+        self._exclude(np.zeros(0), skip)
+        return -1
+
     def _gains(self, ellipsoid: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
         """Proposition 2 of an image under ``(T, S, R)`` is the original's at ``R^T Q_eps R``."""
         self.rmpc.ellipsoid_factor(ellipsoid)  # checks it (the error solve() would raise)
@@ -466,6 +471,23 @@ def _read(path: Path, expected_fingerprint: str) -> tuple[np.ndarray, np.ndarray
         if str(data["checksum"]) != _checksum(*arrays):
             raise ValueError(f"{path}: the stored solutions do not match their checksum (damaged file)")
     return arrays
+
+
+_IDENTITY2 = np.eye(2)[None]
+_NO_FACTORS = np.zeros((1, 2, 2))
+
+
+def _checked_factors(rmpc: RobustMPC, ellipsoid: object, rotations: np.ndarray) -> np.ndarray:
+    """``ellipse_factors`` of a safety ellipse, ``ValueError`` (that of ``RobustModel.check_ellipsoid``) when it is
+    not a finite symmetric positive definite 2 x 2 matrix."""
+    E = matrix("ellipsoid", ellipsoid, (2, 2))
+    out = np.empty((len(rotations), 2, 2))
+    e00, e01, e10, e11 = E.ravel().tolist()
+    scale = max(1.0, abs(e00), abs(e01), abs(e10), abs(e11))
+    if abs(e01 - e10) > 1e-8 * scale or not ellipse_factors(E, rotations, out):
+        E = rmpc.check_ellipsoid(E)  # raises, unless only the factorisation above lost to rounding
+        out[:] = np.linalg.cholesky(np.swapaxes(rotations, 1, 2) @ E @ rotations)
+    return out
 
 
 _LOADED: dict[tuple[str, int, str], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}

@@ -36,9 +36,10 @@ from pursuit_env.checks import choice, flag, integer
 from pursuit_env.dynamics import UncertaintySet
 from pursuit_env.scenario import Scenario
 
+from .certificate import RMPCResult, scaled_result
 from .common import discrete_lqr, input_limits
 from .planner import Planner, PlanResult
-from .rmpc import RMPCResult, RobustMPC, default_weights
+from .rmpc import RobustMPC, default_weights
 from .solution_library import SolutionLibrary, SolutionSet, fingerprint
 
 RESOLVE_MODES = ("every_step", "certified")
@@ -181,6 +182,8 @@ class SafeTracker(Tracker):
         self.previous: list[RMPCResult | None] = [None] * self.scenario.n_pursuers
         self.ellipses: list[np.ndarray | None] = [None] * self.scenario.n_pursuers
         self.pool = SolutionSet(self.rmpc, max_size=self.pool_size)  # the team's most recent feasible solves
+        # certified mode: each pursuer's solution in use, unscaled (``previous`` holds it rescaled to the last step)
+        self.kept = [SolutionSet(self.rmpc, max_size=1) for _ in range(self.scenario.n_pursuers)]
         self.reused = 0
         self.library_hits = 0
 
@@ -261,18 +264,24 @@ class SafeTracker(Tracker):
 
     def _reuse(self, i: int, x: np.ndarray, ellipse: np.ndarray) -> RMPCResult | None:
         """A certified solution for deviation ``x`` and ``ellipse`` without solving, rescaled to ``x``: the pursuer's
-        last one, else the team's pool, else the library (each at the smallest scale that certifies it)."""
-        previous = self.previous[i]
-        found = None if previous is None else self.rmpc.rescaled(x, ellipse, previous)
+        last one, else the team's pool, else the library (each at the smallest scale that certifies it).
+
+        The last one is searched as a set of one unscaled solution: rescaling it from the scale of the step before or
+        from its own is the same check (``alpha Q`` holds ``x`` at the scale ``x^T Q^-1 x`` either way)."""
+        kept = self.kept[i]
+        found = kept.search(x, ellipse)
         if found is None:
-            found = self.pool.find(x, ellipse, skip=previous)
+            found = self.pool.search(x, ellipse, skip=kept.results[0] if len(kept) else None)
             self.reused += found is not None
-        if found is None and self.library is not None:
-            found = self.library.find(x, ellipse)
-            self.library_hits += found is not None
-        if found is not None:
-            self.previous[i] = found
-        return found
+            if found is None and self.library is not None:
+                found = self.library.search(x, ellipse)
+                self.library_hits += found is not None
+            if found is not None:
+                self._keep(i, found[0])
+        if found is None:
+            return None
+        self.previous[i] = result = scaled_result(*found)
+        return result
 
     def _remember(self, i: int, result: RMPCResult) -> None:
         """Pursuer ``i``'s new feasible solution, also offered to the team in the certified mode (the pool keeps the
@@ -280,6 +289,12 @@ class SafeTracker(Tracker):
         self.previous[i] = result
         if self.resolve == "certified":
             self.pool.add([result])
+            self._keep(i, result)
+
+    def _keep(self, i: int, result: RMPCResult) -> None:
+        """Pursuer ``i``'s solution in use, unscaled, searched first at the next step."""
+        self.kept[i].clear()
+        self.kept[i].add([result])
 
 
 def _library_for(rmpc: RobustMPC, library: Any, resolve: str) -> SolutionLibrary | None:

@@ -18,26 +18,10 @@ Edge table (``ZoneMap.edges``, shape (E, 6)): per zone edge ``a + t e``, ``t in 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from typing import Any
 
 import numpy as np
-from numba import njit
 
-
-def _compiled(**options: Any) -> Callable[[Callable], Callable]:
-    """``numba.njit`` with the machine code cached on disk, or, where numba finds no writable place for its cache
-    (a read-only install and no writable user cache directory: it raises ``RuntimeError`` when the function is
-    decorated), compiled once per process instead.  The code is the same either way."""
-
-    def decorate(function: Callable) -> Callable:
-        try:
-            return njit(cache=True, **options)(function)
-        except RuntimeError:
-            return njit(cache=False, **options)(function)
-
-    return decorate
-
+from .compiled import compiled as _compiled
 
 # ----------------------------------------------------------------------------------------------------------------
 # zone geometry

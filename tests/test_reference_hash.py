@@ -26,9 +26,9 @@ EXPECTED = {
     ("open", "hide"): "88bb2d34a312848cb47edc90e66a21361e3f9fe1108e23beb50df1b5ca610cf8",
     ("open", "waypoints"): "0ea11fa00383c8f73b25930454c6f85d026f88fd2d9b88224a94665bd67f2ff4",
     ("paper", "hide"): "15e3c344769e04a23fbaa2d8fbdcb1d1210e564ad6a3c5561912c7f33750a520",
-    ("paper", "waypoints"): "a7fe34554c471154b95edd3acf2310e8fa6c0fb7fec0602a84d31351f477ea5c",
+    ("paper", "waypoints"): "8271b0a6eedeeb86f9caaa84c7d8f1e05d65e3118e754837697d66cbe31fcde6",
     ("two_zones", "hide"): "5196a0733775df915eb558aa3fc40df9172498e7f91bf31bea5a2746280add1a",
-    ("two_zones", "waypoints"): "acc64c14dd039c8d3a9aa9090e0e0d2b1abb2391a8384e09ab653068f84365a3",
+    ("two_zones", "waypoints"): "8e1cf9159270592f1592ecb2768ad0bef00cfbc57bce24de4d239e49a8e89a24",
     ("urban", "hide"): "51730b94ab7b58998083404efe4e2e192b41b65fe5f6d614c625dcecfa737c26",
     ("urban", "waypoints"): "9f8f26d767c0bda09d999a558bfe1f2da467ee54a8353aea72794ed948a5c859",
 }

@@ -311,3 +311,50 @@ def test_a_library_for_another_controller_warns_once(shipped):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert SolutionLibrary.load(other) is None  # the second time: no warning
+
+
+def test_compiled_search_chooses_the_numpy_formulations_candidate(shipped):
+    """The compiled loop (``baselines.certified_search``) and the numpy formulation are two spellings of one rule:
+    the same candidate at the same scale, up to the rounding of ``x^T Q^-1 x`` (the two sum it in different orders,
+    so of two candidates whose scales differ by an ulp either may come first: then their scales agree to 1e-12)."""
+    rmpc = shipped.rmpc
+    pool = SolutionSet(rmpc)
+    pool.add(shipped.results[:40])
+    rng = np.random.default_rng(5)
+    agreed = 0
+    for _ in range(150):
+        x, ellipse = _random_step(rng, reach=0.6, speed=0.4, smallest_axis=0.3)
+        for store in (shipped, pool):
+            for E in (ellipse, None):
+                a, b = store._search_compiled(x, E, None, 1e-7), store._search_numpy(x, E, None, 1e-7)
+                assert (a is None) == (b is None)
+                if a is not None:
+                    assert a[1] == pytest.approx(b[1], rel=1e-12)
+                    agreed += np.array_equal(a[0].F, b[0].F)
+    assert agreed >= 100
+
+
+def test_the_kept_solution_is_rescaled_from_its_own_scale_as_from_the_last_steps(shipped):
+    """The tracker searches its solution in use unscaled (a set of one); that is ``RobustMPC.rescaled`` of the
+    solution rescaled at the step before: the same verdict and the same ellipsoid ``alpha Q``."""
+    rmpc = shipped.rmpc
+    rng = np.random.default_rng(9)
+    checked = 0
+    for _ in range(80):
+        x0, ellipse = _random_step(rng, reach=0.4, speed=0.3, smallest_axis=0.35)
+        base = shipped.find(x0, ellipse)
+        if base is None:
+            continue
+        kept = SolutionSet(rmpc, max_size=1)
+        kept.add([base])
+        x1 = x0 + rng.normal(scale=0.05, size=x0.shape)
+        earlier = rmpc.rescaled(x0, ellipse, base)  # the solution as the tracker held it after the step before
+        if earlier is None:
+            continue
+        later, again = rmpc.rescaled(x1, ellipse, earlier), kept.find(x1, ellipse)
+        assert (later is None) == (again is None)
+        if later is not None:
+            checked += 1
+            np.testing.assert_allclose(again.Q, later.Q, rtol=1e-10)
+            np.testing.assert_array_equal(again.F, later.F)
+    assert checked >= 10
