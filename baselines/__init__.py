@@ -38,6 +38,12 @@ PURSUER_POLICIES: dict[str, Callable[..., Any]] = {
 }
 
 
+#: The policies that step many worlds at once (``n_worlds=``, ``act_worlds``): the reference and its variants.
+BATCHED_POLICIES: frozenset[str] = frozenset(
+    {"reference", "reference_literal", "reference_minimax", "reference_lloyd", "entry_hover", "uniform_perimeter"}
+)
+
+
 def make_pursuer_policy(name: str, spec: Any, **kwargs: Any) -> Any:
     """The pursuer controller called ``name`` for ``spec`` (a ``TeamSpec``, or anything ``TeamSpec.of`` takes)."""
     if name not in PURSUER_POLICIES:
@@ -46,6 +52,7 @@ def make_pursuer_policy(name: str, spec: Any, **kwargs: Any) -> Any:
 
 
 __all__ = [
+    "BATCHED_POLICIES",
     "PURSUER_POLICIES",
     "GreedyPursuers",
     "NominalMPCPursuers",

@@ -33,8 +33,12 @@ from pursuit_env.checks import flag, integer, matrix, number, point
 
 from .ellipses import Ellipse, bounding_ellipse
 from .ellipsoid_sdp import DEFAULT_EPS, DEFAULT_R_MAX, DEFAULT_R_MIN, radii, safety_ellipsoid, satisfies_constraints
-from .free_space import FreeSpace, Memo
-from .zone_queries import DEFAULT_SPACING, polygons, visible_segments
+from .free_space import FreeSpace
+from .planner_kernels import (
+    ESCAPE, FALLBACK, NEEDS_SDP, OVERRIDE_NONE, OVERRIDE_SOLVED, REASONS, PlanGeometry, PlanParameters, proximity,
+)  # fmt: skip
+from .planner_kernels import plan as plan_kernel
+from .zone_queries import DEFAULT_SPACING, polygons
 
 __all__ = ["DEFAULT_THETA_P", "PlanResult", "Planner"]
 
@@ -91,23 +95,6 @@ class _Ring:
         starts = free & ~np.r_[False, free[:-1]]
         piece = np.where(free, np.cumsum(starts) - 1, -1)
         return cls(points, free, np.flatnonzero(free), arc, float(np.sum(step)), piece, bool(np.all(free)))
-
-    def distance(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Arc length between ring indices ``a`` (n,) and ``b`` (m,), through free points only (inf if none); (n, m)."""
-        d = np.abs(self.arc[a][:, None] - self.arc[b][None, :])
-        if self.closed:
-            return np.minimum(d, self.length - d)
-        same = self.piece[a][:, None] == self.piece[b][None, :]
-        return np.where(same, d, np.inf)
-
-    def nearest_visible(self, x: np.ndarray, zones: Sequence[Polygon]) -> int | None:
-        """Procedure 1's step 6: the index of the free point nearest to ``x`` with ``los(x, .)``, or None."""
-        order = self.free_index[np.argsort(np.linalg.norm(self.points[self.free_index] - x, axis=1), kind="stable")]
-        for chunk in np.array_split(order, max(1, math.ceil(len(order) / 16))):
-            ok = visible_segments(np.broadcast_to(x, (len(chunk), 2)), self.points[chunk], zones)
-            if ok.any():
-                return int(chunk[int(np.argmax(ok))])
-        return None
 
 
 class Planner:
@@ -206,7 +193,12 @@ class Planner:
         self.space = FreeSpace(polygons("zones", zones), self.clearance, self.spacing, self.sample_radius)
         self.ellipses: tuple[Ellipse, ...] = tuple(bounding_ellipse(z, self.ellipse_margin) for z in self.space.zones)
         self._rings = tuple(_Ring.around(ellipse, ring_spacing, self.space) for ellipse in self.ellipses)
-        self._clear_memo = Memo(8)  # clear ring points towards an evader: the pursuers of a step share the evader
+        #: what the compiled Algorithm 1 reads (``baselines.planner_kernels``)
+        self.geometry = _geometry(self.space, self._rings)
+        self.parameters = PlanParameters(
+            self.r_min, self.r_max, self.eps, self.clearance, self.theta_p, self.sample_radius, self.max_outer,
+            self.max_backoff, self.detour,
+        )  # fmt: skip
 
     # --- the SDP (2) at a point ------------------------------------------------------------------------------
 
@@ -238,111 +230,43 @@ class Planner:
         :returns: shape (2,).
         """
         p, e = point("pursuer", pursuer), point("evader", evader)
-        found = self.space.too_close(p, e)
-        if found is None:
-            return e
-        k, x_z = found
-        waypoint = self._route(p, k, e) if flag("detour", detour) else None
-        if waypoint is not None:
-            return waypoint
-        i = self._rings[k].nearest_visible(x_z, self.space.zones)
-        return e if i is None else self._rings[k].points[i].copy()
+        x, y = proximity(self.geometry, p[0], p[1], e[0], e[1], self.clearance, flag("detour", detour))
+        return np.array([x, y])
 
     # --- Algorithm 1 ---------------------------------------------------------------------------------------------
 
     def plan(self, pursuer: np.ndarray, target: np.ndarray, reuse: np.ndarray | None = None) -> PlanResult:
         """Algorithm 1 for one pursuer: the dummy evader ``e_i*`` and ``Q_eps``.
 
+        The loop is compiled (``baselines.planner_kernels.plan``); the SDPs its dedicated solver leaves open are
+        solved here with Clarabel and handed back to it, and the fallbacks are computed here.
+
         :param pursuer: ``p_i(k)``, shape (2,).
         :param target: the pursuer's target evader ``e_i(k)``, shape (2,) (the evader, or a coverage target).
-        :param reuse: optional ``Q_eps`` from the previous step, shape (2, 2): where the SDP (2) would be solved, this
-            matrix is used instead if it satisfies (2)'s constraints there (:meth:`ellipse_valid`).  A feasible point
-            of (2), though not its minimum-trace one; it keeps the ellipse's shape steady from step to step and skips
-            the solve.
+        :param reuse: optional ``Q_eps`` from the previous step, shape (2, 2), symmetric: where the SDP (2) would be
+            solved, this matrix is used instead if it satisfies (2)'s constraints there (:meth:`ellipse_valid`).  A
+            feasible point of (2), though not its minimum-trace one; it keeps the ellipse's shape steady from step to
+            step and skips the solve.
         :returns: a :class:`PlanResult`; see the class docstring for the guarantees and fallbacks.
         """
-        p, e_star = point("pursuer", pursuer), point("target", target).copy()
-        reuse = None if reuse is None else matrix("reuse", reuse, (2, 2))
-        if self.space.holder(p) is not None:
+        p, t = point("pursuer", pursuer), point("target", target)
+        given = _NO_REUSE if reuse is None else matrix("reuse", reuse, (2, 2))
+        overrides, out = np.zeros((0, 6)), np.empty(8)
+        while True:
+            status = plan_kernel(self.geometry, self.parameters, p[0], p[1], t[0], t[1], given, reuse is not None,
+                                 overrides, out)  # fmt: skip
+            if status != NEEDS_SDP:
+                break
+            at = out[:2].copy()
+            Q = self.safety_ellipsoid(at, p)  # the dedicated solver left this one open: Clarabel decides
+            answer = (OVERRIDE_NONE, 0.0, 0.0, 0.0) if Q is None else (OVERRIDE_SOLVED, Q[0, 0], Q[0, 1], Q[1, 1])
+            overrides = np.vstack([overrides, [*at, *answer]])
+        if status == ESCAPE:
             return PlanResult(self.space.escape_point(p), None, 0, 0, "escape", "pursuer_in_zone")
-        reason = "outer_cap"
-        for it in range(1, self.max_outer + 1):
-            k = self.space.holder(e_star)
-            if k is not None:  # steps 5-6
-                e_star = self.space.nearest_boundary_point(k, e_star)
-            if self.space.visible(p, e_star):  # steps 8-10
-                e_star = self.proximity(p, e_star, detour=self.detour)
-            if not self.space.visible(p, e_star):  # steps 11-16
-                x = self._round_obstacle(p, e_star)
-                if x is None:
-                    reason = "no_visible_point"
-                    break
-                e_star = self.proximity(p, x)
-                continue
-            result = self._back_off(p, e_star, reuse, it)  # steps 18-25
-            if result is not None:
-                return result
-            reason = "backoff_cap"
-            break
-        return self._fallback(p, reason, it)
-
-    def _back_off(self, p: np.ndarray, e_star: np.ndarray, reuse: np.ndarray | None, it: int) -> PlanResult | None:
-        """Steps 18-25: solve (2) at ``e_star``, moving it towards ``p`` (step 21) while infeasible; None at the cap."""
-        for b in range(self.max_backoff + 1):
-            Q = reuse if reuse is not None and self.ellipse_valid(reuse, e_star, p) else self.safety_ellipsoid(e_star, p)
-            if Q is not None:
-                if self.space.holder(e_star) is None and self.space.visible(p, e_star):
-                    return PlanResult(e_star, Q, it, b)
-                return None  # not expected (the points tried lie on a visible segment): fall back defensively
-            e_star = self.theta_p * p + (1.0 - self.theta_p) * e_star
-        return None
-
-    def _round_obstacle(self, p: np.ndarray, e: np.ndarray) -> np.ndarray | None:
-        """Steps 12-15: a point of ``E_Zr``, ``Z_r`` the zone ``line(p, e)`` crosses first, that ``p`` sees."""
-        r = self.space.first_obstacle(p, e)
-        x = self._route(p, r, e) if self.detour else None
-        return self._arc_search(p, r, e) if x is None else x
-
-    def _arc_search(self, p: np.ndarray, k: int, e: np.ndarray) -> np.ndarray | None:
-        """Steps 13-15: from the point of ring ``k`` nearest to ``e``, the nearest (in arc) free point ``p`` sees."""
-        ring = self._rings[k]
-        z = int(np.argmin(np.linalg.norm(ring.points - e, axis=1)))
-        free = ring.free_index
-        if len(free) == 0:
-            return None
-        arc = np.abs(ring.arc[free] - ring.arc[z])
-        arc = np.minimum(arc, ring.length - arc)  # the shorter of the CW and CCW arcs from z
-        order = free[np.argsort(arc, kind="stable")]
-        visible = visible_segments(np.broadcast_to(p, (len(order), 2)), ring.points[order], self.space.zones)
-        clear = np.zeros(len(order), dtype=bool)
-        clear[visible] = self.space.clear(p, ring.points[order[visible]])
-        for ok in (clear, visible):
-            if ok.any():
-                return ring.points[order[int(np.argmax(ok))]].copy()
-        return None
-
-    def _route(self, p: np.ndarray, k: int, e: np.ndarray) -> np.ndarray | None:
-        """The detour: first waypoint ``a`` of the shortest route ``p -> a -> (along ring k) -> g -> e``, or None."""
-        ring = self._rings[k]
-        free = ring.free_index
-        if len(free) == 0:
-            return None
-        start = free[self.space.clear(p, ring.points[free])]
-        if len(start) == 0:
-            return None
-        goal = free[self._clear_memo.get((k, e.tobytes()), lambda: self.space.clear(ring.points[free], e))]
-        if len(goal) == 0:  # e is too close to the zone (a coverage target on its boundary): step 6's point
-            g = ring.nearest_visible(e, self.space.zones)
-            goal = np.array([free[np.argmin(np.linalg.norm(ring.points[free] - e, axis=1))] if g is None else g])
-        cost = (
-            np.linalg.norm(ring.points[start] - p, axis=1)[:, None]
-            + ring.distance(start, goal)
-            + np.linalg.norm(ring.points[goal] - e, axis=1)[None, :]
-        )
-        best = int(np.argmin(cost))
-        if not np.isfinite(cost.flat[best]):
-            return None
-        return ring.points[start[best // cost.shape[1]]].copy()
+        if status == FALLBACK:
+            return self._fallback(p, REASONS[int(out[7])], int(out[5]))
+        Q = np.array([[out[2], out[3]], [out[3], out[4]]])
+        return PlanResult(out[:2].copy(), Q, int(out[5]), int(out[6]))
 
     def _fallback(self, p: np.ndarray, reason: str, iterations: int) -> PlanResult:
         """The "retreat" or "hold" result (see :class:`Planner`) for a pursuer in free space."""
@@ -351,3 +275,25 @@ class Planner:
         if t is not None and self.space.distance(t) >= self.sdp_clearance and self.space.visible(p, t):
             return PlanResult(t, self.safety_ellipsoid(t, p), iterations, backoffs, "retreat", reason)
         return PlanResult(p.copy(), self.safety_ellipsoid(p, p), iterations, backoffs, "hold", reason)
+
+
+_NO_REUSE = np.zeros((2, 2))
+
+
+def _geometry(space: FreeSpace, rings: Sequence[_Ring]) -> PlanGeometry:
+    """The arrays of ``space``'s zones, boundary samples and the rings ``E_Z`` that the compiled planner reads."""
+    table = space.table
+    counts = [len(pts) for pts in space.sampled]
+    ring_sizes = [len(r.points) for r in rings]
+    return PlanGeometry(
+        table.edges, table.zone_start,
+        np.ascontiguousarray(np.concatenate(space.sampled) if counts else np.zeros((0, 2))),
+        np.r_[0, np.cumsum(counts)].astype(np.int64),
+        np.ascontiguousarray(np.concatenate([r.points for r in rings]) if rings else np.zeros((0, 2))),
+        np.concatenate([r.free for r in rings]) if rings else np.zeros(0, bool),
+        np.concatenate([r.arc for r in rings]) if rings else np.zeros(0),
+        np.concatenate([r.piece for r in rings]).astype(np.int64) if rings else np.zeros(0, np.int64),
+        np.r_[0, np.cumsum(ring_sizes)].astype(np.int64),
+        np.array([r.length for r in rings], dtype=float),
+        np.array([r.closed for r in rings], dtype=bool),
+    )  # fmt: skip

@@ -29,6 +29,7 @@ The registered variants (``baselines.PURSUER_POLICIES``), each a ``ReferencePurs
 
 from __future__ import annotations
 
+import copy
 import time
 from typing import Any
 
@@ -79,7 +80,11 @@ class ReferencePursuers:
     :param tracker: the low level (default: a ``SafeTracker`` from the arguments above); anything with
         ``reset()``, ``track(states, targets) -> inputs``, ``diagnostics``, ``fallbacks``, ``planner`` and
         ``draw(ax)``.  The tracker's own keywords (``resolve``, ``library``, ``keep_ellipse``, ``detour``,
-        ``limit_inputs``) are then ignored.
+        ``limit_inputs``) are then ignored.  Only with ``n_worlds=1``.
+    :param n_worlds: number of worlds whose teams :meth:`act_worlds` steps at once (>= 1).  Each world has its own
+        coverage state and episode; the tracker steps them together (``SafeTracker(n_worlds=...)``), so world
+        ``w``'s actions are those a one-world controller computes for it.  ``__call__`` (a dict of observations) is
+        the one-world interface.
     """
 
     name = "reference"
@@ -103,6 +108,7 @@ class ReferencePursuers:
         lloyd_tol: float = 1e-3,
         rmpc_options: dict[str, Any] | None = None,
         tracker: Any = None,
+        n_worlds: int = 1,
     ) -> None:
         self.spec = spec = TeamSpec.of(spec)
         self.scenario = s = spec.scenario
@@ -118,11 +124,15 @@ class ReferencePursuers:
         self.waiting_ring = flag("waiting_ring", waiting_ring)
         lloyd_iterations = integer("lloyd_iterations", lloyd_iterations, low=1)
         lloyd_tol = number("lloyd_tol", lloyd_tol, low=0.0, low_open=True)
+        self.n_worlds = integer("n_worlds", n_worlds, low=1)
         if tracker is None:
             tracker = SafeTracker(
                 s, spec.uncertainty, resolve, r_min, r_max, eps, max_backoffs, rmpc_options,
                 keep_ellipse=keep_ellipse, library=library, detour=detour, limit_inputs=limit_inputs,
+                n_worlds=self.n_worlds,
             )  # fmt: skip
+        elif self.n_worlds != 1:
+            raise ValueError("n_worlds must be 1 with a tracker given")
         self.tracker = tracker
         if not isinstance(coverage, CoverageRule):
             if self.waiting_ring:
@@ -131,14 +141,22 @@ class ReferencePursuers:
                 waiting = WaitingRings.on_boundaries(self.zones)
             coverage = make_coverage_rule(coverage, waiting, spec.n_pursuers, lloyd_iterations, lloyd_tol)
         self.coverage: CoverageRule = coverage
+        #: each world's coverage rule (world 0's is ``coverage``; the others are copies: a rule keeps state)
+        self.coverages: list[CoverageRule] = [coverage] + [copy.deepcopy(coverage) for _ in range(self.n_worlds - 1)]
         # how far the evader can be from the zone it entered when last seen: two of its steps and the observation noise
         self.reach = 2 * s.evader_speed * s.dt + 3 * s.observation_noise + 1e-9
         self.reset()
 
     # ------------------------------------------------------------------ episode state
-    def reset(self) -> None:
-        self.tracker.reset()
-        self.coverage.reset()
+    def reset(self, worlds: Any = None) -> None:
+        """Start a new episode in ``worlds`` (every world by default)."""
+        chosen = range(self.n_worlds) if worlds is None else np.asarray(worlds, dtype=int).reshape(-1)
+        if self.n_worlds == 1 or worlds is None:
+            self.tracker.reset()
+        else:
+            self.tracker.reset(chosen)
+        for w in chosen:
+            self.coverages[w].reset()
         self.diagnostics: dict[str, Any] = {}
 
     @property
@@ -163,6 +181,8 @@ class ReferencePursuers:
 
     # ------------------------------------------------------------------ one step
     def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        if self.n_worlds != 1:
+            raise ValueError(f"this controller steps {self.n_worlds} worlds: call act_worlds(observations)")
         team = read_team(self.spec, observations)
         start = time.perf_counter()
         targets, coverage = self.targets(team)
@@ -172,21 +192,34 @@ class ReferencePursuers:
         actions = inputs_to_action(u, self.scenario)
         return {a: actions[i] for i, a in enumerate(self.names)}
 
+    def act_worlds(self, observations: np.ndarray) -> np.ndarray:
+        """Actions (W, n, 3), float32, for every world's pursuers from their observations (W, n, obs_dim)."""
+        obs = np.asarray(observations, dtype=float)
+        expected = (self.n_worlds, len(self.names), self.spec.layout.size)
+        if obs.shape != expected:
+            raise ValueError(f"observations must have shape {expected} (worlds, pursuers, observation), got {obs.shape}")
+        teams = [read_team(self.spec, dict(zip(self.names, obs[w], strict=True))) for w in range(self.n_worlds)]
+        targets = np.stack([self.targets(team, w)[0] for w, team in enumerate(teams)])
+        u = self.tracker.track_worlds(np.stack([t.states for t in teams]), targets)
+        return inputs_to_action(u, self.scenario)
+
     # ------------------------------------------------------------------ stage 1: targets
-    def targets(self, team: TeamKnowledge) -> tuple[np.ndarray, dict[str, Any]]:
+    def targets(self, team: TeamKnowledge, world: int = 0) -> tuple[np.ndarray, dict[str, Any]]:
         """Each pursuer's target evader ``e_i(k)``, shape (n, 2), and coverage diagnostics: the evader itself, or
-        while it hides in a zone the coverage rule's targets for its reachable set ``lead`` seconds ahead."""
+        while it hides in a zone the coverage rule's targets for its reachable set ``lead`` seconds ahead (with
+        ``world``'s coverage rule)."""
+        rule = self.coverages[world]
         chase = np.repeat(team.evader[None], len(self.names), axis=0), {"cells": [], "centroids": None, "region": None}
         zone_index = None if team.visible else hiding_zone(self.zones, team.evader, self.reach)
         if zone_index is None:
-            self.coverage.reset()  # not hiding: the next hiding phase starts afresh
+            rule.reset()  # not hiding: the next hiding phase starts afresh
             return chase
         elapsed = team.time_since_seen + self.lead
         region = reachable_set(self.zones[zone_index], team.evader, self.scenario.evader_speed, elapsed)
         if region.is_empty or region.area < 1e-6:
             return chase
         hiding = Hiding(zone_index, team.evader, self.scenario.evader_speed * elapsed, region)
-        targets, extra = self.coverage.targets(team.states[:, :2], hiding)
+        targets, extra = rule.targets(team.states[:, :2], hiding)
         return targets, {"region": region, "zone_index": zone_index, **extra}
 
     # ------------------------------------------------------------------ overlay for the renderer

@@ -36,11 +36,13 @@ from pursuit_env.checks import choice, flag, integer
 from pursuit_env.dynamics import UncertaintySet
 from pursuit_env.scenario import Scenario
 
-from .certificate import RMPCResult, scaled_result
+from .certificate import RMPCResult
 from .common import discrete_lqr, input_limits
 from .planner import Planner, PlanResult
 from .rmpc import RobustMPC, default_weights
-from .solution_library import SolutionLibrary, SolutionSet, fingerprint
+from .solution_library import SolutionLibrary, fingerprint
+from .solution_store import keep, library_arrays, new_state, pool_insert, reset_worlds, solution_arrays, supported
+from .tracking_kernels import EVENT_NONE, EVENT_PLAN, TrackState, track_worlds
 
 RESOLVE_MODES = ("every_step", "certified")
 FALLBACK_KINDS = ("planner", "previous_gain", "backoff", "hover")
@@ -123,7 +125,13 @@ class Tracker:
 
 
 class SafeTracker(Tracker):
-    """Algorithm 1 + RMPC for the pursuers of one world.
+    """Algorithm 1 + RMPC for the pursuers of ``n_worlds`` worlds (one by default), stepped together.
+
+    Each world's pursuers go through the compiled step (``baselines.tracking_kernels.track_worlds``): Algorithm 1,
+    then in the certified mode the search for a kept, pooled or stored solution; what needs Python (a planner
+    fallback, an SDP for Clarabel, an RMPC solve and its fallbacks) is done here, pursuer by pursuer, and the
+    compiled step goes on from there.  Worlds share nothing but the library, so world ``w``'s inputs are those a
+    one-world tracker computes for it (tested bit for bit).
 
     :param scenario: the world (zones, altitudes, input limits).
     :param uncertainty: the nominal model and its interval set (``env.unwrapped.pursuer_uncertainty``).
@@ -132,20 +140,22 @@ class SafeTracker(Tracker):
     :param r_max: planner's upper semi-axis bound (m).
     :param eps: planner's SDP margin.
     :param max_backoffs: fallback back-off attempts per pursuer and step (>= 0).
-    :param rmpc_options: extra keyword arguments of ``RobustMPC`` (e.g. ``formulation``, ``solver``).
+    :param rmpc_options: extra keyword arguments of ``RobustMPC`` (e.g. ``formulation``, ``solver``); the output
+        must stay two-dimensional (the paper's ``C = [I_2 | 0]``).
+    :param keep_ellipse: pass the last safety ellipse to Algorithm 1 to reuse while it still satisfies (2) at the new
+        dummy evader (``Planner.plan(reuse=...)``); default: on with ``resolve="certified"``, off with the paper's
+        ``"every_step"`` (which solves (2) every step).
     :param pool_size: with ``resolve="certified"``, how many of the team's most recent feasible RMPC solutions are
         tried (certificate checks) before a solve (>= 0; 0: only the pursuer's own last solution).
     :param library: with ``resolve="certified"``, a ``SolutionLibrary`` tried after the pool and before a solve;
         ``"default"``: the shipped one if it was built for this controller (``SolutionLibrary.load``), else none;
         ``None``: none.
-    :param keep_ellipse: pass the last safety ellipse to Algorithm 1 to reuse while it still satisfies (2) at the new
-        dummy evader (``Planner.plan(reuse=...)``); default: on with ``resolve="certified"``, off with the paper's
-        ``"every_step"`` (which solves (2) every step).
     :param detour: Algorithm 1's choice on ``E_Z`` (``Planner(detour=...)``): the shortest clear route (True, ours)
         or the literal Procedure 1 and steps 13-15 (False).
     :param limit_inputs: add the input-limit LMI to Theorem 1 (True, ours: the gain's inputs stay within the
         actuator limits, so the certificate covers the inputs actually applied) or solve the paper's problem without
         it (False).
+    :param n_worlds: number of worlds stepped by :meth:`track_worlds` (>= 1).
     """
 
     def __init__(
@@ -163,84 +173,173 @@ class SafeTracker(Tracker):
         library: Any = "default",
         detour: bool = True,
         limit_inputs: bool = True,
+        n_worlds: int = 1,
     ) -> None:
         self.pool_size = integer("pool_size", pool_size, low=0)
         self.resolve = choice("resolve", resolve, RESOLVE_MODES)
         self.keep_ellipse = resolve == "certified" if keep_ellipse is None else flag("keep_ellipse", keep_ellipse)
         self.max_backoffs = integer("max_backoffs", max_backoffs, low=0)
         self.limit_inputs = flag("limit_inputs", limit_inputs)
+        self.n_worlds = integer("n_worlds", n_worlds, low=1)
         options = {"input_limits": input_limits(scenario) if self.limit_inputs else None, **(rmpc_options or {})}
-        # built before Tracker.__init__ resets the episode state, which holds a pool of this controller's solutions
         self.rmpc = RobustMPC.from_uncertainty(uncertainty, *default_weights(), **options)
+        if not supported(self.rmpc):
+            raise ValueError("rmpc_options: the tracker needs a two-dimensional output (output_matrix of 2 rows)")
         self.library: SolutionLibrary | None = _library_for(self.rmpc, library, self.resolve)
+        self._library, self._use_library = library_arrays(self.library, self.rmpc)
+        #: RMPC solves since the tracker was built, over every world and episode (what benchmarks report)
+        self.total_solves = 0
+        # built before Tracker.__init__ resets the episode state
+        self.state = new_state(self.n_worlds, scenario.n_pursuers, self.pool_size, self.rmpc)
         super().__init__(scenario, uncertainty, r_min, r_max, eps, detour)
 
     fallback_kinds = FALLBACK_KINDS
 
-    def reset(self) -> None:
-        super().reset()
-        self.previous: list[RMPCResult | None] = [None] * self.scenario.n_pursuers
-        self.ellipses: list[np.ndarray | None] = [None] * self.scenario.n_pursuers
-        self.pool = SolutionSet(self.rmpc, max_size=self.pool_size)  # the team's most recent feasible solves
-        # certified mode: each pursuer's solution in use, unscaled (``previous`` holds it rescaled to the last step)
-        self.kept = [SolutionSet(self.rmpc, max_size=1) for _ in range(self.scenario.n_pursuers)]
-        self.reused = 0
-        self.library_hits = 0
+    # ------------------------------------------------------------------ episode state
+    def reset(self, worlds: Any = None) -> None:
+        """Start a new episode in ``worlds`` (all by default): no kept solution, an empty pool, zero counts."""
+        n, W = self.scenario.n_pursuers, self.n_worlds
+        if worlds is None or not hasattr(self, "world_fallbacks"):
+            self.world_fallbacks = np.zeros((W, len(self.fallback_kinds)), np.int64)
+            self.world_solves = np.zeros(W, np.int64)
+            self.world_reused = np.zeros(W, np.int64)
+            self.world_library_hits = np.zeros(W, np.int64)
+            self._serial = np.zeros(W, np.int64)
+            self.previous: list[list[RMPCResult | None]] = [[None] * n for _ in range(W)]
+            self.world_diagnostics: list[dict[str, Any]] = [{} for _ in range(W)]
+            worlds = np.arange(W)
+        worlds = np.asarray(worlds, dtype=int).reshape(-1)
+        for counts in (self.world_fallbacks, self.world_solves, self.world_reused, self.world_library_hits):
+            counts[worlds] = 0
+        for w in worlds:
+            self.previous[w] = [None] * n
+            self.world_diagnostics[w] = {}
+        reset_worlds(self.state, worlds)
 
+    # the counts and diagnostics of world 0 (the one world of a one-world tracker)
+    @property
+    def fallbacks(self) -> dict[str, int]:
+        return dict(zip(self.fallback_kinds, self.world_fallbacks[0].tolist(), strict=True))
+
+    @property
+    def solves(self) -> int:
+        return int(self.world_solves[0])
+
+    @property
+    def reused(self) -> int:
+        return int(self.world_reused[0])
+
+    @property
+    def library_hits(self) -> int:
+        return int(self.world_library_hits[0])
+
+    @property
+    def pool_count(self) -> int:
+        """How many solutions world 0's pool holds."""
+        return int(self.state.pool_count[0])
+
+    @property
+    def diagnostics(self) -> dict[str, Any]:
+        return self.world_diagnostics[0] if hasattr(self, "world_diagnostics") else {}
+
+    @diagnostics.setter
+    def diagnostics(self, value: dict[str, Any]) -> None:  # Tracker.reset clears it
+        if hasattr(self, "world_diagnostics"):
+            self.world_diagnostics[0] = value
+
+    def fallback_counts(self, w: int) -> dict[str, int]:
+        """World ``w``'s fallbacks of this episode, by kind."""
+        return dict(zip(self.fallback_kinds, self.world_fallbacks[w].tolist(), strict=True))
+
+    # ------------------------------------------------------------------ one step
     def track(self, states: np.ndarray, targets: np.ndarray) -> np.ndarray:
-        """Inputs ``[dU, phi, theta]`` (n, 3) that fly pursuers with ``states`` (n, 6) toward ``targets`` (n, 2)."""
-        n = len(states)
-        u = np.zeros((n, 3))
-        plans: list[PlanResult] = []
-        gammas = np.full(n, np.nan)
-        plan_seconds = np.zeros(n)
-        rmpc_seconds = np.zeros(n)
-        solved = np.zeros(n, dtype=bool)
-        for i in range(n):
-            start = time.perf_counter()
-            plan = self.planner.plan(states[i, :2], targets[i], reuse=self.ellipses[i] if self.keep_ellipse else None)
-            self.ellipses[i] = plan.Q
-            plan_seconds[i] = time.perf_counter() - start
-            if plan.fallback is not None:
-                self.fallbacks["planner"] += 1
-            u[i], plan, result, solved[i], rmpc_seconds[i] = self._control(i, states[i], plan)
-            plans.append(plan)
-            gammas[i] = result.gamma if result is not None else np.nan
-        self.diagnostics = {
-            "dummy_evaders": np.array([p.target for p in plans]),
-            "ellipses": [p.Q for p in plans],
-            "gamma": gammas,
-            "solved": solved,
-            "plan_seconds": plan_seconds,
-            "rmpc_seconds": rmpc_seconds,
-            "fallbacks": dict(self.fallbacks),
-        }
-        return u
+        """Inputs ``[dU, phi, theta]`` (n, 3) that fly pursuers with ``states`` (n, 6) toward ``targets`` (n, 2), in
+        world 0."""
+        return self.track_worlds(np.asarray(states, float)[None], np.asarray(targets, float)[None])[0]
+
+    def track_worlds(self, states: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """Inputs (W, n, 3) for pursuers with ``states`` (W, n, 6) toward ``targets`` (W, n, 2), every world."""
+        W, n = self.n_worlds, self.scenario.n_pursuers
+        states = np.ascontiguousarray(states, dtype=float).reshape(W, n, -1)
+        targets = np.ascontiguousarray(targets, dtype=float).reshape(W, n, 2)
+        step = _Step(W, n)
+        start = time.perf_counter()
+        cursor, given, plan = np.zeros(W, np.int64), np.zeros(W, bool), np.zeros((W, 6))
+        certified = self.resolve == "certified"
+        while True:
+            track_worlds(
+                states, targets, self.altitudes, cursor, given, plan, self.planner.geometry, self.planner.parameters,
+                certified, self.keep_ellipse, self._use_library, self.state, self._library, 1e-7,
+                step.u, step.dummy, step.alpha, step.source, step.events,
+            )  # fmt: skip
+            pending = np.flatnonzero(step.events[:, 0] != EVENT_NONE)
+            if not len(pending):
+                break
+            for w in pending:
+                cursor[w], given[w] = self._event(int(w), step, states[w], targets[w], plan)
+        seconds = time.perf_counter() - start - float(step.rmpc_seconds.sum())
+        self._finish(step, seconds)
+        return step.u
+
+    def _event(self, w: int, step: _Step, states: np.ndarray, targets: np.ndarray, plan: np.ndarray) -> tuple[int, bool]:
+        """Handle what stopped world ``w``; returns its new cursor and whether ``plan[w]`` is that pursuer's plan."""
+        kind, i = int(step.events[w, 0]), int(step.events[w, 1])
+        if kind == EVENT_PLAN:  # a planner fallback or an SDP for Clarabel: Algorithm 1 in Python for this pursuer
+            reuse = self.state.ellipses[w, i] if self.keep_ellipse and self.state.has_ellipse[w, i] else None
+            result = self.planner.plan(states[i, :2], targets[i], reuse=reuse)
+            if result.fallback is not None:
+                self.world_fallbacks[w, 0] += 1
+            plan[w] = (*result.target, result.Q is not None, *(_triple(result.Q)))
+            return i, True
+        result = PlanResult(step.dummy[w, i].copy(), _matrix(self.state, w, i), 0)
+        step.u[w, i], used, solution, step.solved[w, i], seconds = self._control(w, i, states[i], result)
+        step.rmpc_seconds[w, i] += seconds
+        step.dummy[w, i] = used.target
+        step.gamma[w, i] = solution.gamma if solution is not None else np.nan
+        step.resolved[w, i] = True
+        return i + 1, False
+
+    def _finish(self, step: _Step, seconds: float) -> None:
+        """Counts and per-world diagnostics of the step just taken."""
+        certified = ~step.resolved & (step.source >= 0)
+        self.world_reused += np.sum(certified & (step.source == 1), axis=1)
+        self.world_library_hits += np.sum(certified & (step.source == 2), axis=1)
+        gamma = np.where(certified, step.alpha * self.state.kept.gamma, step.gamma)
+        per_pursuer = seconds / step.u.shape[0] / step.u.shape[1]
+        for w in range(self.n_worlds):
+            self.world_diagnostics[w] = {
+                "dummy_evaders": step.dummy[w].copy(),
+                "ellipses": [_matrix(self.state, w, i) for i in range(step.u.shape[1])],
+                "gamma": gamma[w],
+                "solved": step.solved[w],
+                "plan_seconds": np.full(step.u.shape[1], per_pursuer),
+                "rmpc_seconds": step.rmpc_seconds[w],
+                "fallbacks": self.fallback_counts(w),
+            }
 
     def _control(
-        self, i: int, state: np.ndarray, plan: PlanResult
+        self, w: int, i: int, state: np.ndarray, plan: PlanResult
     ) -> tuple[np.ndarray, PlanResult, RMPCResult | None, bool, float]:
-        """``(u, plan used, result, solved this step, solve seconds)`` for pursuer ``i``."""
+        """``(u, plan used, result, solved this step, solve seconds)`` for pursuer ``i`` of world ``w`` when no stored
+        solution certifies the step: a solve, else (every-step mode) the last gain rescaled, else back-offs, else
+        the brake."""
         x = self._deviation(i, state, plan.target)
-        previous = self.previous[i]
-        if self.resolve == "certified" and plan.Q is not None:
-            reuse = self._reuse(i, x, plan.Q)
-            if reuse is not None:
-                return reuse.F @ x, plan, reuse, False, 0.0
+        previous = self.previous[w][i]
         seconds = 0.0
         if plan.Q is not None:
             result = self.rmpc.solve(x, plan.Q)
-            self.solves += 1
+            self.world_solves[w] += 1
+            self.total_solves += 1
             seconds += result.solve_time
             if result.feasible:
-                self._remember(i, result)
+                self._remember(w, i, result)
                 return result.F @ x, plan, result, True, seconds
-        # (in the certified mode _reuse already tried exactly this and failed)
+        # (in the certified mode the compiled search already tried exactly this and failed)
         retry = plan.Q is not None and previous is not None and self.resolve != "certified"
         kept = self.rmpc.rescaled(x, plan.Q, previous) if retry else None
         if kept is not None:
-            self.fallbacks["previous_gain"] += 1
-            self.previous[i] = kept
+            self.world_fallbacks[w, 1] += 1
+            self.previous[w][i] = kept
             return kept.F @ x, plan, kept, False, seconds
         p = state[:2]
         target = plan.target
@@ -251,50 +350,55 @@ class SafeTracker(Tracker):
                 continue
             x = self._deviation(i, state, target)
             result = self.rmpc.solve(x, Q)
-            self.solves += 1
+            self.world_solves[w] += 1
+            self.total_solves += 1
             seconds += result.solve_time
             if result.feasible:
-                self.fallbacks["backoff"] += 1
-                self._remember(i, result)
+                self.world_fallbacks[w, 2] += 1
+                self._remember(w, i, result)
                 backed_off = PlanResult(target, Q, plan.iterations, plan.backoffs, "rmpc_backoff")
                 return result.F @ x, backed_off, result, True, seconds
-        self.fallbacks["hover"] += 1
+        self.world_fallbacks[w, 3] += 1
         hover = PlanResult(p.copy(), None, plan.iterations, plan.backoffs, "hover")
         return self._hover(i, state), hover, None, False, seconds
 
-    def _reuse(self, i: int, x: np.ndarray, ellipse: np.ndarray) -> RMPCResult | None:
-        """A certified solution for deviation ``x`` and ``ellipse`` without solving, rescaled to ``x``: the pursuer's
-        last one, else the team's pool, else the library (each at the smallest scale that certifies it).
-
-        The last one is searched as a set of one unscaled solution: rescaling it from the scale of the step before or
-        from its own is the same check (``alpha Q`` holds ``x`` at the scale ``x^T Q^-1 x`` either way)."""
-        kept = self.kept[i]
-        found = kept.search(x, ellipse)
-        if found is None:
-            found = self.pool.search(x, ellipse, skip=kept.results[0] if len(kept) else None)
-            self.reused += found is not None
-            if found is None and self.library is not None:
-                found = self.library.search(x, ellipse)
-                self.library_hits += found is not None
-            if found is not None:
-                self._keep(i, found[0])
-        if found is None:
-            return None
-        self.previous[i] = result = scaled_result(*found)
-        return result
-
-    def _remember(self, i: int, result: RMPCResult) -> None:
-        """Pursuer ``i``'s new feasible solution, also offered to the team in the certified mode (the pool keeps the
+    def _remember(self, w: int, i: int, result: RMPCResult) -> None:
+        """Pursuer ``i``'s new feasible solution, also offered to its team in the certified mode (the pool keeps the
         newest; the every-step mode never searches it)."""
-        self.previous[i] = result
-        if self.resolve == "certified":
-            self.pool.add([result])
-            self._keep(i, result)
+        self.previous[w][i] = result
+        if self.resolve != "certified":
+            return
+        arrays = solution_arrays(self.rmpc, result)
+        if arrays is None:
+            self.state.has_kept[w, i] = False
+            return
+        self._serial[w] += 1
+        pool_insert(self.state, w, arrays, int(self._serial[w]))
+        keep(self.state, w, i, arrays, int(self._serial[w]))
 
-    def _keep(self, i: int, result: RMPCResult) -> None:
-        """Pursuer ``i``'s solution in use, unscaled, searched first at the next step."""
-        self.kept[i].clear()
-        self.kept[i].add([result])
+
+class _Step:
+    """The arrays of one :meth:`SafeTracker.track_worlds` call."""
+
+    def __init__(self, W: int, n: int) -> None:
+        self.u = np.zeros((W, n, 3))
+        self.dummy = np.zeros((W, n, 2))
+        self.alpha = np.ones((W, n))
+        self.source = np.full((W, n), -1, np.int64)
+        self.events = np.zeros((W, 3), np.int64)
+        self.solved = np.zeros((W, n), bool)
+        self.resolved = np.zeros((W, n), bool)  # handled in Python (solve, back-off or brake)
+        self.gamma = np.full((W, n), np.nan)
+        self.rmpc_seconds = np.zeros((W, n))
+
+
+def _triple(Q: np.ndarray | None) -> tuple[float, float, float]:
+    return (0.0, 0.0, 0.0) if Q is None else (float(Q[0, 0]), float(Q[0, 1]), float(Q[1, 1]))
+
+
+def _matrix(state: TrackState, w: int, i: int) -> np.ndarray | None:
+    """Pursuer ``i``'s safety ellipse of this step in world ``w`` (None if Algorithm 1 gave none)."""
+    return state.ellipses[w, i].copy() if state.has_ellipse[w, i] else None
 
 
 def _library_for(rmpc: RobustMPC, library: Any, resolve: str) -> SolutionLibrary | None:

@@ -56,15 +56,20 @@ def build_env(
     action_mode: str,
     overrides: dict[str, Any],
     subprocess: bool = True,
+    batched: bool = False,
 ):
-    """The training VecEnv for ``side`` (seeded with ``seed``)."""
+    """The training VecEnv for ``side`` (seeded with ``seed``).  The evader's side is ``n_envs`` copies of the
+    one-world env (in worker processes with ``subprocess``), or with ``batched`` the worlds of one
+    ``EvaderVecEnv`` (the reference and its variants then step every world's team in one call)."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
-    from .views import SharedPursuersVecEnv
+    from .views import EvaderVecEnv, SharedPursuersVecEnv
 
     monitor = out / "monitor"
     monitor.mkdir(parents=True, exist_ok=True)
-    if side == "evader":
+    if side == "evader" and batched:
+        venv = VecMonitor(EvaderVecEnv(scenario, n_envs=n_envs, opponent=opponent, **overrides), str(monitor / "evader"))
+    elif side == "evader":
         factories = [_make_evader_env(scenario, opponent, k, overrides, str(monitor)) for k in range(n_envs)]
         venv = SubprocVecEnv(factories) if subprocess and n_envs > 1 else DummyVecEnv(factories)
     else:

@@ -38,6 +38,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from stable_baselines3.common.vec_env import VecEnv
 
+from baselines import BATCHED_POLICIES, make_pursuer_policy
 from pursuit_env.actions import check_action, check_batch
 from pursuit_env.checks import integer
 from pursuit_env.environment import PursuitEvasionEnv
@@ -311,7 +312,14 @@ class EvaderVecEnv(_BatchedVecEnv):
     def __init__(self, scenario: Any = "paper", n_envs: int = 1, opponent: Any = "reference", **overrides: Any) -> None:
         self.team_spec = TeamSpec.from_scenario(load_scenario(scenario, **overrides))
         self.names = list(self.team_spec.names)
-        self.opponents = [make_pursuers(opponent, self.team_spec) for _ in range(integer("n_envs", n_envs, low=1))]
+        n_envs = integer("n_envs", n_envs, low=1)
+        #: the reference and its variants step every world's team in one call (``ReferencePursuers(n_worlds=...)``)
+        self.batched = isinstance(opponent, str) and opponent in BATCHED_POLICIES
+        if self.batched:
+            self.opponent = make_pursuer_policy(opponent, self.team_spec, n_worlds=n_envs)
+            self.opponents: list[Any] = []
+        else:
+            self.opponents = [make_pursuers(opponent, self.team_spec) for _ in range(n_envs)]
         evader_space = evader_layout(self.team_spec.scenario).space()
         super().__init__(self.team_spec, n_envs, None, evader_space, spaces.Box(-1.0, 1.0, (2,), np.float32))
 
@@ -320,6 +328,8 @@ class EvaderVecEnv(_BatchedVecEnv):
 
     def _world_actions(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         observations = self.sim.observe()[0]
+        if self.batched:
+            return self.opponent.act_worlds(observations).astype(float), actions
         pursuer_actions = np.zeros((self.n_worlds, len(self.names), 3))
         for w, opponent in enumerate(self.opponents):
             chosen = opponent({a: observations[w, i] for i, a in enumerate(self.names)})
@@ -330,6 +340,9 @@ class EvaderVecEnv(_BatchedVecEnv):
         return (-team_reward).astype(np.float32)
 
     def _reset_controllers(self, worlds: np.ndarray) -> None:
+        if self.batched:
+            self.opponent.reset(worlds)
+            return
         for w in worlds:
             self.opponents[w].reset()
 
