@@ -1,4 +1,4 @@
-"""Batched geometry queries against the no-fly zones.
+"""Batched geometry queries against the no-fly zones and the evader's goals.
 
 Zones stay shapely polygons (prepared, so ``shapely.intersects_xy`` answers many points at once).  The queries shapely
 has no batched form for are computed over the zones' edges: the nearest boundary point and ray casting by the
@@ -15,6 +15,7 @@ import shapely
 from shapely.geometry import Polygon
 
 from . import kernels
+from .scenario import is_disc
 
 _EPS = 1e-12
 _POINT_LIKE = 1e-12  # segments shorter than this (m) are their start point, as in baselines.zone_queries
@@ -156,6 +157,56 @@ class ZoneMap:
                 out[~point_like] |= hit
             out[point_like] |= shapely.contains_xy(poly, a[point_like, 0], a[point_like, 1])
         return out
+
+
+class GoalMap:
+    """The evader's goals as the compiled kernels' arrays (``pursuit_env.kernels``: ``discs``, ``bounds``, ``edges``).
+
+    Membership is exact for discs (``|p - c|^2 <= r^2``) and counts a polygon's boundary as inside; every goal test
+    of the env, the scripted evaders and the metrics goes through these arrays, so they agree to the bit.
+
+    :param goals: validated ``Scenario.evader_goals`` (discs ``(x, y, r)`` or polygons' vertices).
+    :param goal_range: cap on reported vectors and distances (m; the env uses the arena's diagonal).
+    """
+
+    def __init__(self, goals: Sequence[tuple], goal_range: float) -> None:
+        self.goals = tuple(goals)
+        self.goal_range = float(goal_range)
+        discs, bounds, rows = np.zeros((len(self.goals), 3)), [0], []
+        for g, goal in enumerate(self.goals):
+            count = 0
+            if is_disc(goal):
+                discs[g] = goal
+            else:  # a polygon: its edges, closing the ring
+                start = np.asarray(goal, dtype=float)
+                end = np.roll(start, -1, axis=0)
+                vec = end - start
+                len2 = np.maximum(np.einsum("ij,ij->i", vec, vec), _EPS)
+                rows.append(np.hstack([start, vec, vec / len2[:, None], end]))
+                count = len(start)
+            bounds.append(bounds[-1] + count)
+        self.discs = np.ascontiguousarray(discs)
+        self.bounds = np.array(bounds, dtype=np.int64)
+        self.edges = np.ascontiguousarray(np.concatenate(rows)) if rows else np.zeros((0, 8))
+
+    @property
+    def n_goals(self) -> int:
+        return len(self.goals)
+
+    def query(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(vector, distance, inside)`` of shapes (..., G, 2), (..., G), (..., G): the vector from each point to the
+        nearest point of each goal, its length (both 0 inside, both capped at ``goal_range``), and membership."""
+        points = np.asarray(points, dtype=float)
+        lead, G = points.shape[:-1], self.n_goals
+        flat = np.ascontiguousarray(points.reshape(-1, 2))
+        vector, distance, inside = np.empty((len(flat), G, 2)), np.empty((len(flat), G)), np.empty((len(flat), G), bool)
+        if G:
+            kernels.goal_queries(flat, self.discs, self.bounds, self.edges, self.goal_range, vector, distance, inside)
+        return vector.reshape(*lead, G, 2), distance.reshape(*lead, G), inside.reshape(*lead, G)
+
+    def reached(self, points: np.ndarray) -> np.ndarray:
+        """Whether each point lies inside or on some goal, shape (...)."""
+        return self.query(points)[2].any(axis=-1)
 
 
 def ray_directions(n_rays: int) -> np.ndarray:

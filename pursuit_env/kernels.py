@@ -13,6 +13,10 @@ once, about 1.5 s, if there is none; every process compiles it where neither is 
 
 Edge table (``ZoneMap.edges``, shape (E, 6)): per zone edge ``a + t e``, ``t in [0, 1]``, the columns
 ``a_x, a_y, e_x, e_y, e_x / |e|^2, e_y / |e|^2``.
+
+Goals (``GoalMap``): ``discs`` (G, 3) holds ``c_x, c_y, r`` of each disc goal, ``bounds`` (G + 1,) the rows of each
+polygon goal in the goal edge table ``edges`` (rows ``bounds[g]`` to ``bounds[g + 1] - 1``; none for a disc), whose
+columns are the zone table's and then the edge's end ``b_x, b_y`` (shape (E_g, 8)).
 """
 
 from __future__ import annotations
@@ -112,6 +116,71 @@ def ray_ranges(points, edges, inverse, directions, sensor_range, ranges):  # pra
             ranges[p, k] = _ray_range(points[p, 0], points[p, 1], k, edges, inverse, directions, sensor_range)
 
 
+@_compiled(inline="always")
+def _in_polygon(x, y, edges, first, last):  # pragma: no cover - compiled
+    """Whether ``(x, y)`` lies inside or on the polygon of goal edge rows ``first`` to ``last - 1``.
+
+    On an edge: ``e_x (y - a_y) - e_y (x - a_x)`` is exactly 0 and the point lies in the edge's bounding box (exact
+    for axis-parallel edges, such as a strip along a wall).  Inside: the even-odd rule along +x, an edge counting
+    when ``a_y > y`` differs from ``b_y > y`` and ``x < a_x + e_x (y - a_y) / e_y``."""
+    inside = False
+    for e in range(first, last):
+        ax, ay, ex, ey, bx, by = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3], edges[e, 6], edges[e, 7]
+        cross = ex * (y - ay) - ey * (x - ax)
+        if cross == 0.0 and min(ax, bx) <= x <= max(ax, bx) and min(ay, by) <= y <= max(ay, by):
+            return True
+        if (ay > y) != (by > y) and x < ax + ex * (y - ay) / ey:
+            inside = not inside
+    return inside
+
+
+@_compiled(inline="always")
+def _in_goal(x, y, g, discs, bounds, edges):  # pragma: no cover - compiled
+    """Whether ``(x, y)`` lies inside or on goal ``g``: for a disc ``q_x q_x + q_y q_y <= r r`` with ``q = p - c``,
+    for a polygon ``_in_polygon``."""
+    if bounds[g] == bounds[g + 1]:
+        qx = x - discs[g, 0]
+        qy = y - discs[g, 1]
+        q2 = qx * qx
+        q2 += qy * qy
+        return q2 <= discs[g, 2] * discs[g, 2]
+    return _in_polygon(x, y, edges, bounds[g], bounds[g + 1])
+
+
+@_compiled(inline="always")
+def _goal_nearest(x, y, g, discs, bounds, edges):  # pragma: no cover - compiled
+    """``(v_x, v_y, d)``: the vector from ``(x, y)`` to the nearest point of goal ``g`` and its length, both 0 inside.
+
+    Outside a disc, with ``q = p - c`` and ``s = sqrt(q_x q_x + q_y q_y)``: ``v = -q ((s - r) / s)``, ``d = s - r``;
+    outside a polygon: ``_nearest_point`` over its edges, ``d = sqrt(d^2)``."""
+    if _in_goal(x, y, g, discs, bounds, edges):
+        return 0.0, 0.0, 0.0
+    first, last = bounds[g], bounds[g + 1]
+    if first == last:
+        qx = x - discs[g, 0]
+        qy = y - discs[g, 1]
+        q2 = qx * qx
+        q2 += qy * qy
+        s = math.sqrt(q2)
+        f = (s - discs[g, 2]) / s
+        return -qx * f, -qy * f, s - discs[g, 2]
+    vx, vy, d2 = _nearest_point(x, y, edges[first:last])
+    return vx, vy, math.sqrt(d2)
+
+
+@_compiled()
+def goal_queries(points, discs, bounds, edges, goal_range, vector, distance, inside):  # pragma: no cover - compiled
+    """For points (P, 2) and every goal: the vector to its nearest point into ``vector`` (P, G, 2) and the distance
+    into ``distance`` (P, G), both clipped to ``[-goal_range, goal_range]``, and ``inside`` (P, G)."""
+    for p in range(points.shape[0]):
+        for g in range(discs.shape[0]):
+            vx, vy, d = _goal_nearest(points[p, 0], points[p, 1], g, discs, bounds, edges)
+            vector[p, g, 0] = min(max(vx, -goal_range), goal_range)
+            vector[p, g, 1] = min(max(vy, -goal_range), goal_range)
+            distance[p, g] = min(d, goal_range)
+            inside[p, g] = _in_goal(points[p, 0], points[p, 1], g, discs, bounds, edges)
+
+
 # ----------------------------------------------------------------------------------------------------------------
 # one step of every world
 # ----------------------------------------------------------------------------------------------------------------
@@ -156,12 +225,14 @@ def move_evader(position, actions, step_length, arena, moved):  # pragma: no cov
 @_compiled()
 def step_outcome(
     pursuer_xy, evader, visible, inside, step_count, max_steps, capture_radius, capture_reward, distance_cost,
-    zone_penalty, terminate_on_violation, reward, captured, terminated, truncated, min_distance,
+    zone_penalty, terminate_on_violation, discs, bounds, edges, escape_reward,
+    reward, captured, escaped, terminated, truncated, min_distance,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Per world: the nearest pursuer's horizontal distance (``sqrt`` of the smallest ``dx dx + dy dy``), capture
-    (visible and within ``capture_radius``), the team reward ``capture_reward [captured] - distance_cost d -
-    zone_penalty (pursuers inside)``, termination (capture, or a violation when ``terminate_on_violation``) and
-    truncation (``step_count >= max_steps`` and not terminated)."""
+    (visible and within ``capture_radius``), escape (the evader inside or on a goal, and not captured: capture wins),
+    the team reward ``capture_reward [captured] - distance_cost d - zone_penalty (pursuers inside)``, minus
+    ``escape_reward`` on an escape, termination (capture, escape, or a violation when ``terminate_on_violation``)
+    and truncation (``step_count >= max_steps`` and not terminated)."""
     for w in range(evader.shape[0]):
         nearest = np.inf
         n_inside = 0
@@ -174,8 +245,14 @@ def step_outcome(
         caught = visible[w] and d <= capture_radius
         min_distance[w] = d
         captured[w] = caught
-        reward[w] = capture_reward * (1.0 if caught else 0.0) - distance_cost * d - zone_penalty * n_inside
-        terminated[w] = caught or (terminate_on_violation and n_inside > 0)
+        reached = False
+        for g in range(discs.shape[0]):
+            reached = reached or _in_goal(evader[w, 0], evader[w, 1], g, discs, bounds, edges)
+        away = reached and not caught
+        escaped[w] = away
+        r = capture_reward * (1.0 if caught else 0.0) - distance_cost * d - zone_penalty * n_inside
+        reward[w] = r - escape_reward if away else r
+        terminated[w] = caught or away or (terminate_on_violation and n_inside > 0)
         truncated[w] = step_count[w] >= max_steps and not terminated[w]
 
 
@@ -187,19 +264,22 @@ def step_outcome(
 @_compiled()
 def observe(
     pursuer_state, evader, last_seen, visible, time_since, inside, edges, inverse, directions, sensor_range,
-    evader_speed, offsets, pursuer_gather, evader_gather, pursuer_obs, evader_obs,
+    evader_speed, discs, bounds, goal_edges, goal_range, offsets, pursuer_gather, evader_gather, pursuer_obs, evader_obs,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Every observation of every world.
 
     Per world it writes one float64 source row (``Simulation._observation_gathers`` lays it out; ``offsets`` holds
     the first index of: state, evader, last seen, visible, time since seen, reach, evader inside, zero, zone
-    vectors, zone distances, ranges), sensing the n pursuers and the evader (``inside`` (W, n + 1)) against the
-    zones, then each observation entry as ``float32(source[a] - source[b])`` for its gather pair ``(a, b)``.
+    vectors, zone distances, ranges, goal vectors, goal distances), sensing the n pursuers and the evader
+    (``inside`` (W, n + 1)) against the zones and the goals (``goal_queries``' numbers), then each observation entry
+    as ``float32(source[a] - source[b])`` for its gather pair ``(a, b)``.
     """
     W, n, _ = pursuer_state.shape
     K = directions.shape[0]
+    G = discs.shape[0]
     source = np.empty(offsets[-1])
     o_state, o_evader, o_seen, o_visible, o_time, o_reach, o_inside, o_zero, o_vector, o_distance, o_ranges = offsets[:11]
+    o_goal_vector, o_goal_distance = offsets[11], offsets[12]
     for w in range(W):
         for i in range(n):
             for c in range(6):
@@ -219,6 +299,11 @@ def observe(
             source[o_distance + b] = _signed_distance(d2, inside[w, b], sensor_range)
             for k in range(K):
                 source[o_ranges + K * b + k] = _ray_range(x, y, k, edges, inverse, directions, sensor_range)
+            for g in range(G):
+                gx, gy, gd = _goal_nearest(x, y, g, discs, bounds, goal_edges)
+                source[o_goal_vector + 2 * (G * b + g)] = min(max(gx, -goal_range), goal_range)
+                source[o_goal_vector + 2 * (G * b + g) + 1] = min(max(gy, -goal_range), goal_range)
+                source[o_goal_distance + G * b + g] = min(gd, goal_range)
         for i in range(n):
             for j in range(pursuer_gather.shape[2]):
                 pursuer_obs[w, i, j] = np.float32(source[pursuer_gather[0, i, j]] - source[pursuer_gather[1, i, j]])

@@ -4,7 +4,8 @@ Each layout is a list of named ``Field`` objects, built for a scenario (sizes de
 ``n_rays``; the range bounds on ``Scenario.sensor_range``).  The fields are the one written definition of the
 observations: ``Layout.table()`` renders them (the README's table is that rendering for ``paper``, and a test keeps
 the two equal), ``Layout.split(obs)`` names the slices of a vector or batch, ``Layout.space()`` is the Box.
-Nothing in a pursuer's observation depends on where a hidden evader is.
+Nothing in a pursuer's observation depends on where a hidden evader is.  A scenario with goals appends the same goal
+fields to both layouts (``goal_fields``); without goals the layouts are exactly those of the pure pursuit game.
 """
 
 from __future__ import annotations
@@ -84,8 +85,20 @@ def pursuer_layout(scenario: Scenario) -> Layout:
             Field("zone_vector", 2, -INF, INF, "own `[x, y]` to the nearest zone-boundary point"),
             Field("zone_distance", 1, -r, r, "signed distance to it (negative inside a zone), capped at the sensor range"),
             Field("ranges", k, 0.0, r, "distance to the first zone edge along K fixed world directions, the first along +x"),
+            *goal_fields(scenario),
         ]
     )
+
+
+def goal_fields(scenario: Scenario) -> list[Field]:
+    """The goal fields that end both agents' observations (none without goals, so the layouts are as without them):
+    per goal, in the order of ``evader_goals``, the vector to its nearest point and the distance (both 0 inside it),
+    capped at the arena's diagonal ``D`` (only a pursuer far outside the arena reaches the cap)."""
+    G, D = len(scenario.evader_goals), scenario.arena_diagonal
+    return [
+        Field("goal_vectors", 2 * G, -D, D, "per goal: own `[x, y]` to its nearest point (0 inside it), capped at ±D"),
+        Field("goal_distances", G, 0.0, D, "per goal: distance to it (0 inside it), capped at the arena diagonal D"),
+    ]
 
 
 def evader_layout(scenario: Scenario) -> Layout:
@@ -106,6 +119,7 @@ def evader_layout(scenario: Scenario) -> Layout:
             Field("zone_vector", 2, -INF, INF, "own `[x, y]` to the nearest zone-boundary point"),
             Field("zone_distance", 1, -r, r, "signed distance to it (negative inside a zone)"),
             Field("ranges", k, 0.0, r, "distance to the first zone edge along K fixed world directions"),
+            *goal_fields(scenario),
         ]
     )
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,6 +31,8 @@ VISIBILITY_MODES = ("zones", "line_of_sight")
 
 Point = tuple[float, float]
 Box4 = tuple[float, float, float, float]
+Disc = tuple[float, float, float]
+Goal = Disc | tuple[Point, ...]  # a disc (x, y, r) or a polygon's vertices
 
 
 @dataclass(frozen=True)
@@ -50,6 +52,11 @@ class Scenario:
     zones                     ()                    no-fly polygons (lists of [x, y]); may be     ours
                                                     non-convex, must be simple, inside the arena
                                                     and disjoint
+    evader_goals              ()                    reach-avoid goals: polygons (lists of [x,     ours: none is the paper's
+                                                    y]) or discs [x, y, r]; the evader escapes    pure pursuit (the paper has
+                                                    when its position is inside or on one. Each   no goals)
+                                                    must lie in the arena, touch no zone (an
+                                                    escape is seen) and no spawn region or spawn
     n_pursuers                3                     number of quadrotors                          paper (Sec. V)
     pursuer_altitudes         None                  one altitude per pursuer; None spreads them   ours
                                                     evenly over altitude_range
@@ -86,6 +93,9 @@ class Scenario:
                                                     disturbance per step
     capture_reward            10.0                  team reward on capture (the evader gets the   ours (the paper has no
                                                     negative)                                     rewards)
+    escape_reward             10.0                  minus this team reward on escape (the evader  ours: as capture_reward, so
+                                                    gets +escape_reward); capture wins a step     the game stays symmetric
+                                                    with both
     distance_weight           1.0                   minus this x the nearest pursuer's distance   ours
                                                     x dt, every step
     zone_penalty              1.0                   minus this per pursuer inside a zone, every   ours
@@ -104,6 +114,7 @@ class Scenario:
     name: str = "custom"
     arena: Box4 = (-2.5, -2.0, 2.5, 2.0)
     zones: tuple[tuple[Point, ...], ...] = ()
+    evader_goals: tuple[Goal, ...] = ()
     n_pursuers: int = 3
     pursuer_altitudes: tuple[float, ...] | None = None
     altitude_range: tuple[float, float] = (0.8, 1.2)
@@ -126,6 +137,7 @@ class Scenario:
     uncertainty_b: float = 0.10
     disturbance: float = 0.0
     capture_reward: float = 10.0
+    escape_reward: float = 10.0
     distance_weight: float = 1.0
     zone_penalty: float = 1.0
     terminate_on_violation: bool = False
@@ -134,6 +146,7 @@ class Scenario:
     n_rays: int = 8
     ray_range: float | None = None
     _polygons: tuple[Polygon, ...] = field(init=False, repr=False, compare=False)
+    _goal_regions: tuple[Polygon, ...] = field(init=False, repr=False, compare=False)
 
     # ------------------------------------------------------------------ construction
     def __post_init__(self) -> None:
@@ -143,6 +156,11 @@ class Scenario:
             self,
             "zones",
             tuple(_polygon_vertices(f"zones[{i}]", z) for i, z in enumerate(checks.sequence("zones", self.zones))),
+        )
+        set_(
+            self,
+            "evader_goals",
+            tuple(_goal(f"evader_goals[{i}]", g) for i, g in enumerate(checks.sequence("evader_goals", self.evader_goals))),
         )
         set_(self, "n_pursuers", checks.integer("n_pursuers", self.n_pursuers, low=1))
         set_(self, "altitude_range", _point("altitude_range", self.altitude_range))
@@ -168,6 +186,7 @@ class Scenario:
             "disturbance",
             "observation_noise",
             "capture_reward",
+            "escape_reward",
             "distance_weight",
             "zone_penalty",
         ):
@@ -188,6 +207,7 @@ class Scenario:
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"name must be a non-empty string, got {self.name!r}")
         set_(self, "_polygons", tuple(Polygon(z) for z in self.zones))
+        set_(self, "_goal_regions", tuple(_goal_region(g) for g in self.evader_goals))
         self._check_geometry()
 
     def _check_geometry(self) -> None:
@@ -204,6 +224,8 @@ class Scenario:
                     raise ValueError(f"zones[{i}] and zones[{j}] overlap or touch; zones must be disjoint")
         self._check_limits_and_altitudes()
         self._check_spawns(arena)
+        for i, goal in enumerate(self.evader_goals):
+            self._check_goal(f"evader_goals[{i}]", goal, self._goal_regions[i], arena)
 
     def _check_limits_and_altitudes(self) -> None:
         if self.max_thrust_deviation >= self.hover_thrust:
@@ -248,11 +270,52 @@ class Scenario:
             if shapely.intersects_xy(poly, *p):
                 raise ValueError(f"{name}={list(p)} lies inside zones[{i}]; spawns must be in free space")
 
+    def _check_goal(self, name: str, goal: Goal, region: Polygon, arena: Polygon) -> None:
+        """A goal lies in the arena, meets no zone (an escape must be seen: the evader leaves every zone before it
+        reaches a goal) and no spawn region or fixed spawn (no episode starts escaped, none with a pursuer on it)."""
+        xmin, ymin, xmax, ymax = self.arena
+        if is_disc(goal):
+            x, y, r = goal
+            if not (xmin <= x - r and x + r <= xmax and ymin <= y - r and y + r <= ymax):
+                raise ValueError(f"{name}: the disc {list(goal)} must lie inside arena {list(self.arena)}")
+        else:
+            if not region.is_valid:
+                raise ValueError(f"{name} is not a simple polygon: {explain_validity(region)}")
+            if region.area <= 0:
+                raise ValueError(f"{name} has zero area")
+            if not arena.contains(region):
+                raise ValueError(f"{name} must lie inside arena {list(self.arena)}")
+        for j, zone in enumerate(self._polygons):
+            if _goal_meets(goal, region, zone):
+                raise ValueError(
+                    f"{name} overlaps or touches zones[{j}]; a goal must lie in free space, so that an escape is seen"
+                )
+        for spawn in ("evader_spawn_region", "pursuer_spawn_region"):
+            box4 = getattr(self, spawn)
+            if box4 is not None and _goal_meets(goal, region, box(*box4)):
+                raise ValueError(f"{name} overlaps {spawn} {list(box4)}; spawns must lie outside every goal")
+        spawns = [("evader_spawn", self.evader_spawn)] if self.evader_spawn is not None else []
+        spawns += [(f"pursuer_spawns[{k}]", p) for k, p in enumerate(self.pursuer_spawns or ())]
+        for spawn, p in spawns:
+            if _goal_meets(goal, region, shapely.Point(p)):
+                raise ValueError(f"{name} contains {spawn}={list(p)}; spawns must lie outside every goal")
+
     # ------------------------------------------------------------------ derived values
     @property
     def polygons(self) -> tuple[Polygon, ...]:
         """The zones as shapely Polygons."""
         return self._polygons
+
+    @property
+    def goal_regions(self) -> tuple[Polygon, ...]:
+        """The goals as shapely Polygons (a disc as a 64-gon, for drawing; the env tests discs exactly)."""
+        return self._goal_regions
+
+    @property
+    def arena_diagonal(self) -> float:
+        """The arena's diagonal (m): the bound of every goal observation."""
+        xmin, ymin, xmax, ymax = self.arena
+        return float(math.hypot(xmax - xmin, ymax - ymin))
 
     @property
     def altitudes(self) -> np.ndarray:
@@ -269,8 +332,7 @@ class Scenario:
         """Cap of the range readings and of the reported zone distance."""
         if self.ray_range is not None:
             return self.ray_range
-        xmin, ymin, xmax, ymax = self.arena
-        return float(math.hypot(xmax - xmin, ymax - ymin))
+        return self.arena_diagonal
 
     def replace(self, **changes: Any) -> Scenario:
         """A copy with some fields changed (validated again); unknown names raise ValueError."""
@@ -345,6 +407,40 @@ def _box(name: str, value: Any) -> Box4:
     if not (xmin < xmax and ymin < ymax):
         raise ValueError(f"{name} must satisfy xmin < xmax and ymin < ymax, got {[xmin, ymin, xmax, ymax]}")
     return (xmin, ymin, xmax, ymax)
+
+
+def is_disc(goal: Goal) -> bool:
+    """Whether a (validated) goal is a disc ``(x, y, r)`` rather than a polygon's vertices."""
+    return not isinstance(goal[0], tuple)
+
+
+def _goal(name: str, value: Any) -> Goal:
+    """A goal as a disc ``(x, y, r)`` with ``r > 0`` or a polygon's vertices (see ``_polygon_vertices``)."""
+    items = checks.sequence(name, value)
+    numbers = [not isinstance(v, (Sequence, np.ndarray)) or isinstance(v, str) for v in items]
+    if items and all(numbers):
+        if len(items) != 3:
+            raise ValueError(f"{name} must be a disc [x, y, r] or a polygon [[x, y], ...], got {value!r}")
+        x, y, r = (_float(f"{name}[{k}]", v) for k, v in enumerate(items))
+        if r <= 0:
+            raise ValueError(f"{name}: a disc [x, y, r] must have r > 0, got r = {r}")
+        return (x, y, r)
+    if any(numbers):
+        raise ValueError(f"{name} must be a disc [x, y, r] or a polygon [[x, y], ...], got {value!r}")
+    return _polygon_vertices(name, value)
+
+
+def _goal_region(goal: Goal) -> Polygon:
+    if is_disc(goal):
+        return shapely.Point(goal[:2]).buffer(goal[2], quad_segs=16)
+    return Polygon(goal)
+
+
+def _goal_meets(goal: Goal, region: Polygon, other: Any) -> bool:
+    """Whether a goal and a closed geometry share a point (for a disc: exactly, by the centre's distance)."""
+    if is_disc(goal):
+        return bool(other.distance(shapely.Point(goal[:2])) <= goal[2])
+    return bool(region.intersects(other))
 
 
 def _polygon_vertices(name: str, value: Any) -> tuple[Point, ...]:

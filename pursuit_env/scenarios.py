@@ -11,7 +11,11 @@ name                    world
 ``two_zones``           the same arena with an L-shaped and a U-shaped zone, for hopping between hiding places
 ``urban``               a 10 x 8 m block of six buildings (rectangles, an L, a U and a T), four pursuers,
                         evader 0.4 m/s, 1,200 steps
-``random:SEED[:N]``     ``random_scenario(SEED, n_zones=N)`` (default N = 3): a map nobody tuned for
+``paper_escape``        ``paper`` with two exits, 0.2 x 1.2 m strips on the left and right walls: the evader wins by
+                        reaching one (a reach-avoid game)
+``urban_escape``        ``urban`` with three exits: strips on the west and east walls, a disc on the north wall
+``random:SEED[:N[:G]]`` ``random_scenario(SEED, n_zones=N, n_goals=G)`` (defaults N = 3, G = 0): a map nobody tuned
+                        for, with G exits on its walls
 ======================  ==========================================================================================
 """
 
@@ -67,12 +71,16 @@ def random_scenario(
     zone_size: tuple[float, float] = (0.4, 0.8),
     gap: float = 0.6,
     max_area_fraction: float = 0.35,
+    n_goals: int = 0,
+    goal_size: tuple[float, float] = (1.0, 0.2),
     **fields: object,
 ) -> Scenario:
     """A random valid map: ``n_zones`` disjoint, mostly non-convex zones (star-shaped polygons with 7-11 vertices
     whose radii vary by up to a factor 2.5) at least ``gap`` apart and from the walls, covering at most
-    ``max_area_fraction`` of the arena.  Everything else takes the ``Scenario`` defaults (spawns are drawn in free
-    space at reset), or ``fields``.
+    ``max_area_fraction`` of the arena, and ``n_goals`` exits: strips along the walls (``goal_size``: length along
+    the wall, depth into the arena) clear of the zones and at least ``gap`` apart.  The goals are drawn after the
+    zones, so a map's zones do not depend on ``n_goals``.  Everything else takes the ``Scenario`` defaults (spawns
+    are drawn in free space at reset), or ``fields``.
 
     :param seed: the map's seed (the episode seed is separate).
     :param n_zones: number of zones (>= 0).
@@ -80,8 +88,11 @@ def random_scenario(
     :param zone_size: range of a zone's outer radius (m).
     :param gap: free clearance between zones and from the walls (m).
     :param max_area_fraction: cap on the zones' total area over the arena's.
+    :param n_goals: number of exits on the walls (>= 0).
+    :param goal_size: an exit's length along its wall and depth into the arena (m, both > 0).
     """
     n_zones = integer("n_zones", n_zones, low=0)
+    n_goals = integer("n_goals", n_goals, low=0)
     lo, hi = zone_size
     if not 0 < lo <= hi:
         raise ValueError(f"zone_size must satisfy 0 < low <= high, got {list(zone_size)}")
@@ -98,7 +109,44 @@ def random_scenario(
     if len(zones) < n_zones:
         raise ValueError(f"could not place {n_zones} zones in arena {list(arena)} with gap {gap}; use fewer or smaller zones")
     coords = tuple(tuple(map(tuple, np.asarray(z.exterior.coords)[:-1].tolist())) for z in zones)
-    return Scenario(**{"name": f"random:{seed}:{n_zones}", "arena": arena, "zones": coords, **fields})
+    goals = _place_goals(rng, arena, zones, n_goals, goal_size, gap) if n_goals else ()
+    name = f"random:{seed}:{n_zones}" + (f":{n_goals}" if n_goals else "")
+    return Scenario(**{"name": name, "arena": arena, "zones": coords, "evader_goals": goals, **fields})
+
+
+def _place_goals(
+    rng: np.random.Generator,
+    arena: tuple[float, float, float, float],
+    zones: list[Polygon],
+    n_goals: int,
+    size: tuple[float, float],
+    gap: float,
+) -> tuple[tuple[tuple[float, float], ...], ...]:
+    """``n_goals`` wall strips of ``size`` (length, depth), each on a uniform wall at a uniform place along it, kept
+    if it meets no zone and lies ``gap`` from the strips kept so far (up to ``200 n_goals`` draws)."""
+    length, depth = (number(f"goal_size[{k}]", v, low=0, low_open=True) for k, v in enumerate(size))
+    xmin, ymin, xmax, ymax = arena
+    strips: list[Polygon] = []
+    for _ in range(200 * n_goals):
+        if len(strips) == n_goals:
+            break
+        wall = int(rng.integers(4))
+        span = (xmax - xmin) if wall < 2 else (ymax - ymin)
+        if length > span or 2 * depth > min(xmax - xmin, ymax - ymin):
+            break
+        s = float(rng.uniform(0.0, span - length))
+        strip = [
+            box(xmin + s, ymin, xmin + s + length, ymin + depth),  # south
+            box(xmin + s, ymax - depth, xmin + s + length, ymax),  # north
+            box(xmin, ymin + s, xmin + depth, ymin + s + length),  # west
+            box(xmax - depth, ymin + s, xmax, ymin + s + length),  # east
+        ][wall]
+        if any(strip.intersects(z) for z in zones) or any(strip.distance(g) < gap for g in strips):
+            continue
+        strips.append(strip)
+    if len(strips) < n_goals:
+        raise ValueError(f"could not place {n_goals} goals of size {list(size)} on the walls of arena {list(arena)}; use fewer")
+    return tuple(tuple(map(tuple, np.asarray(g.exterior.coords)[:-1].tolist())) for g in strips)
 
 
 def _place_zones(
@@ -136,11 +184,33 @@ def _random_zone(rng: np.random.Generator, arena: tuple[float, float, float, flo
     return Polygon(np.column_stack([centre[0] + radii * np.cos(angles), centre[1] + radii * np.sin(angles)]))
 
 
+PAPER_EXITS = (
+    ((-2.5, -0.6), (-2.3, -0.6), (-2.3, 0.6), (-2.5, 0.6)),
+    ((2.3, -0.6), (2.5, -0.6), (2.5, 0.6), (2.3, 0.6)),
+)
+"""Exits on the left and right walls of ``paper``, 0.2 m deep and 1.2 m long, 1.4 m from the zone (ours)."""
+
+
+def paper_escape() -> Scenario:
+    return paper().replace(name="paper_escape", evader_goals=PAPER_EXITS)
+
+
+def urban_escape() -> Scenario:
+    exits = (
+        ((0.0, 3.2), (0.2, 3.2), (0.2, 4.2), (0.0, 4.2)),  # west wall, between the rows of buildings
+        ((9.8, 3.6), (10.0, 3.6), (10.0, 4.6), (9.8, 4.6)),  # east wall
+        (4.0, 7.7, 0.3),  # a disc touching the north wall
+    )
+    return urban().replace(name="urban_escape", evader_goals=exits)
+
+
 BUILTIN_SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "paper": paper,
     "open": open_arena,
     "two_zones": two_zones,
     "urban": urban,
+    "paper_escape": paper_escape,
+    "urban_escape": urban_escape,
 }
 
 
@@ -173,11 +243,14 @@ def _load(scenario: str | Path | Scenario) -> Scenario:
                 numbers = [int(p) for p in parts]
             except ValueError:
                 numbers = []
-            if len(numbers) not in (1, 2) or min(numbers) < 0:
-                raise ValueError(f"a random scenario is named 'random:SEED' or 'random:SEED:N_ZONES', got {scenario!r}")
-            return random_scenario(*numbers)
+            if len(numbers) not in (1, 2, 3) or min(numbers) < 0:
+                raise ValueError(
+                    f"a random scenario is named 'random:SEED', 'random:SEED:N_ZONES' or 'random:SEED:N_ZONES:N_GOALS', "
+                    f"got {scenario!r}"
+                )
+            return random_scenario(*numbers[:2], n_goals=numbers[2] if len(numbers) == 3 else 0)
         raise ValueError(
-            f"scenario must be one of {scenario_names()}, 'random:SEED[:N_ZONES]', a .toml path or a Scenario, "
+            f"scenario must be one of {scenario_names()}, 'random:SEED[:N_ZONES[:N_GOALS]]', a .toml path or a Scenario, "
             f"got {scenario!r}"
         )
     raise ValueError(f"scenario must be a name, a .toml path or a Scenario, got {type(scenario).__name__}")

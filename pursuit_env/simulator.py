@@ -17,7 +17,7 @@ import numpy as np
 from . import kernels
 from .actions import check_action
 from .checks import integer
-from .geometry import ZoneMap, ray_directions
+from .geometry import GoalMap, ZoneMap, ray_directions
 from .observations import evader_layout, pursuer_layout, state_layout
 from .scenario import Scenario
 from .team import input_limits, model_set
@@ -32,6 +32,7 @@ class StepOutcome:
 
     reward: np.ndarray  # team reward of the pursuers; the evader's is its negative
     captured: np.ndarray
+    escaped: np.ndarray  # the evader reached a goal (and was not captured on the same step)
     terminated: np.ndarray
     truncated: np.ndarray
     inside: np.ndarray  # (W, n): pursuer inside a zone after the step
@@ -68,6 +69,7 @@ class Simulation:
         self.n_pursuers = n = s.n_pursuers
         self.uncertainty = model_set(s)
         self.zones = ZoneMap(s.polygons, s.sensor_range)
+        self.goals = GoalMap(s.evader_goals, s.arena_diagonal)
         self.ray_directions = ray_directions(s.n_rays)
         self._ray_inverse = self.zones.ray_inverse(self.ray_directions)  # (K, E)
         self.input_scale = input_limits(s)
@@ -148,14 +150,16 @@ class Simulation:
         )
 
     def _draw_free(self, rng: np.random.Generator, region: tuple | None, evader: np.ndarray | None) -> np.ndarray:
-        """A uniform point of ``region`` (default arena) at least ``spawn_clearance`` from every zone and, when
-        ``evader`` is given, ``min_spawn_distance`` from it."""
+        """A uniform point of ``region`` (default arena) at least ``spawn_clearance`` from every zone and every goal
+        and, when ``evader`` is given, ``min_spawn_distance`` from it."""
         s = self.scenario
         lo, hi = (np.array(region[:2]), np.array(region[2:])) if region is not None else (self.arena_low, self.arena_high)
         for _ in range(_SPAWN_ROUNDS):
             candidates = rng.uniform(lo, hi, size=(_SPAWN_BATCH, 2))
             _, distance = self.zones.nearest_boundary(candidates)
             ok = distance >= s.spawn_clearance
+            if self.goals.n_goals:
+                ok &= self.goals.query(candidates)[1].min(axis=-1) >= s.spawn_clearance
             if evader is not None:
                 ok &= np.linalg.norm(candidates - evader, axis=-1) >= s.min_spawn_distance
             if ok.any():
@@ -215,13 +219,14 @@ class Simulation:
         inside = inside_all[:, :-1]
         W = self.n_worlds
         reward, min_distance = np.empty(W), np.empty(W)
-        captured, terminated, truncated = np.empty(W, bool), np.empty(W, bool), np.empty(W, bool)
+        captured, escaped, terminated, truncated = (np.empty(W, bool) for _ in range(4))
+        g = self.goals
         kernels.step_outcome(
             x_next, evader, visible, inside, self.step_count, s.max_steps, s.capture_radius, s.capture_reward,
-            s.distance_weight * s.dt, s.zone_penalty, s.terminate_on_violation,
-            reward, captured, terminated, truncated, min_distance,
+            s.distance_weight * s.dt, s.zone_penalty, s.terminate_on_violation, g.discs, g.bounds, g.edges,
+            s.escape_reward, reward, captured, escaped, terminated, truncated, min_distance,
         )  # fmt: skip
-        return StepOutcome(reward, captured, terminated, truncated, inside, visible, min_distance)
+        return StepOutcome(reward, captured, escaped, terminated, truncated, inside, visible, min_distance)
 
     def _visible(self, pursuer_state: np.ndarray, evader_position: np.ndarray, evader_inside: np.ndarray) -> np.ndarray:
         visible = ~evader_inside
@@ -231,16 +236,19 @@ class Simulation:
         return visible
 
     def step_info(self, w: int, outcome: StepOutcome | None = None) -> tuple[dict[str, Any], list[float]]:
-        """World ``w``'s per-step info, shared by its agents (``captured``, ``evader_visible``, ``violation``,
-        ``pursuers_in_zones``), and each pursuer's ``cost`` (1.0 inside a zone, else 0.0), after ``outcome``
-        (``None``: at reset).  Every env and VecEnv builds its infos from this."""
+        """World ``w``'s per-step info, shared by its agents (``captured``, ``escaped``, ``evader_visible``,
+        ``violation``, ``pursuers_in_zones``), and each pursuer's ``cost`` (1.0 inside a zone, else 0.0), after
+        ``outcome`` (``None``: at reset).  Every env and VecEnv builds its infos from this."""
         if outcome is None:
-            inside, captured, visible = self.zones.inside(self.pursuer_state[w, :, :2]), False, self.evader_visible[w]
+            inside, visible = self.zones.inside(self.pursuer_state[w, :, :2]), self.evader_visible[w]
+            captured = escaped = False
         else:
-            inside, captured, visible = outcome.inside[w], outcome.captured[w], outcome.evader_visible[w]
+            inside, visible = outcome.inside[w], outcome.evader_visible[w]
+            captured, escaped = outcome.captured[w], outcome.escaped[w]
         flags = inside.tolist()
         shared = {
             "captured": bool(captured),
+            "escaped": bool(escaped),
             "evader_visible": bool(visible),
             "violation": any(flags),
             "pursuers_in_zones": sum(flags),
@@ -262,7 +270,8 @@ class Simulation:
         kernels.observe(
             self.pursuer_state, self.evader_position, self.last_seen, self.evader_visible,
             (self.step_count - self.last_seen_step) * s.dt, self._inside, self.zones.edges, self._ray_inverse,
-            self.ray_directions, self.zones.sensor_range, s.evader_speed, self._source_offsets,
+            self.ray_directions, self.zones.sensor_range, s.evader_speed, self.goals.discs, self.goals.bounds,
+            self.goals.edges, self.goals.goal_range, self._source_offsets,
             self._pursuer_gather, self._evader_gather, pursuer_obs, evader_obs,
         )  # fmt: skip
         self._observation_cache = (pursuer_obs, evader_obs)
@@ -272,10 +281,11 @@ class Simulation:
         """The source row of ``kernels.observe`` (``_source_offsets``: where each field starts, then the row's
         size) and, per observation entry, the pair of source indices whose difference it is (``_pursuer_gather``
         (2, n, P), ``_evader_gather`` (2, E))."""
-        n, k = self.n_pursuers, self.scenario.n_rays
+        n, k, G = self.n_pursuers, self.scenario.n_rays, self.goals.n_goals
         sizes = {
             "state": 6 * n, "evader": 2, "last_seen": 2, "visible": 1, "time_since": 1, "reach": 1, "inside": 1,
             "zero": 1, "zone_vector": 2 * (n + 1), "zone_distance": n + 1, "ranges": k * (n + 1),
+            "goal_vector": 2 * G * (n + 1), "goal_distance": G * (n + 1),
         }  # fmt: skip
         first: dict[str, int] = {}  # where each field starts in the source row
         start = 0
@@ -295,6 +305,7 @@ class Simulation:
         evader += [(first["zone_vector"] + 2 * n + c, zero) for c in range(2)]
         evader += [(first["zone_distance"] + n, zero)]
         evader += [(first["ranges"] + k * n + r, zero) for r in range(k)]
+        evader += self._goal_pairs(n, first)
         self._source_offsets = np.array([*first.values(), start], dtype=np.int64)  # kernels.observe
         self._pursuer_gather = np.moveaxis(np.array(pursuers, dtype=np.intp).reshape(n, -1, 2), -1, 0).copy()
         self._evader_gather = np.array(evader, dtype=np.intp).T.copy()
@@ -315,7 +326,14 @@ class Simulation:
         pairs += [(first["zone_vector"] + 2 * i + c, zero) for c in range(2)]
         pairs += [(first["zone_distance"] + i, zero)]
         pairs += [(first["ranges"] + k * i + r, zero) for r in range(k)]
-        return pairs
+        return pairs + self._goal_pairs(i, first)
+
+    def _goal_pairs(self, body: int, first: dict[str, int]) -> list[tuple[int, int]]:
+        """Body ``body``'s goal entries (pursuer ``i``, or ``n`` for the evader): every goal's vector, then every
+        goal's distance."""
+        G, zero = self.goals.n_goals, first["zero"]
+        pairs = [(first["goal_vector"] + 2 * (G * body + g) + c, zero) for g in range(G) for c in range(2)]
+        return pairs + [(first["goal_distance"] + G * body + g, zero) for g in range(G)]
 
     def state(self) -> np.ndarray:
         """Global state (W, S) for centralized critics (layout ``observations.state_layout``)."""

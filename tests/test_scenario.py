@@ -13,7 +13,7 @@ L_ZONE = [[0.0, 0.0], [1.2, 0.0], [1.2, 0.4], [0.4, 0.4], [0.4, 1.0], [0.0, 1.0]
 
 
 def test_builtins_load_and_match_the_paper():
-    assert set(pursuit_env.scenario_names()) == {"paper", "open", "two_zones", "urban"}
+    assert set(pursuit_env.scenario_names()) == {"paper", "open", "two_zones", "urban", "paper_escape", "urban_escape"}
     paper = load_scenario("paper")
     xmin, ymin, xmax, ymax = paper.arena
     assert (xmax - xmin, ymax - ymin) == (5.0, 4.0)
