@@ -47,16 +47,18 @@ class PursuitEvasionEnv(ParallelEnv):
     ``paper``, 32 for the evader) and ``env.observation_layout(agent).split(obs)`` names the slices.  A pursuer sees
     its own state, the other pursuers, the last known evader position (the entry point while it hides), whether it
     is visible, the time since it was seen and the reachable radius, and its zone sensing (nearest boundary vector,
-    signed distance, ``n_rays`` ranges).  While the evader hides, nothing about its true position reaches the
+    signed distance, ``n_rays`` ranges).  With ``evader_goals`` both sides also see, per goal, the vector to its
+    nearest point and the distance.  While the evader hides, nothing about its true position reaches the
     pursuers.  ``state()`` (``state_space``) is the global state for centralized critics, true evader position
     included.
 
     ## Rewards
-    The pursuers share a team reward each step: ``capture_reward`` on capture, minus ``distance_weight * dt *``
-    (nearest pursuer's horizontal distance to the evader), minus ``zone_penalty`` per pursuer inside a zone.
-    The evader receives its negative (zero-sum).  Every agent's ``info`` has ``cost`` (for a pursuer 1.0 on a step
-    it ends inside a zone, else 0.0, as Safety-Gymnasium does; 0.0 for the evader), ``captured``,
-    ``evader_visible``, ``violation`` (some pursuer is inside a zone) and ``pursuers_in_zones``.
+    The pursuers share a team reward each step: ``capture_reward`` on capture, minus ``escape_reward`` on escape,
+    minus ``distance_weight * dt *`` (nearest pursuer's horizontal distance to the evader), minus ``zone_penalty``
+    per pursuer inside a zone.  The evader receives its negative (zero-sum).  Every agent's ``info`` has ``cost``
+    (for a pursuer 1.0 on a step it ends inside a zone, else 0.0, as Safety-Gymnasium does; 0.0 for the evader),
+    ``captured``, ``escaped``, ``evader_visible``, ``violation`` (some pursuer is inside a zone) and
+    ``pursuers_in_zones``.
 
     ## Starting State
     Fixed spawns from the scenario, or uniform draws in the spawn regions at least ``spawn_clearance`` from every
@@ -65,17 +67,20 @@ class PursuitEvasionEnv(ParallelEnv):
 
     ## Episode End
     1. Termination: capture, i.e. a pursuer within ``capture_radius`` horizontally of a *visible* evader.
-    2. Termination (optional, ``terminate_on_violation``): a pursuer inside a zone.
-    3. Truncation: ``max_steps`` steps.
+    2. Termination: escape, the evader inside or on one of the scenario's ``evader_goals`` (none by default); a step
+       with both is a capture.
+    3. Termination (optional, ``terminate_on_violation``): a pursuer inside a zone.
+    4. Truncation: ``max_steps`` steps (with goals: the pursuers held the evader off).
 
     ## Arguments
     ```python
     pursuit_env.parallel_env(scenario="paper", render_mode=None, evader_policy=None, **scenario_overrides)
     ```
-    * ``scenario``: a built-in name (``paper``, ``open``, ``two_zones``, ``urban``), a TOML path or a ``Scenario``.
+    * ``scenario``: a built-in name (``paper``, ``open``, ``two_zones``, ``urban``, ``paper_escape``,
+      ``urban_escape``), a TOML path or a ``Scenario``.
     * ``render_mode``: ``None``, ``"rgb_array"`` (H x W x 3 uint8) or ``"human"`` (a matplotlib window).
     * ``evader_policy``: ``None`` (the evader is an agent), a built-in name (``waypoints``, ``random``, ``flee``,
-      ``hide``) or a callable ``obs -> action`` (see ``pursuit_env.evaders``).
+      ``hide``, ``dash``, ``hide_dash``) or a callable ``obs -> action`` (see ``pursuit_env.evaders``).
     * ``scenario_overrides``: any ``Scenario`` field, e.g. ``uncertainty="worst"``, ``max_steps=300``.
 
     ## Version History

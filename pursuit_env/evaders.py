@@ -14,6 +14,13 @@ Built-ins (``EVADER_POLICIES``):
   ``chase_distance`` it runs into the nearest zone and stays there until every pursuer is 1.5 times that far.
 - ``hide``: drives into the nearest zone, waits 5-20 s, and leaves through the boundary point farthest from the
   pursuers, runs away for 3-10 s, then hides again.
+- ``dash`` (reach-avoid): every step, the run to a goal with the largest margin against the pursuers' reach
+  (``goal_runs.GoalRuns.best_run``: straight to a goal, or by a 1 m detour on one of 16 headings).
+- ``hide_dash`` (reach-avoid): drives into the nearest zone, waits 3-10 s, leaves by the exit point from which a goal
+  is reached soonest with a safe margin given where the pursuers are (``GoalRuns.best_exit``), then runs as ``dash``.
+  With goals but no zone it is ``dash``.
+
+Without goals ``dash`` is ``flee`` and ``hide_dash`` is ``hide``, to the bit.
 """
 
 from __future__ import annotations
@@ -27,6 +34,7 @@ from shapely.geometry import Polygon
 from shapely.ops import polylabel
 
 from .geometry import ZoneMap
+from .goal_runs import GoalRuns
 from .observations import evader_layout
 from .scenario import Scenario
 
@@ -222,11 +230,74 @@ class HideEvader(ScriptedEvader):
         return np.clip(best + 0.4 * outward, (xmin, ymin), (xmax, ymax))
 
 
+class DashEvader(FleeEvader):
+    """Runs for a goal along the run with the largest margin against the pursuers' reach; ``flee`` without goals."""
+
+    def reset(self, scenario: Scenario, rng: np.random.Generator) -> None:
+        super().reset(scenario, rng)
+        self.runs = GoalRuns(scenario) if scenario.evader_goals else None
+
+    def act(self, position: np.ndarray, pursuers: np.ndarray) -> np.ndarray:
+        if self.runs is None:
+            return super().act(position, pursuers)
+        return self.toward(position, self.runs.best_run(position, pursuers))
+
+
+class HideDashEvader(HideEvader):
+    """Hides in the nearest zone, waits, leaves by the exit that reaches a goal soonest given the pursuers, then
+    runs as ``dash``; ``hide`` without goals."""
+
+    wait_range = (3.0, 10.0)  # s
+    exit_offset = 0.05  # m outside the boundary
+    safe_margin = 0.3  # m: an exit's run keeps this margin against the pursuers' reach, if any exit's can
+
+    def reset(self, scenario: Scenario, rng: np.random.Generator) -> None:
+        super().reset(scenario, rng)
+        self.runs = GoalRuns(scenario) if scenario.evader_goals else None
+
+    def act(self, position: np.ndarray, pursuers: np.ndarray) -> np.ndarray:
+        if self.runs is None:
+            return super().act(position, pursuers)
+        if not self.scenario.polygons or self.phase == "dash":
+            return self.toward(position, self.runs.best_run(position, pursuers))
+        if self.phase == "enter":
+            if self.target is None:
+                self.zone = self.nearest_zone(position)
+                self.target = self.interior_point(self.zone)
+            if np.hypot(*(self.target - position)) >= 1e-6:
+                return self.toward(position, self.target)
+            self.phase, self.countdown = "wait", int(self.rng.uniform(*self.wait_range) / self.scenario.dt)
+        if self.phase == "wait":
+            if self.countdown > 0:
+                self.countdown -= 1
+                return np.zeros(2)
+            self.phase, self.target = "exit", self._goal_exit(position, pursuers)
+        if np.hypot(*(self.target - position)) >= 1e-6:  # exit
+            return self.toward(position, self.target)
+        self.phase = "dash"
+        return self.act(position, pursuers)
+
+    def _goal_exit(self, position: np.ndarray, pursuers: np.ndarray) -> np.ndarray:
+        """The exit point: a boundary point of the current zone (every 0.1 m) moved ``exit_offset`` outward from the
+        zone's pole, in free space, chosen by ``GoalRuns.best_exit``."""
+        boundary = self.scenario.polygons[self.zone].exterior
+        samples = shapely.get_coordinates(shapely.line_interpolate_point(boundary, np.arange(0.0, boundary.length, 0.1)))
+        outward = samples - self.interior_point(self.zone)
+        outward /= np.maximum(np.hypot(*outward.T), 1e-9)[:, None]
+        low, high = np.array(self.scenario.arena[:2]), np.array(self.scenario.arena[2:])
+        exits = np.clip(samples + self.exit_offset * outward, low, high)
+        free = ~self.zones.inside(exits)
+        exits = exits[free] if free.any() else exits
+        return exits[self.runs.best_exit(position, exits, pursuers, self.safe_margin)]
+
+
 EVADER_POLICIES: dict[str, type[ScriptedEvader]] = {
     "waypoints": WaypointEvader,
     "random": RandomEvader,
     "flee": FleeEvader,
     "hide": HideEvader,
+    "dash": DashEvader,
+    "hide_dash": HideDashEvader,
 }
 
 

@@ -1,7 +1,7 @@
 """Top-down matplotlib rendering of one world, and writing episodes to GIF / MP4.
 
-The static scene (arena, zones) is drawn once; each frame redraws only the moving parts.  The view is fixed to
-the arena with a margin, so an agent that leaves it simply goes out of frame.
+The static scene (arena, zones, the evader's goals in green) is drawn once; each frame redraws only the moving parts.
+The view is fixed to the arena with a margin, so an agent that leaves it simply goes out of frame.
 """
 
 from __future__ import annotations
@@ -64,6 +64,8 @@ class Renderer:
         self.ax.add_patch(Rectangle((xmin, ymin), xmax - xmin, ymax - ymin, fill=False, lw=1.5, ec="black"))
         for poly in scenario.polygons:
             self.ax.add_patch(PolygonPatch(np.asarray(poly.exterior.coords), closed=True, fc="0.75", ec="0.3", lw=1))
+        for goal in scenario.goal_regions:
+            self.ax.add_patch(PolygonPatch(np.asarray(goal.exterior.coords), closed=True, fc="#b8e0b8", ec="#2e7d32", lw=1))
         self._dynamic: list[Any] = []
 
     def draw(

@@ -157,11 +157,7 @@ class Scenario:
             "zones",
             tuple(_polygon_vertices(f"zones[{i}]", z) for i, z in enumerate(checks.sequence("zones", self.zones))),
         )
-        set_(
-            self,
-            "evader_goals",
-            tuple(_goal(f"evader_goals[{i}]", g) for i, g in enumerate(checks.sequence("evader_goals", self.evader_goals))),
-        )
+        set_(self, "evader_goals", _goals(self.evader_goals))
         set_(self, "n_pursuers", checks.integer("n_pursuers", self.n_pursuers, low=1))
         set_(self, "altitude_range", _point("altitude_range", self.altitude_range))
         if self.pursuer_altitudes is not None:
@@ -207,7 +203,7 @@ class Scenario:
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"name must be a non-empty string, got {self.name!r}")
         set_(self, "_polygons", tuple(Polygon(z) for z in self.zones))
-        set_(self, "_goal_regions", tuple(_goal_region(g) for g in self.evader_goals))
+        set_(self, "_goal_regions", tuple(map(_goal_region, self.evader_goals)))
         self._check_geometry()
 
     def _check_geometry(self) -> None:
@@ -225,7 +221,8 @@ class Scenario:
         self._check_limits_and_altitudes()
         self._check_spawns(arena)
         for i, goal in enumerate(self.evader_goals):
-            self._check_goal(f"evader_goals[{i}]", goal, self._goal_regions[i], arena)
+            self._check_goal_shape(f"evader_goals[{i}]", goal, self._goal_regions[i], arena)
+            self._check_goal_clear(f"evader_goals[{i}]", goal, self._goal_regions[i])
 
     def _check_limits_and_altitudes(self) -> None:
         if self.max_thrust_deviation >= self.hover_thrust:
@@ -270,21 +267,24 @@ class Scenario:
             if shapely.intersects_xy(poly, *p):
                 raise ValueError(f"{name}={list(p)} lies inside zones[{i}]; spawns must be in free space")
 
-    def _check_goal(self, name: str, goal: Goal, region: Polygon, arena: Polygon) -> None:
-        """A goal lies in the arena, meets no zone (an escape must be seen: the evader leaves every zone before it
-        reaches a goal) and no spawn region or fixed spawn (no episode starts escaped, none with a pursuer on it)."""
-        xmin, ymin, xmax, ymax = self.arena
+    def _check_goal_shape(self, name: str, goal: Goal, region: Polygon, arena: Polygon) -> None:
+        """A goal is a simple polygon of positive area, or a disc, inside the arena."""
         if is_disc(goal):
             x, y, r = goal
+            xmin, ymin, xmax, ymax = self.arena
             if not (xmin <= x - r and x + r <= xmax and ymin <= y - r and y + r <= ymax):
                 raise ValueError(f"{name}: the disc {list(goal)} must lie inside arena {list(self.arena)}")
-        else:
-            if not region.is_valid:
-                raise ValueError(f"{name} is not a simple polygon: {explain_validity(region)}")
-            if region.area <= 0:
-                raise ValueError(f"{name} has zero area")
-            if not arena.contains(region):
-                raise ValueError(f"{name} must lie inside arena {list(self.arena)}")
+            return
+        if not region.is_valid:
+            raise ValueError(f"{name} is not a simple polygon: {explain_validity(region)}")
+        if region.area <= 0:
+            raise ValueError(f"{name} has zero area")
+        if not arena.contains(region):
+            raise ValueError(f"{name} must lie inside arena {list(self.arena)}")
+
+    def _check_goal_clear(self, name: str, goal: Goal, region: Polygon) -> None:
+        """A goal meets no zone (an escape must be seen: the evader leaves every zone before it reaches a goal) and no
+        spawn region or fixed spawn (no episode starts escaped, or with a pursuer on an exit)."""
         for j, zone in enumerate(self._polygons):
             if _goal_meets(goal, region, zone):
                 raise ValueError(
@@ -412,6 +412,10 @@ def _box(name: str, value: Any) -> Box4:
 def is_disc(goal: Goal) -> bool:
     """Whether a (validated) goal is a disc ``(x, y, r)`` rather than a polygon's vertices."""
     return not isinstance(goal[0], tuple)
+
+
+def _goals(value: Any) -> tuple[Goal, ...]:
+    return tuple(_goal(f"evader_goals[{i}]", g) for i, g in enumerate(checks.sequence("evader_goals", value)))
 
 
 def _goal(name: str, value: Any) -> Goal:

@@ -145,7 +145,9 @@ def _place_goals(
             continue
         strips.append(strip)
     if len(strips) < n_goals:
-        raise ValueError(f"could not place {n_goals} goals of size {list(size)} on the walls of arena {list(arena)}; use fewer")
+        raise ValueError(
+            f"could not place {n_goals} goals of size {list(size)} on the walls of arena {list(arena)}; use fewer or smaller"
+        )
     return tuple(tuple(map(tuple, np.asarray(g.exterior.coords)[:-1].tolist())) for g in strips)
 
 

@@ -208,7 +208,7 @@ def evaluate_run(
     uncertainty = overrides.get("uncertainty")
     rows = {}
     if side == "evader":
-        candidates = {"trained": out / "model.zip", "untrained": out / "untrained.zip", "flee": "flee"}
+        candidates = {"trained": out / "model.zip", "untrained": out / "untrained.zip", **_scripted_evaders(scenario)}
         for label, evader in candidates.items():
             if isinstance(evader, Path) and not evader.is_file():
                 continue
@@ -222,6 +222,12 @@ def evaluate_run(
             report, _ = evaluate(str(pursuers), opponent, scenario, uncertainty, seed, episodes, max_steps)
             rows[label] = report["aggregate"]
     return rows
+
+
+def _scripted_evaders(scenario: str) -> dict[str, str]:
+    """The scripted evaders a learned side is measured beside: ``flee``, and ``dash`` where the scenario has goals."""
+    goals = pursuit_env.load_scenario(scenario).evader_goals
+    return {"flee": "flee", **({"dash": "dash"} if goals else {})}
 
 
 def rounds(
@@ -240,12 +246,13 @@ def rounds(
     n_steps: int = 256,
 ) -> dict[str, Any]:
     """Alternate: the evader against the current pursuers (round 1: the reference), then the pursuers against the
-    frozen new evader.  Writes ``league.json`` and ``league.md``: every evader against every pursuer policy."""
+    frozen new evader.  Writes ``league.json`` and ``league.md``: every evader (the learned ones, ``flee``, and
+    ``dash`` on a scenario with goals) against every pursuer policy, with its captures, escapes and held episodes."""
     integer("rounds", n_rounds, low=1)
     out = Path(out)
     overrides = dict(overrides or {})
     pursuers: str = "reference"
-    evaders: dict[str, str] = {"flee": "flee"}
+    evaders: dict[str, str] = _scripted_evaders(scenario)
     pursuer_policies: dict[str, str] = {"reference": "reference"}
     for k in range(1, n_rounds + 1):
         evader_dir = out / f"round{k}" / "evader"
@@ -288,40 +295,60 @@ def rounds(
             report, _ = evaluate(
                 policy, evader, scenario, overrides.get("uncertainty"), eval_seed, eval_episodes, overrides.get("max_steps")
             )
-            a = report["aggregate"]
-            league.append(
-                {
-                    "evader": e_label,
-                    "pursuers": p_label,
-                    "capture_rate": a["capture_rate"],
-                    "mean_time_to_capture": a["mean_time_to_capture"],
-                    "zone_violations": a["zone_violations"],
-                }
-            )
+            league.append(league_row(e_label, p_label, report))
     (out / "league.json").write_text(json.dumps(league, indent=2))
+    table = league_table(league)
+    (out / "league.md").write_text(table + "\n")
+    return {"league": league, "table": table}
+
+
+def league_row(evader: str, pursuers: str, report: dict[str, Any]) -> dict[str, Any]:
+    """One pairing of the league from its ``pursuit-eval`` report: captures, escapes (the rest were held off until
+    truncation) and pursuer-steps in zones."""
+    a, outcomes = report["aggregate"], [e["outcome"] for e in report["episodes"]]
+    return {
+        "evader": evader,
+        "pursuers": pursuers,
+        "episodes": len(outcomes),
+        "captures": outcomes.count("captured"),
+        "escapes": outcomes.count("escaped"),
+        "held": outcomes.count("held"),
+        "capture_rate": a["capture_rate"],
+        "escape_rate": a["escape_rate"],
+        "mean_time_to_capture": a["mean_time_to_capture"],
+        "mean_time_to_escape": a["mean_time_to_escape"],
+        "zone_violations": a["zone_violations"],
+    }
+
+
+def league_table(league: list[dict[str, Any]]) -> str:
+    """The league as a markdown table, one row per pairing."""
     lines = [
-        "| evader | pursuers | capture rate | mean time to capture (s) | pursuer-steps in zones |",
-        "|---|---|---|---|---|",
+        "| evader | pursuers | captured | escaped | held | mean time to capture (s) | mean time to escape (s) "
+        "| pursuer-steps in zones |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for row in league:
-        t = row["mean_time_to_capture"]
+        n = row["episodes"]
         lines.append(
-            f"| {row['evader']} | {row['pursuers']} | {row['capture_rate']:.2f} | "
-            f"{'n/a' if t is None else f'{t:.1f}'} | {row['zone_violations']} |"
+            f"| {row['evader']} | {row['pursuers']} | {row['captures']}/{n} | {row['escapes']}/{n} | {row['held']}/{n} | "
+            f"{_seconds(row['mean_time_to_capture'])} | {_seconds(row['mean_time_to_escape'])} | {row['zone_violations']} |"
         )
-    (out / "league.md").write_text("\n".join(lines) + "\n")
-    return {"league": league, "table": "\n".join(lines)}
+    return "\n".join(lines)
+
+
+def _seconds(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.1f}"
 
 
 def format_evaluation(evaluation: dict[str, Any]) -> str:
     lines = [
-        "| policy | capture rate | mean time to capture (s) | pursuer-steps in zones | fallbacks |",
-        "|---|---|---|---|---|",
+        "| policy | capture rate | escape rate | mean time to capture (s) | pursuer-steps in zones | fallbacks |",
+        "|---|---|---|---|---|---|",
     ]
     for label, a in evaluation.items():
-        t = a["mean_time_to_capture"]
         lines.append(
-            f"| {label} | {a['capture_rate']:.2f} | {'n/a' if t is None else f'{t:.1f}'} | "
+            f"| {label} | {a['capture_rate']:.2f} | {a['escape_rate']:.2f} | {_seconds(a['mean_time_to_capture'])} | "
             f"{a['zone_violations']} | {a['fallbacks']} |"
         )
     return "\n".join(lines)

@@ -45,7 +45,8 @@ def run_episode(
         actions = pursuers({a: observations[a] for a in env.unwrapped.pursuers})
         elapsed = time.perf_counter() - start
         observations, _, _, _, infos = env.step(actions)
-        recorder.observe(elapsed, captured=bool(infos[env.unwrapped.pursuers[0]]["captured"]))
+        info = infos[env.unwrapped.pursuers[0]]
+        recorder.observe(elapsed, captured=bool(info["captured"]), escaped=bool(info["escaped"]))
         if frames is not None:
             frames.append(env.render())
     summary = recorder.summary(seed, getattr(pursuers, "fallback_count", 0), getattr(pursuers, "solves", 0))
@@ -116,6 +117,7 @@ def evaluate(
             "episodes": episodes,
             "uncertainty": env.unwrapped.scenario.uncertainty,
             "max_steps": env.unwrapped.scenario.max_steps,
+            "goals": len(env.unwrapped.scenario.evader_goals),
         },
         "aggregate": aggregate(results, np.concatenate(controller_ms)),
         "episodes": results,
@@ -124,8 +126,12 @@ def evaluate(
     return report, traces
 
 
+ESCAPE_METRICS = ("escape_rate", "mean_time_to_escape")
+
+
 def format_table(report: dict[str, Any]) -> str:
-    """The aggregate as a markdown table."""
+    """The aggregate as a markdown table.  On a scenario without goals the escape metrics read "n/a (no goals)":
+    an escape rate of 0 there says nothing about the pursuers."""
     c = report["config"]
     lines = [
         f"pursuers: {describe_pursuers(c['pursuers'])}",
@@ -137,6 +143,8 @@ def format_table(report: dict[str, Any]) -> str:
     ]
     for key, value in report["aggregate"].items():
         shown = "n/a" if value is None else (f"{value:.4g}" if isinstance(value, float) else str(value))
+        if key in ESCAPE_METRICS and not c["goals"]:
+            shown = "n/a (no goals)"
         lines.append(f"| {key} | {shown} |")
     return "\n".join(lines)
 

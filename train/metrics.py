@@ -2,7 +2,9 @@
 
 The recorder reads the env's ground truth (an evaluator may; controllers may not).  Definitions:
 
-- ``time_to_capture``: seconds until capture (None if the episode was truncated).
+- ``outcome``: ``captured``, ``escaped`` (the evader reached a goal; only with goals) or ``held`` (neither: the
+  pursuers held the evader off until truncation); ``time``: the seconds the episode lasted.
+- ``time_to_capture`` / ``time_to_escape``: seconds until capture / escape (None if it did not happen).
 - ``zone_violations``: pursuer-steps that end inside a zone.
 - ``min_clearance``: the smallest signed distance (m) from any pursuer to any zone over the episode (negative:
   it was inside).
@@ -61,10 +63,11 @@ class EpisodeRecorder:
         self.emergence_distances: list[float] = []
         self.costs: list[float] = []
         self.captured_at: float | None = None
+        self.escaped_at: float | None = None
         self._was_hidden = False
         self.observe()
 
-    def observe(self, controller_seconds: float | None = None, captured: bool = False) -> None:
+    def observe(self, controller_seconds: float | None = None, captured: bool = False, escaped: bool = False) -> None:
         truth = self.env.ground_truth()
         s = self.scenario
         p = truth["pursuer_states"][:, :2]
@@ -93,6 +96,8 @@ class EpisodeRecorder:
             self.controller_seconds.append(controller_seconds)
         if captured and self.captured_at is None:
             self.captured_at = truth["time"]
+        if escaped and self.escaped_at is None:
+            self.escaped_at = truth["time"]
         t = self.trace
         t.time.append(truth["time"])
         t.pursuers.append(p.copy())
@@ -105,11 +110,16 @@ class EpisodeRecorder:
         ms = np.array(self.controller_seconds) * 1e3 if self.controller_seconds else np.zeros(1)
         hidden_mean = _mean(self.hidden_distances)
         bound_mean = _mean(self.hidden_bounds)
+        captured, escaped = self.captured_at is not None, self.escaped_at is not None
         return asdict(
             EpisodeSummary(
                 seed=seed,
-                captured=self.captured_at is not None,
+                outcome="captured" if captured else "escaped" if escaped else "held",
+                time=self.trace.time[-1],
+                captured=captured,
                 time_to_capture=self.captured_at,
+                escaped=escaped,
+                time_to_escape=self.escaped_at,
                 steps=len(self.controller_seconds),
                 zone_violations=self.violations,
                 min_clearance=float(self.min_clearance) if np.isfinite(self.min_clearance) else None,
@@ -130,8 +140,12 @@ class EpisodeRecorder:
 @dataclass
 class EpisodeSummary:
     seed: int
+    outcome: str
+    time: float
     captured: bool
     time_to_capture: float | None
+    escaped: bool
+    time_to_escape: float | None
     steps: int
     zone_violations: int
     min_clearance: float | None
@@ -164,6 +178,8 @@ def aggregate(episodes: list[dict[str, Any]], controller_ms: np.ndarray | None =
         "episodes": len(episodes),
         "capture_rate": float(np.mean([e["captured"] for e in episodes])),
         "mean_time_to_capture": _mean(_defined(episodes, "time_to_capture")),
+        "escape_rate": float(np.mean([e["escaped"] for e in episodes])),  # 0 without goals
+        "mean_time_to_escape": _mean(_defined(episodes, "time_to_escape")),  # None without escapes
         "zone_violations": _total(episodes, "zone_violations"),
         "min_clearance": float(min(clearances)) if clearances else None,
         "mean_hidden_distance": _mean(_defined(episodes, "mean_hidden_distance")),

@@ -17,8 +17,8 @@ from .metrics import EpisodeTrace
 def plot_episode(trace: EpisodeTrace, scenario: Scenario, path: str | Path, title: str = "") -> Path:
     """Write Figure 4 of the paper for ``trace`` to ``path`` (any matplotlib format, e.g. .png, .pdf).
 
-    Top: pursuer trajectories (final positions circled), the evader in red, zones grey.  Bottom: the minimum
-    distance from any pursuer to the evader over time, hidden intervals shaded, and the reachable bound
+    Top: pursuer trajectories (final positions circled), the evader in red, zones grey, goals green.  Bottom: the
+    minimum distance from any pursuer to the evader over time, hidden intervals shaded, and the reachable bound
     ``v_max (t - tau)`` dashed red.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -29,6 +29,8 @@ def plot_episode(trace: EpisodeTrace, scenario: Scenario, path: str | Path, titl
     xmin, ymin, xmax, ymax = scenario.arena
     for poly in scenario.polygons:
         top.add_patch(PolygonPatch(np.asarray(poly.exterior.coords), closed=True, fc="0.8", ec="0.4"))
+    for goal in scenario.goal_regions:
+        top.add_patch(PolygonPatch(np.asarray(goal.exterior.coords), closed=True, fc="#b8e0b8", ec="#2e7d32"))
     pursuers = np.array(trace.pursuers)
     evader = np.array(trace.evader)
     for i in range(pursuers.shape[1]):

@@ -345,9 +345,10 @@ class GymnasiumVectorEnv(VectorEnv):
       Auto-reset is ``AutoresetMode.SAME_STEP`` (``metadata["autoreset_mode"]``): a sub-env whose episode ended
       already returns the first observation of its next episode; the ended episode's last observation is in
       ``infos["final_obs"]`` and its info in ``infos["final_info"]`` (with the masks ``infos["_final_obs"]`` and
-      ``infos["_final_info"]``).  ``truncations`` is the step limit, ``terminations`` capture (or a violation with
-      ``terminate_on_violation``).  Infos are dicts of arrays with a ``_key`` mask per key, as Gymnasium's vector
-      envs give them: ``captured``, ``evader_visible``, ``violation``, ``pursuers_in_zones``, ``cost``.
+      ``infos["_final_info"]``).  ``truncations`` is the step limit, ``terminations`` capture or escape (or a
+      violation with ``terminate_on_violation``).  Infos are dicts of arrays with a ``_key`` mask per key, as
+      Gymnasium's vector envs give them: ``captured``, ``escaped``, ``evader_visible``, ``violation``,
+      ``pursuers_in_zones``, ``cost``.
 
     :param venv: a ``SharedPursuersVecEnv`` or an ``EvaderVecEnv``.
     """
