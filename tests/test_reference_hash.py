@@ -1,6 +1,7 @@
 """The reference's actions, hashed over fixed episodes: a refactoring that changes one bit of them fails here.
 
-The reference on every built-in scenario, against the scripted ``hide`` and ``waypoints`` evaders, and its variants
+The reference on every built-in scenario, against the scripted ``hide`` and ``waypoints`` evaders (on the scenarios with
+goals, against the goal-seeking ``dash`` or ``hide_dash``), and its variants
 (``reference_literal`` on ``paper`` only, 100 steps: it solves at every step) against ``hide``; 200 steps each from seed 11
 (an episode that ends sooner is followed by the next seed's), with worst-case models.  The hash covers the exact
 bytes of every action returned.  When a change is *meant* to change the behaviour, the new hash is written here in
@@ -17,8 +18,7 @@ import pytest
 import baselines
 import pursuit_env
 
-SCENARIOS = ("paper", "open", "two_zones", "urban")
-EVADERS = ("hide", "waypoints")
+SCENARIOS = ("paper", "open", "two_zones", "urban", "paper_escape", "urban_escape")
 STEPS = 200
 SEED = 11
 
@@ -31,6 +31,8 @@ EXPECTED = {
     ("two_zones", "waypoints"): "acc64c14dd039c8d3a9aa9090e0e0d2b1abb2391a8384e09ab653068f84365a3",
     ("urban", "hide"): "51730b94ab7b58998083404efe4e2e192b41b65fe5f6d614c625dcecfa737c26",
     ("urban", "waypoints"): "9f8f26d767c0bda09d999a558bfe1f2da467ee54a8353aea72794ed948a5c859",
+    ("paper_escape", "dash"): "42ab1ded9da20aa685e27edb639434036531271a174ee356758cea049a633aef",
+    ("urban_escape", "hide_dash"): "a44d35d3f391fe2a79387a1dd345a316db9d08e6e746b7e1c3545b6090cb63af",
 }
 
 
@@ -67,7 +69,7 @@ def action_hash(policy: str, scenario: str, evader: str, steps: int = STEPS, see
 
 
 def test_scenarios_are_every_builtin():
-    assert set(SCENARIOS) == set(pursuit_env.scenario_names())
+    assert set(SCENARIOS) == {scenario for scenario, _ in EXPECTED} == set(pursuit_env.scenario_names())
 
 
 @pytest.mark.parametrize(("scenario", "evader"), sorted(EXPECTED))
