@@ -109,6 +109,12 @@ class Scenario:
                                                     (world frame, the first along +x)
     ray_range                 None                  range-reading cap; None: the arena diagonal   ours
     ========================  ====================  ============================================  =============================
+
+    Goals (reach-avoid; ``docs/design.md`` gives the reasons): the episode terminates when the evader's position is
+    inside or on a goal (a disc ``|e - c| <= r``, a polygon with its boundary), with ``info["escaped"]``; on a step
+    with both capture and escape, capture wins.  A goal may not meet a zone, so every escape happens where the evader
+    is outside every zone (seen, with ``visibility="zones"``).  With goals, truncation means the pursuers held the
+    evader off for ``max_steps``.  Without goals nothing of the game changes.
     """
 
     name: str = "custom"
