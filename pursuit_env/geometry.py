@@ -162,8 +162,9 @@ class ZoneMap:
 class GoalMap:
     """The evader's goals as the compiled kernels' arrays (``pursuit_env.kernels``: ``discs``, ``bounds``, ``edges``).
 
-    Membership is exact for discs (``|p - c|^2 <= r^2``) and counts a polygon's boundary as inside; every goal test
-    of the env, the scripted evaders and the metrics goes through these arrays, so they agree to the bit.
+    Membership is exact for discs (``|p - c|^2 <= r^2``) and counts a polygon's boundary as inside.  The env's goal
+    tests (escape, goal observations, spawn clearance) run on these arrays in the compiled kernels, and ``query``
+    runs the same kernels, so any caller gets the env's answer to the bit.
 
     :param goals: validated ``Scenario.evader_goals`` (discs ``(x, y, r)`` or polygons' vertices).
     :param goal_range: cap on reported vectors and distances (m; the env uses the arena's diagonal).
