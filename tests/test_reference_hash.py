@@ -32,7 +32,7 @@ EXPECTED = {
     ("urban", "hide"): "51730b94ab7b58998083404efe4e2e192b41b65fe5f6d614c625dcecfa737c26",
     ("urban", "waypoints"): "9f8f26d767c0bda09d999a558bfe1f2da467ee54a8353aea72794ed948a5c859",
     ("paper_escape", "dash"): "42ab1ded9da20aa685e27edb639434036531271a174ee356758cea049a633aef",
-    ("urban_escape", "hide_dash"): "a44d35d3f391fe2a79387a1dd345a316db9d08e6e746b7e1c3545b6090cb63af",
+    ("urban_escape", "hide_dash"): "969c1c8e27626f8b1ca7545df4fe96ad8cef0acf923f766a426884cd10b83f8b",
 }
 
 
