@@ -6,12 +6,13 @@ first, which zone a segment comes closer to than the clearance and where (Proced
 samples ``v_kappa`` around a point, and where a pursuer that stands in or next to a zone can step out.
 
 Conventions: points are float64 numpy arrays in metres, shape (2,) or (n, 2), already checked by the caller; zones
-are shapely Polygons, and free space means outside every closed zone.
+are shapely Polygons, and free space means outside every closed zone.  The per-step questions are answered by the
+compiled kernels of :mod:`baselines.zone_kernels` on the zones' edge table (with its touching rule: a point within
+~1e-12 of a boundary, relative, is on it); shapely builds the data once and answers the rare stepping-out questions.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -19,7 +20,9 @@ import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
 
-from .zone_queries import POINT_LIKE, nearest_boundary_point, samples_near, segmentized, visible_segment, zone_boundary
+from . import zone_kernels as zk
+from .zone_kernels import ZoneTable, sample_table
+from .zone_queries import samples_within, segmentized
 
 __all__ = ["FreeSpace", "Memo"]
 
@@ -73,99 +76,60 @@ class FreeSpace:
         shapely.prepare(self.union)
         self.clearance = clearance
         self.sample_radius = sample_radius
-        self._zone_array = np.array(polygons, dtype=object)
-        self._sampled = [segmentized(poly, spacing) for poly in polygons]
-        # what nearest_boundary_point measures against, built once instead of per call (same coordinates)
-        self._boundaries = tuple(zone_boundary(poly) for poly in polygons)
+        self.table = ZoneTable.from_polygons(polygons)
+        self._edges, self._zone_start = self.table.edges, self.table.zone_start
+        self._samples, self._sample_start = sample_table([segmentized(poly, spacing) for poly in polygons])
         self._samples_memo = Memo(16)
 
     # --- points ----------------------------------------------------------------------------------------------
 
     def holder(self, at: np.ndarray) -> int | None:
         """The first zone holding the point ``at`` (closed), or None."""
-        for k, zone in enumerate(self.zones):
-            if shapely.intersects_xy(zone, at[0], at[1]):
-                return k
-        return None
+        k = zk.holder(float(at[0]), float(at[1]), self._edges, self._zone_start)
+        return None if k < 0 else k
 
     def distance(self, at: np.ndarray) -> float:
         """Distance from the point ``at`` to the nearest zone (0 inside a zone; inf without zones)."""
-        if not self.zones:
-            return math.inf
-        return float(self.union.distance(Point(at)))
+        return float(zk.distance(float(at[0]), float(at[1]), self._edges, self._zone_start))
 
     def nearest_boundary_point(self, k: int, at: np.ndarray) -> np.ndarray:
-        """The point of zone ``k``'s boundary nearest to ``at``."""
-        return nearest_boundary_point(self.zones[k], at, self._boundaries[k])
+        """The point of zone ``k``'s boundary nearest to ``at`` (the first edge wins on ties)."""
+        return np.array(zk.nearest_boundary_point(k, float(at[0]), float(at[1]), self._edges, self._zone_start))
 
     def samples(self, center: np.ndarray) -> np.ndarray:
         """The samples ``v_kappa`` within ``sample_radius`` of ``center``, shape (n, 2), read-only and remembered:
         the reuse check, the SDP and the other pursuers of a step often need the samples around the same point."""
         return self._samples_memo.get(
-            center.tobytes(), lambda: samples_near(self.zones, self._sampled, center, self.sample_radius, self._boundaries)
+            center.tobytes(),
+            lambda: samples_within(self.table, self._samples, self._sample_start, center, self.sample_radius),
         )
 
     # --- segments --------------------------------------------------------------------------------------------
 
     def visible(self, p: np.ndarray, q: np.ndarray) -> bool:
         """``los(p, q)``: ``line(p, q)`` meets no zone's interior."""
-        return visible_segment(p, q, self.zones)
+        return bool(zk.visible(float(p[0]), float(p[1]), float(q[0]), float(q[1]), self._edges, self._zone_start))
 
     def clear(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-        """Whether each segment keeps at least ``clearance`` from every zone (implies line of sight); (n,) bool."""
-        starts, ends = np.broadcast_arrays(np.atleast_2d(starts), np.atleast_2d(ends))
+        """Whether each segment keeps more than ``clearance`` from every zone (implies line of sight); (n,) bool.
+        A point-like segment (length <= ``zone_kernels.POINT_LIKE``) is its start point."""
+        shape = np.broadcast_shapes(np.shape(np.atleast_2d(starts)), np.shape(np.atleast_2d(ends)))
+        starts, ends = np.broadcast_to(starts, shape), np.broadcast_to(ends, shape)  # read-only views
         out = np.zeros(len(starts), dtype=bool)
-        proper = np.linalg.norm(starts - ends, axis=1) > POINT_LIKE
-        test = proper & ~self._surely_blocked(starts, ends)  # the others stay "not clear"
-        if test.any():
-            lines = shapely.linestrings(np.stack([starts[test], ends[test]], axis=1))
-            out[test] = ~shapely.dwithin(self.union, lines, self.clearance)
-        if not proper.all():
-            pts = shapely.points(starts[~proper])
-            out[~proper] = ~shapely.dwithin(self.union, pts, self.clearance)
+        zk.clear_many(starts, ends, self.clearance, self._edges, self._zone_start, out)
         return out
-
-    def _surely_blocked(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-        """Segments (n,) that certainly come closer than ``clearance`` to a zone: their midpoint is in a closed zone.
-        For them :meth:`clear` answers False without asking shapely's ``dwithin`` (the common case of a segment
-        crossing a zone in a detour search).
-
-        Why that is the answer ``dwithin`` gives: the computed midpoint is within ``2u (|s| + |e|)`` (``u`` the unit
-        round-off, ``s``, ``e`` the segment's ends) of the exact segment and ``intersects_xy`` is an exact predicate
-        (robust orientation tests), so the segment's distance to the zones is below ``1e-15 max(1, M)`` (``M`` the
-        largest coordinate); GEOS then reports an intersection or a distance of that order, far below ``clearance``.
-        Only used while ``clearance > 1e-6 max(1, M)``.
-        """
-        if len(starts) == 0 or not self.zones:
-            return np.zeros(len(starts), dtype=bool)
-        if self.clearance <= 1e-6 * max(1.0, float(np.abs(starts).max()), float(np.abs(ends).max())):
-            return np.zeros(len(starts), dtype=bool)
-        mid = starts + 0.5 * (ends - starts)
-        return shapely.intersects_xy(self.union, mid[:, 0], mid[:, 1])
 
     def too_close(self, p: np.ndarray, e: np.ndarray) -> tuple[int, np.ndarray] | None:
         """Procedure 1's step 2 and test: ``(k, x_z)`` when ``line(p, e)`` comes closer than ``clearance`` to a zone,
         ``k`` the nearest zone and ``x_z`` its point nearest to the segment; None when the segment keeps clear."""
-        if not self.zones:
-            return None
-        seg = shapely.linestrings(np.array([p, e])) if np.linalg.norm(p - e) > POINT_LIKE else shapely.points(p)
-        dist = shapely.distance(self._zone_array, seg)
-        k = int(np.argmin(dist))
-        if dist[k] >= self.clearance:
-            return None
-        return k, shapely.get_coordinates(shapely.shortest_line(self.zones[k], seg))[0]
+        k, x, y = zk.too_close(
+            float(p[0]), float(p[1]), float(e[0]), float(e[1]), self.clearance, self._edges, self._zone_start
+        )
+        return None if k < 0 else (k, np.array([x, y]))
 
     def first_obstacle(self, p: np.ndarray, e: np.ndarray) -> int:
         """Algorithm 1's step 12: the zone whose interior ``line(p, e)`` meets nearest to ``p`` (0 if none does)."""
-        seg = shapely.linestrings(np.array([p, e]))
-        start = shapely.points(p)
-        best, best_d = 0, math.inf
-        for k, zone in enumerate(self.zones):
-            if zone.intersects(seg) and not zone.touches(seg):
-                d = start.distance(zone.intersection(seg))
-                if d < best_d:
-                    best, best_d = k, d
-        return best
+        return int(zk.first_obstacle(float(p[0]), float(p[1]), float(e[0]), float(e[1]), self._edges, self._zone_start))
 
     # --- stepping out ----------------------------------------------------------------------------------------
 

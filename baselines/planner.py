@@ -34,6 +34,7 @@ from pursuit_env.checks import flag, integer, matrix, number, point
 from .ellipses import Ellipse, bounding_ellipse
 from .ellipsoid_sdp import DEFAULT_EPS, DEFAULT_R_MAX, DEFAULT_R_MIN, radii, safety_ellipsoid, satisfies_constraints
 from .free_space import FreeSpace, Memo
+from .zone_kernels import ZoneTable
 from .zone_queries import DEFAULT_SPACING, polygons, visible_segments
 
 __all__ = ["DEFAULT_THETA_P", "PlanResult", "Planner"]
@@ -100,7 +101,7 @@ class _Ring:
         same = self.piece[a][:, None] == self.piece[b][None, :]
         return np.where(same, d, np.inf)
 
-    def nearest_visible(self, x: np.ndarray, zones: Sequence[Polygon]) -> int | None:
+    def nearest_visible(self, x: np.ndarray, zones: Sequence[Polygon] | ZoneTable) -> int | None:
         """Procedure 1's step 6: the index of the free point nearest to ``x`` with ``los(x, .)``, or None."""
         order = self.free_index[np.argsort(np.linalg.norm(self.points[self.free_index] - x, axis=1), kind="stable")]
         for chunk in np.array_split(order, max(1, math.ceil(len(order) / 16))):
@@ -245,7 +246,7 @@ class Planner:
         waypoint = self._route(p, k, e) if flag("detour", detour) else None
         if waypoint is not None:
             return waypoint
-        i = self._rings[k].nearest_visible(x_z, self.space.zones)
+        i = self._rings[k].nearest_visible(x_z, self.space.table)
         return e if i is None else self._rings[k].points[i].copy()
 
     # --- Algorithm 1 ---------------------------------------------------------------------------------------------
@@ -313,7 +314,7 @@ class Planner:
         arc = np.abs(ring.arc[free] - ring.arc[z])
         arc = np.minimum(arc, ring.length - arc)  # the shorter of the CW and CCW arcs from z
         order = free[np.argsort(arc, kind="stable")]
-        visible = visible_segments(np.broadcast_to(p, (len(order), 2)), ring.points[order], self.space.zones)
+        visible = visible_segments(np.broadcast_to(p, (len(order), 2)), ring.points[order], self.space.table)
         clear = np.zeros(len(order), dtype=bool)
         clear[visible] = self.space.clear(p, ring.points[order[visible]])
         for ok in (clear, visible):
@@ -332,7 +333,7 @@ class Planner:
             return None
         goal = free[self._clear_memo.get((k, e.tobytes()), lambda: self.space.clear(ring.points[free], e))]
         if len(goal) == 0:  # e is too close to the zone (a coverage target on its boundary): step 6's point
-            g = ring.nearest_visible(e, self.space.zones)
+            g = ring.nearest_visible(e, self.space.table)
             goal = np.array([free[np.argmin(np.linalg.norm(ring.points[free] - e, axis=1))] if g is None else g])
         cost = (
             np.linalg.norm(ring.points[start] - p, axis=1)[:, None]

@@ -1,7 +1,10 @@
 """Line of sight past the no-fly zones and samples of their boundaries: the paper's ``los`` and ``v_kappa``.
 
 Pure functions of arrays and shapely polygons.  Points are numpy arrays in metres, shape (2,) or (n, 2), columns
-(x, y); zones are shapely Polygons (non-convex allowed, holes allowed).
+(x, y); zones are shapely Polygons (non-convex allowed, holes allowed).  The per-call questions (``los``, the
+samples around a point, the nearest boundary point) are answered by the compiled kernels of
+:mod:`baselines.zone_kernels` on the zones' edge table; callers that ask many of them pass the zones' prebuilt
+:class:`~baselines.zone_kernels.ZoneTable` in place of the polygons.
 
 Touching is not crossing.  The paper defines ``los(p, e)`` as 0 when ``line(p, e)`` *crosses* a no-fly zone, so
 here a segment is blocked only when it meets a zone's interior: one that runs along an edge, passes through a
@@ -10,12 +13,12 @@ step 6 puts the dummy evader on a zone's boundary and step 8 then asks ``los(p_i
 ``los(x_z, e_z)`` from the point ``x_z`` *of* a zone; were touching blocking, both would always be 0.  Safety
 does not rest on ``los``: Procedure 1 keeps every accepted segment a clearance above ``r_min`` from the zones, and
 a solution of (2) certifies its centre is at least ``r_min sqrt(1 + eps)`` from them.  The env's line-of-sight
-sensing (``pursuit_env.geometry.ZoneMap.segment_clear``) reads "crosses" the same way.
+sensing (``pursuit_env.geometry.ZoneMap.segment_clear``) reads "crosses" the same way.  What counts as touching in
+floating point (within ~1e-12 of the boundary, relative) is the touching rule of :mod:`baselines.zone_kernels`.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -25,6 +28,9 @@ from shapely.geometry import Polygon
 
 from pursuit_env.checks import number, point, points
 
+from . import zone_kernels as zk
+from .zone_kernels import POINT_LIKE, ZoneTable, sample_table
+
 __all__ = [
     "DEFAULT_SPACING",
     "POINT_LIKE",
@@ -33,18 +39,16 @@ __all__ = [
     "polygons",
     "sample_boundary",
     "samples_near",
+    "samples_within",
     "segmentized",
     "visible_segment",
     "visible_segments",
-    "zone_boundary",
+    "zone_table",
 ]
 
 DEFAULT_SPACING = 0.05
 """Boundary sample spacing in metres, a third of the default ``r_min``: (2) keeps only the samples out of the
 ellipse, and samples this close leave little of an edge between them for the ellipse to reach."""
-
-POINT_LIKE = 1e-12
-"""Segments shorter than this (metres) are treated as their start point."""
 
 
 def polygons(name: str, value: Any) -> list[Polygon]:
@@ -58,6 +62,11 @@ def polygons(name: str, value: Any) -> list[Polygon]:
     return items
 
 
+def zone_table(zones: Sequence[Polygon] | ZoneTable) -> ZoneTable:
+    """The edge table of ``zones``: ``zones`` itself when it is one, else built from the polygons."""
+    return zones if isinstance(zones, ZoneTable) else ZoneTable.from_polygons(zones)
+
+
 # ----------------------------------------------------------------------------------------------------------------
 # line of sight
 # ----------------------------------------------------------------------------------------------------------------
@@ -68,7 +77,7 @@ def line_of_sight(p: np.ndarray, q: np.ndarray, zones: Polygon | Sequence[Polygo
 
     A segment that only touches a zone's boundary (grazes a vertex, runs along an edge, ends on the boundary) has
     line of sight (the module docstring says why).  A point-like segment (``||p - q|| <= 1e-12``) has line of sight
-    when ``p`` is not in a zone's interior.  Prepared zones (``shapely.prepare``) answer faster.
+    when ``p`` is not in a zone's interior.  Touching is decided by the rule of :mod:`baselines.zone_kernels`.
 
     :param p: shape (2,) or (n, 2).
     :param q: shape (2,) or (n, 2), broadcast against ``p``.
@@ -77,54 +86,29 @@ def line_of_sight(p: np.ndarray, q: np.ndarray, zones: Polygon | Sequence[Polygo
     """
     a, b = points("p", p), points("q", q)
     scalar = a.ndim == 1 and b.ndim == 1
-    a2, b2 = np.broadcast_arrays(np.atleast_2d(a), np.atleast_2d(b))
+    shape = np.broadcast_shapes(np.shape(np.atleast_2d(a)), np.shape(np.atleast_2d(b)))
+    a2, b2 = np.broadcast_to(a, shape), np.broadcast_to(b, shape)  # read-only views
     visible = visible_segments(a2, b2, polygons("zones", zones))
     return bool(visible[0]) if scalar else visible
 
 
-def visible_segments(a: np.ndarray, b: np.ndarray, zones: Sequence[Polygon]) -> np.ndarray:
-    """:func:`line_of_sight` for checked float arrays (n, 2) and (n, 2) and a list of zones; shape (n,)."""
-    n = len(a)
-    visible = np.ones(n, dtype=bool)
-    if n == 0 or not zones:
-        return visible
-    degenerate = np.linalg.norm(a - b, axis=1) <= POINT_LIKE
-    proper = ~degenerate
-    if proper.any():
-        lines = shapely.linestrings(np.stack([a[proper], b[proper]], axis=1))
-        blocked = np.zeros(len(lines), dtype=bool)
-        for zone in zones:
-            hit = shapely.intersects(zone, lines)
-            if hit.any():
-                idx = np.flatnonzero(hit)
-                hit[idx] = ~shapely.touches(zone, lines[idx])
-            blocked |= hit
-        visible[proper] = ~blocked
-    if degenerate.any():
-        pts = a[degenerate]
-        inside = np.zeros(len(pts), dtype=bool)
-        for zone in zones:
-            inside |= shapely.contains_xy(zone, pts[:, 0], pts[:, 1])
-        visible[degenerate] = ~inside
+def visible_segments(a: np.ndarray, b: np.ndarray, zones: Sequence[Polygon] | ZoneTable) -> np.ndarray:
+    """:func:`line_of_sight` for checked float arrays (n, 2) and (n, 2) (broadcast views allowed) and a list of zones
+    or their :class:`~baselines.zone_kernels.ZoneTable`; shape (n,)."""
+    table = zone_table(zones)
+    visible = np.ones(len(a), dtype=bool)
+    zk.visible_many(a, b, table.edges, table.zone_start, visible)
     return visible
 
 
-def visible_segment(a: np.ndarray, b: np.ndarray, zones: Sequence[Polygon]) -> bool:
-    """``visible_segments(a[None], b[None], zones)[0]`` for one segment, without the array bookkeeping.
-
-    Why it is the same answer: the degeneracy test computes ``sqrt(dx^2 + dy^2)`` exactly as ``np.linalg.norm`` does
-    for a row of two (one rounded sum of the two rounded squares), the segment is built from the same float64
-    coordinates with the same shapely predicates, and the zones are tried in the same order; stopping at the first
-    blocking zone only skips terms of an ``or``.
+def visible_segment(a: np.ndarray, b: np.ndarray, zones: Sequence[Polygon] | ZoneTable) -> bool:
+    """``visible_segments(a[None], b[None], zones)[0]`` for one segment (the same kernel, without the arrays).
 
     :param a: shape (2,), float64.
     :param b: shape (2,), float64.
     """
-    dx, dy = float(a[0]) - float(b[0]), float(a[1]) - float(b[1])
-    if math.sqrt(dx * dx + dy * dy) <= POINT_LIKE:
-        return not any(shapely.contains_xy(zone, a[0], a[1]) for zone in zones)
-    line = shapely.linestrings(np.array([a, b]))  # the (2, 2) float64 array np.stack builds in visible_segments
-    return not any(shapely.intersects(zone, line) and not shapely.touches(zone, line) for zone in zones)
+    table = zone_table(zones)
+    return bool(zk.visible(float(a[0]), float(a[1]), float(b[0]), float(b[1]), table.edges, table.zone_start))
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -142,19 +126,11 @@ def segmentized(zone: Polygon, spacing: float) -> np.ndarray:
     return coords[keep]
 
 
-def zone_boundary(zone: Polygon) -> shapely.Geometry:
-    """What :func:`nearest_boundary_point` measures against: the exterior ring, or the whole boundary with holes."""
-    return zone.exterior if not zone.interiors else zone.boundary
-
-
-def nearest_boundary_point(zone: Polygon, at: np.ndarray, boundary: shapely.Geometry | None = None) -> np.ndarray:
+def nearest_boundary_point(zone: Polygon, at: np.ndarray) -> np.ndarray:
     """The point of ``zone``'s boundary nearest to ``at`` (shape (2,)); Algorithm 1's step 6 for a point in the zone.
-
-    :param boundary: ``zone_boundary(zone)`` if the caller keeps it (the same coordinates, so the same answer,
-        without building the ring again).
-    """
-    line = shapely.shortest_line(shapely.points(at), zone_boundary(zone) if boundary is None else boundary)
-    return shapely.get_coordinates(line)[1]
+    The first edge (shapely's ring and vertex order) wins on ties, and a vertex is returned exactly."""
+    table = ZoneTable.from_polygons([zone])
+    return np.array(zk.nearest_boundary_point(0, float(at[0]), float(at[1]), table.edges, table.zone_start))
 
 
 def sample_boundary(
@@ -181,22 +157,18 @@ def sample_boundary(
 
 
 def samples_near(
-    zones: Sequence[Polygon],
-    sampled: Sequence[np.ndarray],
-    center: np.ndarray,
-    radius: float,
-    boundaries: Sequence[shapely.Geometry] | None = None,
+    zones: Sequence[Polygon] | ZoneTable, sampled: Sequence[np.ndarray], center: np.ndarray, radius: float
 ) -> np.ndarray:
-    """:func:`sample_boundary` given each zone's :func:`segmentized` boundary (and optionally its
-    :func:`zone_boundary`), for callers that sample the same zones around many centres; shape (n, 2)."""
-    out = []
-    at = shapely.points(center)
-    for k, (zone, pts) in enumerate(zip(zones, sampled, strict=True)):
-        if shapely.distance(zone, at) > radius:
-            continue
-        near = pts[np.einsum("ij,ij->i", pts - center, pts - center) <= radius**2]
-        out.append(near)
-        nearest = nearest_boundary_point(zone, center, None if boundaries is None else boundaries[k])
-        if np.linalg.norm(nearest - center) <= radius:
-            out.append(nearest[None, :])
-    return np.concatenate(out) if out else np.zeros((0, 2))
+    """:func:`sample_boundary` given each zone's :func:`segmentized` boundary, for callers that sample the same zones
+    around many centres (the zones as polygons or their table); shape (n, 2)."""
+    table = zone_table(zones)
+    samples, start = sample_table(sampled)
+    return samples_within(table, samples, start, center, radius)
+
+
+def samples_within(table: ZoneTable, samples: np.ndarray, start: np.ndarray, center: np.ndarray, radius: float) -> np.ndarray:
+    """:func:`samples_near` with the samples already as one array and offsets (:func:`~baselines.zone_kernels.
+    sample_table`); shape (n, 2), a new array."""
+    out = np.empty((len(samples) + len(table), 2))
+    n = zk.samples_near(float(center[0]), float(center[1]), float(radius), samples, start, table.edges, table.zone_start, out)
+    return out[:n].copy()

@@ -1,10 +1,11 @@
 """The planner's shortcuts give the answers of the plain computations they replace, bit for bit.
 
-The planner remembers answers (``free_space.Memo``), decides some segment clearances without shapely's ``dwithin``
-(``FreeSpace._surely_blocked``), tests one segment's line of sight without array bookkeeping
+The planner remembers answers (``free_space.Memo``), decides segment clearances by compiled kernels instead of
+shapely's ``dwithin`` (``FreeSpace.clear``), tests one segment's line of sight without array bookkeeping
 (``zone_queries.visible_segment``), builds Clarabel's sparse matrix directly (``ellipsoid_sdp._csc``) and sets the
-SDP's cvxpy Parameters lazily.  Each test runs the shortcut
-against the plain computation it stands for, and whole plans with the shortcuts switched off.
+SDP's cvxpy Parameters lazily.  Each test runs the shortcut against the plain computation it stands for, and whole
+plans with the memos switched off.  The kernels' agreement with shapely on every geometric question is tested in
+``test_zone_kernels.py``.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from scipy import sparse
 
 from baselines import ellipsoid_sdp
 from baselines.ellipsoid_sdp import DEFAULT_EPS, DEFAULT_R_MAX, DEFAULT_R_MIN, SafetyEllipsoidSDP
-from baselines.free_space import FreeSpace, Memo
+from baselines.free_space import Memo
 from baselines.planner import Planner
 from baselines.zone_queries import sample_boundary, visible_segment, visible_segments
 
@@ -31,7 +32,7 @@ ZONE_SETS = {"U+L": ZONES, "hole+L": [DONUT, L_ZONE]}
 
 
 def plain_clear(planner: Planner, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-    """``FreeSpace.clear`` without the shortcut: ``dwithin`` on every proper segment."""
+    """``FreeSpace.clear`` computed by shapely: ``dwithin`` on every proper segment, the start of a point-like one."""
     starts, ends = np.broadcast_arrays(np.atleast_2d(starts), np.atleast_2d(ends))
     out = np.zeros(len(starts), dtype=bool)
     proper = np.linalg.norm(starts - ends, axis=1) > 1e-12
@@ -106,18 +107,6 @@ def test_clear_matches_dwithin_on_every_segment(zones):
     assert planner.space.clear(np.zeros((0, 2)), np.zeros((0, 2))).shape == (0,)
 
 
-def test_surely_blocked_segments_are_within_clearance():
-    planner = Planner(ZONES)
-    rng = np.random.default_rng(4)
-    starts, ends = rng.uniform(ARENA_LO, ARENA_HI, (2, 3000, 2))
-    blocked = planner.space._surely_blocked(starts, ends)
-    assert blocked.sum() > 300
-    lines = shapely.linestrings(np.stack([starts[blocked], ends[blocked]], axis=1))
-    assert shapely.dwithin(planner.space.union, lines, planner.clearance).all()
-    # far from the origin the midpoint test is not trusted and every segment goes to dwithin
-    assert not planner.space._surely_blocked(starts + 1e6, ends + 1e6).any()
-
-
 def test_direct_csc_matches_scipy():
     rng = np.random.default_rng(5)
     for trial in range(300):
@@ -176,17 +165,16 @@ def test_sdp_parameters_follow_the_last_solve_and_scs_still_runs():
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# whole plans with the shortcuts switched off
+# whole plans with the memos switched off
 # ---------------------------------------------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize("detour", [True, False], ids=["detour", "literal"])
 @pytest.mark.parametrize("zones", ZONE_SETS.values(), ids=ZONE_SETS.keys())
-def test_plans_do_not_depend_on_the_shortcuts(monkeypatch, zones, detour):
+def test_plans_do_not_depend_on_the_memos(monkeypatch, zones, detour):
     cases = walks(zones, 40, seed=17)
     fast = run_walks(Planner(zones, detour=detour), cases)
     monkeypatch.setattr(Memo, "get", lambda self, key, compute: compute())
-    monkeypatch.setattr(FreeSpace, "_surely_blocked", lambda self, starts, ends: np.zeros(len(starts), dtype=bool))
     plain = run_walks(Planner(zones, detour=detour), cases)
     assert len(fast) == len(plain) == 240
     mismatches = [k for k, (a, b) in enumerate(zip(fast, plain, strict=True)) if not same_plan(a, b)]
