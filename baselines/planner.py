@@ -283,12 +283,9 @@ _NO_REUSE = np.zeros((2, 2))
 def _geometry(space: FreeSpace, rings: Sequence[_Ring]) -> PlanGeometry:
     """The arrays of ``space``'s zones, boundary samples and the rings ``E_Z`` that the compiled planner reads."""
     table = space.table
-    counts = [len(pts) for pts in space.sampled]
     ring_sizes = [len(r.points) for r in rings]
     return PlanGeometry(
-        table.edges, table.zone_start,
-        np.ascontiguousarray(np.concatenate(space.sampled) if counts else np.zeros((0, 2))),
-        np.r_[0, np.cumsum(counts)].astype(np.int64),
+        table.edges, table.zone_start, space.sample_points, space.sample_start,
         np.ascontiguousarray(np.concatenate([r.points for r in rings]) if rings else np.zeros((0, 2))),
         np.concatenate([r.free for r in rings]) if rings else np.zeros(0, bool),
         np.concatenate([r.arc for r in rings]) if rings else np.zeros(0),
