@@ -6,8 +6,10 @@ evader ``e`` that keeps the zone boundary samples ``v_k`` out and the pursuer ``
 
 :class:`SafetyEllipsoidSDP` holds one compiled problem; :func:`safety_ellipsoid` solves with a cached one;
 :func:`satisfies_constraints` is the one test of a matrix against (2)'s constraints, applied both to every solver
-answer and to a previous step's matrix offered for reuse.  Compiled problems are cached at module level and mutated
-when re-solved (cvxpy Parameters): share them across threads only with a lock.
+answer and to a previous step's matrix offered for reuse.  The first solver is the dedicated interior-point method of
+:mod:`baselines.ellipse_solver`; Clarabel, then SCS, take over when its answer is missing or fails the test.
+Compiled problems are cached at module level and mutated when re-solved (cvxpy Parameters): share them across threads
+only with a lock.
 """
 
 from __future__ import annotations
@@ -19,10 +21,12 @@ from scipy import sparse
 
 from pursuit_env import checks
 
+from .ellipse_solver import INFEASIBLE, SOLVED, solve_ellipse
 from .ellipses import quad_rows
 
 __all__ = [
     "CHECK_TOL",
+    "DEDICATED",
     "DEFAULT_EPS",
     "DEFAULT_R_MAX",
     "DEFAULT_R_MIN",
@@ -41,6 +45,8 @@ DEFAULT_EPS = 0.05
 
 CHECK_TOL = 1e-6
 """Accepted violation of (2)'s constraints, relative to each bound."""
+DEDICATED = "dedicated"
+"""The name, among :attr:`SafetyEllipsoidSDP.SOLVERS`, of :func:`baselines.ellipse_solver.solve_ellipse`."""
 
 
 def radii(r_min: float, r_max: float, eps: float) -> tuple[float, float, float]:
@@ -108,7 +114,8 @@ class SafetyEllipsoidSDP:
         if not self._problem.is_dcp(dpp=True):  # pragma: no cover - a static property of the formulation
             raise RuntimeError("the safety-ellipsoid problem is not DPP")
         self._pad = quad_rows(np.array([[2.0 * self.r_max, 0.0]]))[0]
-        self._data: tuple[np.ndarray, np.ndarray] | None = None  # (sample rows, pursuer row) of the last solve
+        self._relative: tuple[np.ndarray, np.ndarray] | None = None  # (samples, pursuer) - e of the last solve
+        self._padded: tuple[np.ndarray, np.ndarray] | None = None  # their rows, built from them on first use
         self._stale = False  # whether the cvxpy Parameters still hold older data than self._data
         # Clarabel's constant inputs: A q + s = b with s in [nonnegative (samples, pursuer), SOC(3), SOC(3)]
         low, high = 1.0 / self.r_max**2, 1.0 / self.r_min**2
@@ -120,6 +127,18 @@ class SafetyEllipsoidSDP:
             clarabel.SecondOrderConeT(3),
             clarabel.SecondOrderConeT(3),
         ]
+
+    @property
+    def _data(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(sample rows, pursuer row)`` of the last :meth:`solve` that reached a solver, the rows padded to
+        ``max_samples``: the data of the cvxpy Parameters and of the direct Clarabel call.  Built on first use, as the
+        dedicated solver, which usually answers, takes the samples themselves."""
+        if self._padded is None and self._relative is not None:
+            d, dp = self._relative
+            rows = np.tile(self._pad, (self.max_samples, 1))
+            rows[: len(d)] = quad_rows(d)
+            self._padded = (rows, quad_rows(dp[None, :])[0])
+        return self._padded
 
     @property
     def problem(self) -> cp.Problem:
@@ -153,9 +172,7 @@ class SafetyEllipsoidSDP:
         dp = p - e
         if float(dp @ dp) > self.r_max**2 * (1.0 - self.eps):
             return None
-        rows = np.tile(self._pad, (self.max_samples, 1))
-        rows[: len(d)] = quad_rows(d)
-        self._data, self._stale = (rows, quad_rows(dp[None, :])[0]), True
+        self._relative, self._padded, self._stale = (np.ascontiguousarray(d), np.ascontiguousarray(dp)), None, True
         for solver in self.SOLVERS:
             try:
                 status, q = self._solve_problem(solver)
@@ -169,10 +186,11 @@ class SafetyEllipsoidSDP:
                 return None
         return None
 
-    SOLVERS: tuple[str, ...] = (cp.CLARABEL, cp.SCS)
+    SOLVERS: tuple[str, ...] = (DEDICATED, cp.CLARABEL, cp.SCS)
     """Solvers tried in turn: a certified infeasibility ends the search, a failure or an unverified answer does not.
-    Clarabel is called directly on the problem's second-order-cone form (see :meth:`_solve_clarabel`); others go
-    through the compiled cvxpy problem."""
+    The dedicated solver (see :meth:`_solve_dedicated`) answers almost every feasible problem; it does not certify
+    infeasibility, which Clarabel does.  Clarabel is called directly on the problem's second-order-cone form (see
+    :meth:`_solve_clarabel`); others go through the compiled cvxpy problem."""
 
     def _solve_problem(self, solver: str) -> tuple[str, np.ndarray | None]:
         """Run ``solver`` on the current parameter values: ``(status, (Q00, Q01, Q11) or None)``.
@@ -180,6 +198,8 @@ class SafetyEllipsoidSDP:
         The only place a solver is called: a seam for fault-injection tests.  Exceptions raised here are caught by
         :meth:`solve`, and whatever is returned is verified there, so a double may return garbage.
         """
+        if solver == DEDICATED:
+            return self._solve_dedicated()
         if solver == cp.CLARABEL:
             return self._solve_clarabel()
         problem = self.problem  # brings the Parameters up to date
@@ -187,6 +207,15 @@ class SafetyEllipsoidSDP:
         if problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self._q.value is not None:
             return problem.status, np.array(self._q.value, dtype=float)
         return problem.status, None
+
+    def _solve_dedicated(self) -> tuple[str, np.ndarray | None]:
+        """:func:`baselines.ellipse_solver.solve_ellipse` on the samples themselves (no padding): ``"optimal"`` and its
+        answer, ``"infeasible"`` when its exact distance tests rule (2) out, else ``"solver_error"``."""
+        d, dp = self._relative
+        status, q = solve_ellipse(d, dp, self.r_min, self.r_max, self.eps)
+        if status == SOLVED:
+            return cp.OPTIMAL, q
+        return (cp.INFEASIBLE if status == INFEASIBLE else "solver_error"), None
 
     def _solve_clarabel(self) -> tuple[str, np.ndarray | None]:
         """The same problem handed to Clarabel without cvxpy, whose per-call overhead outweighs this small solve.

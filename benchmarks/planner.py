@@ -10,8 +10,13 @@ eps = 0.05, evader speed 0.25 m/s and dt = 0.1 s.
 * ``centroidal_voronoi`` for n = 3 .. ``--max-pursuers`` points, cold: from the pursuers' positions (outside the
   zone) to tol = 1e-4 m, on the reachable set 6 s after entry (it covers most of the U); warm: from the previous
   step's result after the set grew for one dt, which is how a controller calls it every step.
-* ``safety_ellipsoid`` built once: the cached, compiled DPP problem re-solved with new parameters; rebuilt: a new
-  ``SafetyEllipsoidSDP`` (cvxpy problem construction and compilation) for every call.
+* ``safety_ellipsoid`` built once: the cached problem re-solved with new data (the dedicated solver first, Clarabel
+  and SCS when it fails); rebuilt: a new ``SafetyEllipsoidSDP`` (cvxpy problem construction and compilation) for
+  every call.  On the same placements, those that reach a solver, split by Clarabel's verdict:
+  ``SafetyEllipsoidSDP.solve`` with the dedicated solver first and with Clarabel first (the solvers' whole cost,
+  verification included; on an infeasible placement the dedicated solver runs to its iteration cap before Clarabel
+  certifies), and each solver alone: the compiled ``solve_ellipse`` on the relative samples and the direct Clarabel
+  call on the padded rows (``_solve_clarabel``).
 * ``plan``: ``Planner.plan`` on random pursuer positions (free space) and random targets in the arena ("chase") or
   targets inside the U ("coverage"), detour and literal variants; ``Planner(...)`` is the one-off construction.
 """
@@ -26,11 +31,13 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import cvxpy as cp
 import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
 from baselines.area_coverage import centroidal_voronoi, lloyd_steps, reachable_set
+from baselines.ellipse_solver import INFEASIBLE, SOLVED, solve_ellipse
 from baselines.ellipsoid_sdp import SafetyEllipsoidSDP, safety_ellipsoid
 from baselines.planner import Planner
 from baselines.zone_queries import sample_boundary
@@ -133,9 +140,45 @@ def bench_sdp(calls: int, rng: np.random.Generator) -> None:
     row("safety_ellipsoid", "built once (DPP re-solve)", once, note)
     rebuilt = timed([lambda c=c: SafetyEllipsoidSDP(128, R_MIN, R_MAX, EPS).solve(*c) for c in cases[: max(1, calls // 2)]])
     row("safety_ellipsoid", "rebuilt every call", rebuilt, "new problem + compile + solve")
+    bench_sdp_solvers(cases)
     e = np.array([0.0, 1.6])
     free = timed([lambda: safety_ellipsoid(e, e + np.array([0.3, -0.2]), np.zeros((0, 2)))] * calls)
     row("safety_ellipsoid", "open space (no samples)", free)
+
+
+NOTES = {"feasible": "verified answer", "infeasible": "Clarabel certifies (after the dedicated solver's iteration cap)"}
+
+
+def bench_sdp_solvers(cases: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> None:
+    """``SafetyEllipsoidSDP.solve`` with either solver first, and each solver alone, on the placements that reach a
+    solver (not ruled out by the exact distance tests), split by Clarabel's verdict."""
+    dedicated, clarabel = SafetyEllipsoidSDP(128, R_MIN, R_MAX, EPS), SafetyEllipsoidSDP(128, R_MIN, R_MAX, EPS)
+    clarabel.SOLVERS = (cp.CLARABEL, cp.SCS)
+    groups: dict[str, list] = {"feasible": [], "infeasible": []}
+    for e, p, v in cases:
+        d = v - e
+        relative = (np.ascontiguousarray(d[np.einsum("ij,ij->i", d, d) <= R_MAX**2 * (1 + EPS)]), p - e)
+        if solve_ellipse(*relative, R_MIN, R_MAX, EPS)[0] == INFEASIBLE:
+            continue  # ruled out before any solver runs
+        clarabel.solve(e, p, v)  # sets the data of the direct Clarabel call
+        status = clarabel._solve_clarabel()[0]
+        groups["feasible" if status == cp.OPTIMAL else "infeasible"].append(((e, p, v), relative))
+    for verdict, group in groups.items():
+        if not group:
+            continue
+        for sdp, first in ((dedicated, "dedicated solver first"), (clarabel, "Clarabel first")):
+            times = timed([lambda c=c, s=sdp: s.solve(*c) for c, _ in group])
+            row("SafetyEllipsoidSDP.solve", f"{first}, {verdict}", times, NOTES[verdict])
+    feasible = groups["feasible"]
+    if feasible:
+        times, results = timed_results([lambda r=r: solve_ellipse(*r, R_MIN, R_MAX, EPS) for _, r in feasible])
+        solved = sum(status == SOLVED for status, _ in results)
+        row("ellipse_solver.solve_ellipse", "compiled, alone, feasible", times, f"{solved}/{len(feasible)} solved")
+        times = []
+        for c, _ in feasible:
+            clarabel.solve(*c)
+            times += timed([clarabel._solve_clarabel])
+        row("SafetyEllipsoidSDP._solve_clarabel", "Clarabel alone, feasible", times, "rows padded to 128")
 
 
 def bench_plan(calls: int, rng: np.random.Generator) -> None:
