@@ -146,7 +146,12 @@ def bench_sdp(calls: int, rng: np.random.Generator) -> None:
     row("safety_ellipsoid", "open space (no samples)", free)
 
 
-NOTES = {"feasible": "verified answer", "infeasible": "Clarabel certifies (after the dedicated solver's iteration cap)"}
+NOTES = {
+    ("dedicated solver first", "feasible"): "verified answer",
+    ("dedicated solver first", "infeasible"): "the dedicated solver runs to its iteration cap, then Clarabel certifies",
+    ("Clarabel first", "feasible"): "verified answer",
+    ("Clarabel first", "infeasible"): "Clarabel certifies",
+}
 
 
 def bench_sdp_solvers(cases: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> None:
@@ -168,7 +173,7 @@ def bench_sdp_solvers(cases: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) ->
             continue
         for sdp, first in ((dedicated, "dedicated solver first"), (clarabel, "Clarabel first")):
             times = timed([lambda c=c, s=sdp: s.solve(*c) for c, _ in group])
-            row("SafetyEllipsoidSDP.solve", f"{first}, {verdict}", times, NOTES[verdict])
+            row("SafetyEllipsoidSDP.solve", f"{first}, {verdict}", times, NOTES[first, verdict])
     feasible = groups["feasible"]
     if feasible:
         times, results = timed_results([lambda r=r: solve_ellipse(*r, R_MIN, R_MAX, EPS) for _, r in feasible])
