@@ -180,6 +180,11 @@ class RobustModel:
         self._vertex_outputs = self._output_vertex_maps() if 2 ** len(out) <= MAX_OUTPUT_VERTICES else None
 
     @property
+    def output_vertices(self) -> int | None:
+        """How many vertices Proposition 2's exact output check visits (None: too many, the bound is used)."""
+        return None if self._vertex_outputs is None else len(self._vertex_outputs)
+
+    @property
     def n_delta(self) -> int:
         """Number of uncertain entries of ``[A | B]``."""
         return len(self.entries)

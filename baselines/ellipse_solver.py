@@ -26,10 +26,10 @@ fast-math, so the answer does not depend on the caller.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 
 import numpy as np
-from numba import njit
+
+from pursuit_env.compiled import compiled
 
 __all__ = ["FEASIBILITY_TOL", "GAP_TOL", "INFEASIBLE", "MAX_ITERATIONS", "NOT_SOLVED", "SOLVED", "solve_ellipse"]
 
@@ -47,14 +47,9 @@ STEP_FRACTION = 0.99
 """Fraction of the step to the cones' boundary that is taken."""
 
 
-def _compiled(function: Callable) -> Callable:
-    """``numba.njit`` with NumPy's floating-point error model (a division by zero gives inf or NaN, which the solver
-    detects, rather than raising), the machine code cached on disk, or compiled once per process where numba finds
-    no writable cache directory (it raises ``RuntimeError`` when the function is decorated)."""
-    try:
-        return njit(cache=True, error_model="numpy")(function)
-    except RuntimeError:  # pragma: no cover - depends on the install
-        return njit(cache=False, error_model="numpy")(function)
+#: ``pursuit_env.compiled.compiled`` with NumPy's floating-point error model: a division by zero gives inf or NaN,
+#: which the solver detects, rather than raising
+_compiled = compiled(error_model="numpy")
 
 
 @_compiled

@@ -186,6 +186,12 @@ class SafetyEllipsoidSDP:
                 return None
         return None
 
+    @classmethod
+    def solvers_replaced(cls) -> bool:
+        """Whether ``_solve_problem`` is not this class's own (a test double injecting faults): then callers that
+        could solve (2) themselves send every problem here instead (``Planner.parameters``)."""
+        return cls._solve_problem is not cls._own_solve_problem
+
     SOLVERS: tuple[str, ...] = (DEDICATED, cp.CLARABEL, cp.SCS)
     """Solvers tried in turn: a certified infeasibility ends the search, a failure or an unverified answer does not.
     The dedicated solver (see :meth:`_solve_dedicated`) answers almost every feasible problem; it does not certify
@@ -207,6 +213,8 @@ class SafetyEllipsoidSDP:
         if problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self._q.value is not None:
             return problem.status, np.array(self._q.value, dtype=float)
         return problem.status, None
+
+    _own_solve_problem = _solve_problem  # what solvers_replaced() compares with
 
     def _solve_dedicated(self) -> tuple[str, np.ndarray | None]:
         """:func:`baselines.ellipse_solver.solve_ellipse` on the samples themselves (no padding): ``"optimal"`` and its

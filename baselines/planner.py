@@ -32,7 +32,9 @@ from shapely.geometry import Polygon
 from pursuit_env.checks import flag, integer, matrix, number, point
 
 from .ellipses import Ellipse, bounding_ellipse
-from .ellipsoid_sdp import DEFAULT_EPS, DEFAULT_R_MAX, DEFAULT_R_MIN, radii, safety_ellipsoid, satisfies_constraints
+from .ellipsoid_sdp import (
+    DEFAULT_EPS, DEFAULT_R_MAX, DEFAULT_R_MIN, SafetyEllipsoidSDP, radii, safety_ellipsoid, satisfies_constraints,
+)  # fmt: skip
 from .free_space import FreeSpace
 from .planner_kernels import (
     ESCAPE, FALLBACK, NEEDS_SDP, OVERRIDE_NONE, OVERRIDE_SOLVED, REASONS, PlanGeometry, PlanParameters, proximity,
@@ -195,10 +197,19 @@ class Planner:
         self._rings = tuple(_Ring.around(ellipse, ring_spacing, self.space) for ellipse in self.ellipses)
         #: what the compiled Algorithm 1 reads (``baselines.planner_kernels``)
         self.geometry = _geometry(self.space, self._rings)
-        self.parameters = PlanParameters(
+        self._parameters = PlanParameters(
             self.r_min, self.r_max, self.eps, self.clearance, self.theta_p, self.sample_radius, self.max_outer,
-            self.max_backoff, self.detour,
+            self.max_backoff, self.detour, True,
         )  # fmt: skip
+
+    @property
+    def parameters(self) -> PlanParameters:
+        """The numbers the compiled Algorithm 1 reads.  It solves (2) with the dedicated solver itself while
+        ``SafetyEllipsoidSDP`` solves with its own solvers; where a test double replaces
+        ``SafetyEllipsoidSDP._solve_problem`` (fault injection), every SDP goes through :meth:`safety_ellipsoid`."""
+        if SafetyEllipsoidSDP.solvers_replaced():
+            return PlanParameters(*self._parameters[:-1], False)
+        return self._parameters
 
     # --- the SDP (2) at a point ------------------------------------------------------------------------------
 
@@ -251,10 +262,9 @@ class Planner:
         """
         p, t = point("pursuer", pursuer), point("target", target)
         given = _NO_REUSE if reuse is None else matrix("reuse", reuse, (2, 2))
-        overrides, out = np.zeros((0, 6)), np.empty(8)
+        overrides, out, parameters = np.zeros((0, 6)), np.empty(8), self.parameters
         while True:
-            status = plan_kernel(self.geometry, self.parameters, p[0], p[1], t[0], t[1], given, reuse is not None,
-                                 overrides, out)  # fmt: skip
+            status = plan_kernel(self.geometry, parameters, p[0], p[1], t[0], t[1], given, reuse is not None, overrides, out)
             if status != NEEDS_SDP:
                 break
             at = out[:2].copy()

@@ -70,6 +70,7 @@ class PlanParameters(NamedTuple):
     max_outer: int
     max_backoff: int
     detour: bool
+    dedicated: bool  # solve (2) here with the dedicated solver (False: every SDP goes to the caller)
 
 
 # ------------------------------------------------------------------------------------------------ ring searches
@@ -256,7 +257,10 @@ def clipped(q0, q1, q2, prm):  # pragma: no cover - compiled
 @compiled()
 def ellipse_at(samples, n, ex, ey, px, py, prm, Q):  # pragma: no cover - compiled
     """The SDP (2) centred at ``e`` for the first ``n`` samples and ``p``: 1 with ``Q`` (3,) written, 0 when it is
-    infeasible, -1 when the dedicated solver neither solved nor refuted it (Clarabel must decide)."""
+    infeasible, -1 when the dedicated solver neither solved nor refuted it, or is not to be used (the caller decides
+    with ``SafetyEllipsoidSDP``)."""
+    if not prm.dedicated:
+        return -1
     limit = prm.r_max**2 * (1.0 + prm.eps)
     d = np.empty((n, 2))
     m, closest = 0, np.inf

@@ -279,6 +279,11 @@ class SolutionSet:
                 return self._candidate(k), float(alpha[k])
         return None
 
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What the search reads of the stored solutions: ``L^-1`` (K, n_x, n_x), the input usages (K,) and
+        Proposition 2's data (``RobustModel.output_data``)."""
+        return self._inverse_factors, self._usage, self._output
+
     def clear(self) -> None:
         """Forget every stored solution."""
         del self.results[:]

@@ -21,7 +21,7 @@ __all__ = ["library_arrays", "new_state", "pool_insert", "reset_worlds", "soluti
 
 def _empty(shape: tuple[int, ...], model: RobustModel) -> Solutions:
     n_x, n_u = model.n_x, model.n_u
-    vertices = model._vertex_outputs.shape[0]
+    vertices = model.output_vertices or 0
     return Solutions(
         np.zeros((*shape, n_x, n_x)), np.zeros(shape), np.zeros((*shape, vertices, 2, 2)), np.zeros((*shape, n_u, n_x)),
         np.broadcast_to(np.eye(2), (*shape, 2, 2)).copy(), np.zeros(shape),
@@ -30,7 +30,7 @@ def _empty(shape: tuple[int, ...], model: RobustModel) -> Solutions:
 
 def supported(model: RobustModel) -> bool:
     """Whether the compiled tracker covers ``model``: a two-dimensional output with the exact vertex check."""
-    return model.n_y == 2 and model._vertex_outputs is not None
+    return model.n_y == 2 and model.output_vertices is not None
 
 
 def solution_arrays(model: RobustModel, result: RMPCResult) -> Solutions | None:
@@ -55,15 +55,12 @@ def library_arrays(library: SolutionLibrary | None, model: RobustModel) -> tuple
         return Library(empty, none, none, np.zeros((0, model.n_u, model.n_u)), np.zeros((0, 2, 2))), False
     F = np.stack([r.F for r in library.results])
     gamma = np.array([r.gamma for r in library.results])
-    solutions = Solutions(
-        library._inverse_factors, library._usage, library._output, F, np.broadcast_to(np.eye(2), (len(F), 2, 2)).copy(),
-        gamma,
-    )  # fmt: skip
+    arrays = (*library.arrays(), F, np.broadcast_to(np.eye(2), (len(F), 2, 2)), gamma)
+    solutions = Solutions(*(np.ascontiguousarray(a, dtype=float) for a in arrays))
     maps = library.maps
-    mirrors = np.ascontiguousarray(np.stack([m.T.T for m in maps]))
-    return Library(
-        solutions, mirrors, np.stack([m.T for m in maps]), np.stack([m.S for m in maps]), np.stack([m.R for m in maps])
-    ), True
+    stacked = (np.stack([m.T.T for m in maps]), np.stack([m.T for m in maps]), np.stack([m.S for m in maps]),
+               np.stack([m.R for m in maps]))  # fmt: skip
+    return Library(solutions, *(np.ascontiguousarray(a, dtype=float) for a in stacked)), True
 
 
 def new_state(worlds: int, pursuers: int, pool_size: int, model: RobustModel) -> TrackState:

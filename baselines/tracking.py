@@ -375,6 +375,21 @@ class SafeTracker(Tracker):
         self._serial[w] += 1
         pool_insert(self.state, w, arrays, int(self._serial[w]))
         keep(self.state, w, i, arrays, int(self._serial[w]))
+        self.state.scales[w, i] = 1.0
+
+    def solution_in_use(self, i: int, world: int = 0) -> RMPCResult | None:
+        """Pursuer ``i``'s solution in world ``world`` as it was used at the last step (rescaled to that step's scale;
+        the every-step mode's last solve), or None when it has none."""
+        if self.resolve != "certified":
+            return self.previous[world][i]
+        st = self.state
+        if not st.has_kept[world, i]:
+            return None
+        alpha = float(st.scales[world, i])
+        L = np.linalg.inv(st.kept.inverse_factors[world, i])
+        Q = alpha * (L @ L.T)
+        F = st.kept.gains[world, i].copy()
+        return RMPCResult(F, alpha * float(st.kept.gamma[world, i]), True, "kept", 0.0, Q, F @ Q)
 
 
 class _Step:

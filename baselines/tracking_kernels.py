@@ -88,12 +88,35 @@ def _keep_image(lib, k, m, kept, w, i):  # pragma: no cover - compiled
     """Keep image ``m`` of library solution ``k`` for pursuer ``i`` of world ``w``: ``L^-1 T^T``, ``S F T^T``, ``R``
     (signed permutations: each entry is one entry of the original, exactly)."""
     s = lib.solutions
-    kept.inverse_factors[w, i] = s.inverse_factors[k] @ lib.mirrors[m]
-    kept.gains[w, i] = lib.input_maps[m] @ s.gains[k] @ lib.mirrors[m]
+    _product(s.inverse_factors[k], lib.mirrors[m], kept.inverse_factors[w, i])
+    SF = np.empty(s.gains[k].shape)
+    _product(lib.input_maps[m], s.gains[k], SF)
+    _product(SF, lib.mirrors[m], kept.gains[w, i])
     kept.usage[w, i] = s.usage[k]
     kept.gram[w, i] = s.gram[k]
     kept.rotations[w, i] = lib.output_maps[m]
     kept.gamma[w, i] = s.gamma[k]
+
+
+@compiled(inline="always")
+def _product(a, b, out):  # pragma: no cover - compiled
+    """``out = a @ b`` for small matrices, summed in index order."""
+    for r in range(a.shape[0]):
+        for c in range(b.shape[1]):
+            total = 0.0
+            for j in range(a.shape[1]):
+                total += a[r, j] * b[j, c]
+            out[r, c] = total
+
+
+@compiled(inline="always")
+def _apply(a, x, out):  # pragma: no cover - compiled
+    """``out = a @ x`` for a small matrix and vector, summed in index order."""
+    for r in range(a.shape[0]):
+        total = 0.0
+        for j in range(a.shape[1]):
+            total += a[r, j] * x[j]
+        out[r] = total
 
 
 @compiled()
@@ -133,7 +156,7 @@ def _search(x, ellipse, st, lib, use_library, w, i, tol):  # pragma: no cover - 
     M = lib.output_maps.shape[0]
     states = np.empty((M, x.shape[0]))
     for m in range(M):
-        states[m] = lib.mirrors[m] @ x  # T^T x: the step as image m's original sees it
+        _apply(lib.mirrors[m], x, states[m])  # T^T x: the step as image m's original sees it
     factors = np.empty((M, 2, 2))
     if not ellipse_factors(ellipse, lib.output_maps, factors):
         return -2, np.inf
@@ -216,8 +239,9 @@ def track_worlds(
             if certified and has_q:
                 source, alpha = _search(x, E, st, lib, use_library, w, i, tol)
                 if source >= 0:
-                    u[w, i] = st.kept.gains[w, i] @ x
+                    _apply(st.kept.gains[w, i], x, u[w, i])
                     alphas[w, i], sources[w, i] = alpha, source
+                    st.scales[w, i] = alpha
                     continue
             events[w, 0], events[w, 1], events[w, 2] = EVENT_SOLVE, i, 0
             break

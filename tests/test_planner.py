@@ -461,12 +461,13 @@ def test_plan_reuses_a_previous_ellipse_only_where_it_satisfies_equation_2():
     first = planner.plan(pursuer, target)
     assert first.Q is not None and first.fallback is None
     again = planner.plan(pursuer, target + np.array([0.0, 0.01]), reuse=first.Q)
-    assert again.Q is first.Q or not planner.ellipse_valid(first.Q, again.target, pursuer)
+    assert np.array_equal(again.Q, first.Q) or not planner.ellipse_valid(first.Q, again.target, pursuer)
     assert planner.ellipse_valid(again.Q, again.target, pursuer)
     shrunk_far = first.Q * 100.0  # a tiny ellipse no longer holds the pursuer: it must not be reused
     third = planner.plan(pursuer, target, reuse=shrunk_far)
-    assert third.Q is not shrunk_far and planner.ellipse_valid(third.Q, third.target, pursuer)
+    assert not np.array_equal(third.Q, shrunk_far) and planner.ellipse_valid(third.Q, third.target, pursuer)
     too_large = np.eye(2) / (2.0 * R_MAX) ** 2  # holds the pursuer, keeps the samples out, but breaks Q >= I / r_max^2
     assert not planner.ellipse_valid(too_large, np.array([-1.5, 0.5]), np.array([-1.4, 0.5]))
     open_space = planner.plan(np.array([-2.0, 1.8]), np.array([-1.9, 1.8]), reuse=too_large)
-    assert open_space.Q is not too_large and planner.ellipse_valid(open_space.Q, open_space.target, np.array([-2.0, 1.8]))
+    assert not np.array_equal(open_space.Q, too_large)
+    assert planner.ellipse_valid(open_space.Q, open_space.target, np.array([-2.0, 1.8]))

@@ -189,7 +189,7 @@ def test_pooled_solutions_are_certified_for_the_state_they_are_used_at(library):
         actions = controller(obs)
         d = controller.diagnostics
         for i in range(3):
-            result, Q = tracker.previous[i], d["ellipses"][i]
+            result, Q = tracker.solution_in_use(i), d["ellipses"][i]
             if result is None or Q is None or np.isnan(d["gamma"][i]):
                 continue  # braking: no gain in use
             x = tracker._deviation(i, states[i], d["dummy_evaders"][i])
@@ -203,9 +203,9 @@ def test_pooled_solutions_are_certified_for_the_state_they_are_used_at(library):
             break
     assert checked > 300
     assert tracker.reused > 0 if library is None else tracker.library_hits > 0  # teammates' / stored solutions were taken
-    assert len(tracker.pool) <= tracker.pool_size
+    assert tracker.pool_count <= tracker.pool_size
     controller.reset()
-    assert len(tracker.pool) == 0 and tracker.reused == 0 and tracker.library_hits == 0  # nothing carries over
+    assert tracker.pool_count == 0 and tracker.reused == 0 and tracker.library_hits == 0  # nothing carries over
 
 
 def test_bad_arguments():
@@ -411,4 +411,4 @@ def test_reference_literal_solves_every_step_and_stays_out_of_zones():
         steps += 1
         assert info["pursuer_0"]["pursuers_in_zones"] == 0
     assert literal.solves >= 3 * steps  # a solve per pursuer and step (back-offs add more)
-    assert literal.tracker.reused == literal.tracker.library_hits == 0 and len(literal.tracker.pool) == 0
+    assert literal.tracker.reused == literal.tracker.library_hits == 0 and literal.tracker.pool_count == 0
