@@ -96,15 +96,6 @@ def nearest_visible(g, k, x, y):  # pragma: no cover - compiled
         tried[best - lo] = True
 
 
-@compiled(inline="always")
-def _ring_distance(g, k, a, b):  # pragma: no cover - compiled
-    """Arc length between ring points ``a`` and ``b`` of ring ``k`` through free points only (inf if none)."""
-    d = abs(g.ring_arc[a] - g.ring_arc[b])
-    if g.ring_closed[k]:
-        return min(d, g.ring_length[k] - d)
-    return d if g.ring_piece[a] == g.ring_piece[b] else np.inf
-
-
 @compiled()
 def _goals(g, k, ex, ey, clearance, goal):  # pragma: no cover - compiled
     """Mark in ``goal`` the free points of ring ``k`` with a clear segment to ``e``; if there is none, step 6's point
@@ -130,27 +121,60 @@ def _goals(g, k, ex, ey, clearance, goal):  # pragma: no cover - compiled
 
 
 @compiled()
+def _goal_costs(g, k, goal, ex, ey, h):  # pragma: no cover - compiled
+    """``h[i]`` = the shortest ``ring distance(i, t) + |t - e|`` over the goal points ``t`` of ring ``k`` (inf where none
+    is reachable through free points): two sweeps each way round (one lap would miss the routes across the ring's
+    start when it is closed), resetting at blocked points."""
+    lo, hi = g.ring_start[k], g.ring_start[k + 1]
+    m = hi - lo
+    laps = 2 if g.ring_closed[k] else 1
+    for i in range(m):
+        h[i] = np.inf
+    for direction in (1, -1):
+        f = np.inf
+        for step in range(laps * m):
+            j = step % m if direction == 1 else (m - 1 - step % m)
+            i = lo + j
+            if not g.ring_free[i]:
+                f = np.inf
+                continue
+            if step > 0:
+                prev = lo + (j - direction) % m
+                gap = abs(g.ring_arc[i] - g.ring_arc[prev])
+                if (j == 0 and direction == 1) or (j == m - 1 and direction == -1):
+                    gap = g.ring_length[k] - gap  # across the start of a closed ring
+                f += gap
+            if goal[j]:
+                f = min(f, math.hypot(g.ring_points[i, 0] - ex, g.ring_points[i, 1] - ey))
+            h[j] = min(h[j], f)
+
+
+@compiled()
 def route(g, k, px, py, ex, ey, clearance):  # pragma: no cover - compiled
     """The detour: the first waypoint ``a`` (an index of ring ``k``) of the shortest route
     ``p -> a -> (along the ring) -> goal -> e``, ``a`` a free point with a clear segment from ``p``; -1 if none.
-    Of equal costs the first in (start, goal) index order wins."""
+
+    The cost of starting at ``a`` is ``|a - p|`` plus the cheapest way on from ``a`` (:func:`_goal_costs`); the
+    points are tried in the order of that cost (of equal costs the lower index first) and the first with a clear
+    segment from ``p`` wins, so only a few clearance tests are made."""
     lo, hi = g.ring_start[k], g.ring_start[k + 1]
     goal = np.empty(hi - lo, dtype=np.bool_)
     if not _goals(g, k, ex, ey, clearance, goal):
         return -1
-    best, best_cost = -1, np.inf
-    for s in range(lo, hi):
-        if not g.ring_free[s]:
-            continue
-        lead = math.hypot(g.ring_points[s, 0] - px, g.ring_points[s, 1] - py)
-        if lead >= best_cost or not clear(px, py, g.ring_points[s, 0], g.ring_points[s, 1], clearance, g.edges, g.zone_start):
-            continue
-        for t in range(lo, hi):
-            if goal[t - lo]:
-                cost = lead + _ring_distance(g, k, s, t) + math.hypot(g.ring_points[t, 0] - ex, g.ring_points[t, 1] - ey)
-                if cost < best_cost:
-                    best, best_cost = s, cost
-    return best
+    h = np.empty(hi - lo)
+    _goal_costs(g, k, goal, ex, ey, h)
+    cost = np.empty(hi - lo)
+    for j in range(hi - lo):
+        i = lo + j
+        lead = math.hypot(g.ring_points[i, 0] - px, g.ring_points[i, 1] - py)
+        cost[j] = lead + h[j] if g.ring_free[i] else np.inf
+    for j in np.argsort(cost, kind="mergesort"):
+        if not np.isfinite(cost[j]):
+            return -1
+        i = lo + j
+        if clear(px, py, g.ring_points[i, 0], g.ring_points[i, 1], clearance, g.edges, g.zone_start):
+            return i
+    return -1
 
 
 @compiled()
