@@ -9,7 +9,9 @@ Edge table: ``edges`` (E, 6) float64, one row ``a_x, a_y, e_x, e_y, e_x / |e|^2,
 ``zone_start[k]:zone_start[k + 1]`` (``zone_start`` (Z + 1,) int64).  A ring's rows are consecutive and each edge
 ends where the next begins, except a ring's last edge, which ends at the ring's first vertex: where an edge's exact
 end vertex is needed (the point-in-zone parity, a nearest point at a vertex) it is read from that row, not rounded
-from ``a + e``.  :class:`ZoneTable` builds the arrays from shapely polygons.
+from ``a + e``.  :class:`ZoneTable` builds the arrays from shapely polygons.  The last two columns
+(the projection in one multiply, as ``pursuit_env.kernels`` uses them) are part of the layout; the projections here
+divide by ``|e|^2`` as GEOS does, so that a nearest point has the bits shapely would give.
 
 Touching rule.  A point within ``tau = TOUCH max(1, M)`` of a zone's boundary (``M`` the largest coordinate
 magnitude of the query) is on that boundary.  So :func:`holder` counts it as held (closed zones), and a segment is
@@ -150,15 +152,16 @@ def edge_end(j, first, stop, edges):  # pragma: no cover - compiled
 def point_edge(x, y, j, fx, fy, edges):  # pragma: no cover - compiled
     """``(d^2, p_x, p_y)``: the point ``p`` of edge ``j`` (exact end ``(fx, fy)``) nearest to ``(x, y)``.
 
-    ``t = clip((x - a) . e / |e|^2, 0, 1)``; ``p = a`` at ``t = 0``, the end vertex at ``t = 1``, else ``a + t e``."""
-    ax, ay = edges[j, 0], edges[j, 1]
-    t = (x - ax) * edges[j, 4] + (y - ay) * edges[j, 5]
+    GEOS's projection, so that ``p`` has the bits shapely gives: ``t = ((x - a_x) e_x + (y - a_y) e_y) / (e_x e_x +
+    e_y e_y)``; ``p = a`` for ``t <= 0``, the end vertex for ``t >= 1``, else ``a + t e``."""
+    ax, ay, ex, ey = edges[j, 0], edges[j, 1], edges[j, 2], edges[j, 3]
+    t = ((x - ax) * ex + (y - ay) * ey) / (ex * ex + ey * ey)
     if t <= 0.0:
         px, py = ax, ay
     elif t >= 1.0:
         px, py = fx, fy
     else:
-        px, py = ax + t * edges[j, 2], ay + t * edges[j, 3]
+        px, py = ax + t * ex, ay + t * ey
     return (px - x) * (px - x) + (py - y) * (py - y), px, py
 
 
