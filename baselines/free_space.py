@@ -7,8 +7,9 @@ samples ``v_kappa`` around a point, and where a pursuer that stands in or next t
 
 Conventions: points are float64 numpy arrays in metres, shape (2,) or (n, 2), already checked by the caller; zones
 are shapely Polygons, and free space means outside every closed zone.  The per-step questions are answered by the
-compiled kernels of :mod:`baselines.zone_kernels` on the zones' edge table (with its touching rule: a point within
-~1e-12 of a boundary, relative, is on it); shapely builds the data once and answers the rare stepping-out questions.
+compiled kernels of :mod:`baselines.zone_kernels` and :mod:`baselines.segment_kernels` on the zones' edge table (with
+their touching rule: a point within ~1e-12 of a boundary, relative, is on it); shapely builds the data once and
+answers the rare stepping-out questions.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
 
+from . import segment_kernels as sk
 from . import zone_kernels as zk
 from .zone_kernels import ZoneTable, sample_table
 from .zone_queries import samples_within, segmentized
@@ -108,7 +110,7 @@ class FreeSpace:
 
     def visible(self, p: np.ndarray, q: np.ndarray) -> bool:
         """``los(p, q)``: ``line(p, q)`` meets no zone's interior."""
-        return bool(zk.visible(float(p[0]), float(p[1]), float(q[0]), float(q[1]), self._edges, self._zone_start))
+        return bool(sk.visible(float(p[0]), float(p[1]), float(q[0]), float(q[1]), self._edges, self._zone_start))
 
     def clear(self, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
         """Whether each segment keeps more than ``clearance`` from every zone (implies line of sight); (n,) bool.
@@ -116,20 +118,20 @@ class FreeSpace:
         shape = np.broadcast_shapes(np.shape(np.atleast_2d(starts)), np.shape(np.atleast_2d(ends)))
         starts, ends = np.broadcast_to(starts, shape), np.broadcast_to(ends, shape)  # read-only views
         out = np.zeros(len(starts), dtype=bool)
-        zk.clear_many(starts, ends, self.clearance, self._edges, self._zone_start, out)
+        sk.clear_many(starts, ends, self.clearance, self._edges, self._zone_start, out)
         return out
 
     def too_close(self, p: np.ndarray, e: np.ndarray) -> tuple[int, np.ndarray] | None:
         """Procedure 1's step 2 and test: ``(k, x_z)`` when ``line(p, e)`` comes closer than ``clearance`` to a zone,
         ``k`` the nearest zone and ``x_z`` its point nearest to the segment; None when the segment keeps clear."""
-        k, x, y = zk.too_close(
+        k, x, y = sk.too_close(
             float(p[0]), float(p[1]), float(e[0]), float(e[1]), self.clearance, self._edges, self._zone_start
         )
         return None if k < 0 else (k, np.array([x, y]))
 
     def first_obstacle(self, p: np.ndarray, e: np.ndarray) -> int:
         """Algorithm 1's step 12: the zone whose interior ``line(p, e)`` meets nearest to ``p`` (0 if none does)."""
-        return int(zk.first_obstacle(float(p[0]), float(p[1]), float(e[0]), float(e[1]), self._edges, self._zone_start))
+        return int(sk.first_obstacle(float(p[0]), float(p[1]), float(e[0]), float(e[1]), self._edges, self._zone_start))
 
     # --- stepping out ----------------------------------------------------------------------------------------
 

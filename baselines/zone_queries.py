@@ -3,8 +3,8 @@
 Pure functions of arrays and shapely polygons.  Points are numpy arrays in metres, shape (2,) or (n, 2), columns
 (x, y); zones are shapely Polygons (non-convex allowed, holes allowed).  The per-call questions (``los``, the
 samples around a point, the nearest boundary point) are answered by the compiled kernels of
-:mod:`baselines.zone_kernels` on the zones' edge table; callers that ask many of them pass the zones' prebuilt
-:class:`~baselines.zone_kernels.ZoneTable` in place of the polygons.
+:mod:`baselines.zone_kernels` and :mod:`baselines.segment_kernels` on the zones' edge table; callers that ask many
+of them pass the zones' prebuilt :class:`~baselines.zone_kernels.ZoneTable` in place of the polygons.
 
 Touching is not crossing.  The paper defines ``los(p, e)`` as 0 when ``line(p, e)`` *crosses* a no-fly zone, so
 here a segment is blocked only when it meets a zone's interior: one that runs along an edge, passes through a
@@ -28,6 +28,7 @@ from shapely.geometry import Polygon
 
 from pursuit_env.checks import number, point, points
 
+from . import segment_kernels as sk
 from . import zone_kernels as zk
 from .zone_kernels import POINT_LIKE, ZoneTable, sample_table
 
@@ -97,7 +98,7 @@ def visible_segments(a: np.ndarray, b: np.ndarray, zones: Sequence[Polygon] | Zo
     or their :class:`~baselines.zone_kernels.ZoneTable`; shape (n,)."""
     table = zone_table(zones)
     visible = np.ones(len(a), dtype=bool)
-    zk.visible_many(a, b, table.edges, table.zone_start, visible)
+    sk.visible_many(a, b, table.edges, table.zone_start, visible)
     return visible
 
 
@@ -108,7 +109,7 @@ def visible_segment(a: np.ndarray, b: np.ndarray, zones: Sequence[Polygon] | Zon
     :param b: shape (2,), float64.
     """
     table = zone_table(zones)
-    return bool(zk.visible(float(a[0]), float(a[1]), float(b[0]), float(b[1]), table.edges, table.zone_start))
+    return bool(sk.visible(float(a[0]), float(a[1]), float(b[0]), float(b[1]), table.edges, table.zone_start))
 
 
 # ----------------------------------------------------------------------------------------------------------------

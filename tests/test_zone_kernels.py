@@ -1,4 +1,4 @@
-"""The compiled zone geometry (``baselines.zone_kernels``) against the shapely formulations it replaces.
+"""The compiled zone geometry (``zone_kernels``, ``segment_kernels``) against the shapely formulations it replaces.
 
 On random zones (convex, non-convex, with a hole, either orientation) and the built-in scenarios' zones, thousands of
 random points and segments: every kernel gives shapely's answer wherever the input is not degenerate (nothing within
@@ -19,6 +19,7 @@ from numba import njit
 from shapely.geometry import Polygon
 
 import pursuit_env
+from baselines import segment_kernels as sk
 from baselines import zone_kernels as zk
 from baselines.free_space import FreeSpace
 from baselines.zone_kernels import ZoneTable
@@ -176,15 +177,15 @@ def test_segment_queries_agree_with_shapely(name):
     geoms = lines(a, b)
     plain = ~degenerate(zones, a, b)
     visible = np.zeros(len(a), dtype=bool)
-    zk.visible_many(a, b, t.edges, t.zone_start, visible)
+    sk.visible_many(a, b, t.edges, t.zone_start, visible)
     np.testing.assert_array_equal(visible[plain], ref_visible(zones, a, b)[plain])
     assert visible.sum() > 300 and (~visible).sum() > 300
     dist = np.stack([shapely.distance(zone, geoms) for zone in zones], axis=1)  # (n, Z)
     pairs = zip(a, b, strict=True)
-    ours = np.array([[zk.segment_distance(*p, *q, k, t.edges, t.zone_start) for k in range(len(zones))] for p, q in pairs])
+    ours = np.array([[sk.segment_distance(*p, *q, k, t.edges, t.zone_start) for k in range(len(zones))] for p, q in pairs])
     np.testing.assert_allclose(ours, dist, rtol=0, atol=1e-12)
     clear = np.zeros(len(a), dtype=bool)
-    zk.clear_many(a, b, CLEARANCE, t.edges, t.zone_start, clear)
+    sk.clear_many(a, b, CLEARANCE, t.edges, t.zone_start, clear)
     decided = np.abs(dist.min(axis=1) - CLEARANCE) > FAR
     np.testing.assert_array_equal(clear[decided], ~shapely.dwithin(shapely.union_all(zones), geoms, CLEARANCE)[decided])
     assert clear.sum() > 100 and (~clear).sum() > 100
@@ -202,7 +203,7 @@ def test_too_close_and_first_obstacle_agree_with_shapely(name):
     plain = ~degenerate(zones, a, b)
     counts = {"near": 0, "meets": 0, "obstacle": 0}
     for i in np.flatnonzero(unique & plain & (np.abs(ordered[:, 0] - CLEARANCE) > FAR)):
-        k, x, y = zk.too_close(*a[i], *b[i], CLEARANCE, t.edges, t.zone_start)
+        k, x, y = sk.too_close(*a[i], *b[i], CLEARANCE, t.edges, t.zone_start)
         want = int(np.argmin(dist[i]))
         if dist[i, want] >= CLEARANCE:
             assert k == -1, i
@@ -215,7 +216,7 @@ def test_too_close_and_first_obstacle_agree_with_shapely(name):
     proper = plain & (np.linalg.norm(a - b, axis=1) > zk.POINT_LIKE)
     for i in np.flatnonzero(proper):
         want = ref_first_obstacle(zones, a[i], b[i])
-        got = zk.first_obstacle(*a[i], *b[i], t.edges, t.zone_start)
+        got = sk.first_obstacle(*a[i], *b[i], t.edges, t.zone_start)
         if got != want:  # only a tie in entry distance (two zones entered within FAR) may differ
             entries = [shapely.points(a[i]).distance(zones[k].intersection(geoms[i])) for k in (got, want)]
             assert abs(entries[0] - entries[1]) <= FAR, i
@@ -247,12 +248,12 @@ def test_free_space_answers_are_the_kernels():
     a, b = cloud(zones, 200, seed=5)
     for p, q in zip(a, b, strict=True):
         assert space.holder(p) == (None if zk.holder(*p, t.edges, t.zone_start) < 0 else zk.holder(*p, t.edges, t.zone_start))
-        assert space.visible(p, q) == zk.visible(*p, *q, t.edges, t.zone_start)
-        assert space.first_obstacle(p, q) == zk.first_obstacle(*p, *q, t.edges, t.zone_start)
+        assert space.visible(p, q) == sk.visible(*p, *q, t.edges, t.zone_start)
+        assert space.first_obstacle(p, q) == sk.first_obstacle(*p, *q, t.edges, t.zone_start)
         found = space.too_close(p, q)
-        k, x, y = zk.too_close(*p, *q, CLEARANCE, t.edges, t.zone_start)
+        k, x, y = sk.too_close(*p, *q, CLEARANCE, t.edges, t.zone_start)
         assert (found is None and k == -1) or (found[0] == k and np.array_equal(found[1], [x, y]))
-    np.testing.assert_array_equal(space.clear(a[0], b), [zk.clear(*a[0], *q, CLEARANCE, t.edges, t.zone_start) for q in b])
+    np.testing.assert_array_equal(space.clear(a[0], b), [sk.clear(*a[0], *q, CLEARANCE, t.edges, t.zone_start) for q in b])
 
 
 def test_no_zones():
@@ -260,10 +261,10 @@ def test_no_zones():
     assert len(t) == 0 and t.edges.shape == (0, 6)
     assert zk.holder(0.0, 0.0, t.edges, t.zone_start) == -1
     assert zk.distance(0.0, 0.0, t.edges, t.zone_start) == math.inf
-    assert zk.visible(0.0, 0.0, 1.0, 1.0, t.edges, t.zone_start)
-    assert zk.clear(0.0, 0.0, 1.0, 1.0, CLEARANCE, t.edges, t.zone_start)
-    assert zk.too_close(0.0, 0.0, 1.0, 1.0, CLEARANCE, t.edges, t.zone_start)[0] == -1
-    assert zk.first_obstacle(0.0, 0.0, 1.0, 1.0, t.edges, t.zone_start) == 0
+    assert sk.visible(0.0, 0.0, 1.0, 1.0, t.edges, t.zone_start)
+    assert sk.clear(0.0, 0.0, 1.0, 1.0, CLEARANCE, t.edges, t.zone_start)
+    assert sk.too_close(0.0, 0.0, 1.0, 1.0, CLEARANCE, t.edges, t.zone_start)[0] == -1
+    assert sk.first_obstacle(0.0, 0.0, 1.0, 1.0, t.edges, t.zone_start) == 0
     no_samples = np.zeros((0, 2)), np.zeros(1, dtype=np.int64)
     assert zk.samples_near(0.0, 0.0, 1.0, *no_samples, t.edges, t.zone_start, np.zeros((0, 2))) == 0
 
@@ -298,7 +299,7 @@ def test_table_layout_and_exact_vertices():
 def test_kernels_are_callable_from_compiled_code():
     @njit
     def both(x, y, edges, zone_start):
-        return zk.holder(x, y, edges, zone_start), zk.visible(x, y, x + 3.0, y, edges, zone_start)
+        return zk.holder(x, y, edges, zone_start), sk.visible(x, y, x + 3.0, y, edges, zone_start)
 
     t = ZoneTable.from_polygons([L_ZONE])
     assert both(0.8, 0.0, t.edges, t.zone_start) == (0, False)
@@ -339,15 +340,15 @@ def test_segments_ending_on_a_computed_boundary_point_are_visible(name):
         for q, p, u in cases:
             e, s = t.edges, t.zone_start
             assert zk.holder(*q, e, s) == k  # on the boundary: held (closed zones)
-            assert zk.visible(*p, *q, e, s) and zk.visible(*q, *p, e, s)
-            assert zk.visible(*q, *q, e, s)  # point-like on the boundary
+            assert sk.visible(*p, *q, e, s) and sk.visible(*q, *p, e, s)
+            assert sk.visible(*q, *q, e, s)  # point-like on the boundary
             for side in (-1e-14, 1e-14):  # ends a few ulps inside or outside: still touching
-                assert zk.visible(*p, *(q + side * u), e, s)
-            assert not zk.visible(*p, *(q - 1e-6 * u), e, s)  # a micrometre inside: blocked
-            assert zk.first_obstacle(*p, *q, e, s) == 0
-            assert zk.too_close(*p, *q, CLEARANCE, e, s)[0] == k
-            np.testing.assert_allclose(zk.too_close(*p, *q, CLEARANCE, e, s)[1:], q, rtol=0, atol=1e-12)
-            assert zk.segment_distance(*p, *q, k, e, s) <= 1e-15
+                assert sk.visible(*p, *(q + side * u), e, s)
+            assert not sk.visible(*p, *(q - 1e-6 * u), e, s)  # a micrometre inside: blocked
+            assert sk.first_obstacle(*p, *q, e, s) == 0
+            assert sk.too_close(*p, *q, CLEARANCE, e, s)[0] == k
+            np.testing.assert_allclose(sk.too_close(*p, *q, CLEARANCE, e, s)[1:], q, rtol=0, atol=1e-12)
+            assert sk.segment_distance(*p, *q, k, e, s) <= 1e-15
             line = shapely.linestrings([p, q])
             shapely_blocks += zones[k].intersects(line) and not zones[k].touches(line)
     if name.startswith("random"):  # oblique edges: exact predicates put many computed points strictly inside
@@ -362,13 +363,13 @@ def test_segments_along_edges_are_visible(name):
     for row in e:
         a, v = row[:2], row[:2] + row[2:4]
         n = np.array([row[3], -row[2]]) / np.hypot(row[2], row[3])
-        assert zk.visible(*a, *v, e, s)  # the whole edge
-        assert zk.visible(*(a + 0.2 * row[2:4]), *(a + 0.7 * row[2:4]), e, s)  # a computed part of it
+        assert sk.visible(*a, *v, e, s)  # the whole edge
+        assert sk.visible(*(a + 0.2 * row[2:4]), *(a + 0.7 * row[2:4]), e, s)  # a computed part of it
         for side in (n, -n):  # a micrometre off the edge: one side is free, the other inside
             off = [a + 0.2 * row[2:4] + 1e-6 * side, a + 0.7 * row[2:4] + 1e-6 * side]
             want = ref_visible(zones, off[0][None], off[1][None])[0]
-            assert zk.visible(*off[0], *off[1], e, s) == want
-    assert zk.visible(*e[0, :2], *e[0, :2], e, s)  # point-like on a vertex
+            assert sk.visible(*off[0], *off[1], e, s) == want
+    assert sk.visible(*e[0, :2], *e[0, :2], e, s)  # point-like on a vertex
 
 
 def convex_and_reflex(zones):
@@ -394,15 +395,15 @@ def test_segments_through_and_to_vertices(name):
         p = v + 0.03 * w
         if union.distance(shapely.linestrings([p, v + 1e-6 * w])) == 0:
             continue  # another part of a zone is in the way
-        assert zk.visible(*p, *v, e, s)  # ends on the vertex from outside, convex or reflex
-        assert not zk.visible(*p, *(v - 0.01 * w), e, s)  # on through it into the zone
+        assert sk.visible(*p, *v, e, s)  # ends on the vertex from outside, convex or reflex
+        assert not sk.visible(*p, *(v - 0.01 * w), e, s)  # on through it into the zone
         if convex:  # a line through the vertex that supports the zone there (perpendicular to the bisector)
             tangent = np.array([-w[1], w[0]])
             ends = v - 0.02 * tangent, v + 0.02 * tangent
             if union.distance(shapely.linestrings([ends[0] + 1e-7 * w, ends[1] + 1e-7 * w])) > 0:
-                assert zk.visible(*ends[0], *ends[1], e, s)
-                assert not zk.visible(*(ends[0] - 1e-6 * w), *(ends[1] - 1e-6 * w), e, s)  # clips the corner
-                assert zk.first_obstacle(*ends[0], *ends[1], e, s) == 0
+                assert sk.visible(*ends[0], *ends[1], e, s)
+                assert not sk.visible(*(ends[0] - 1e-6 * w), *(ends[1] - 1e-6 * w), e, s)  # clips the corner
+                assert sk.first_obstacle(*ends[0], *ends[1], e, s) == 0
                 n_convex += 1
     assert n_convex > 3
 
@@ -412,15 +413,15 @@ def test_point_like_segments():
     e, s = t.edges, t.zone_start
     inside, hole, free = np.array([0.8, 0.0]), np.array([-1.2, -0.3]), np.array([0.0, 1.5])
     for p, want in ((inside, False), (hole, True), (free, True)):
-        assert zk.visible(*p, *p, e, s) is want
-        assert zk.visible(*p, *(p + 1e-13), e, s) is want
+        assert sk.visible(*p, *p, e, s) is want
+        assert sk.visible(*p, *(p + 1e-13), e, s) is want
     for x in (0.6 - 1e-14, 0.6, 0.6 + 1e-14):  # on the L's left edge, a few ulps either side
-        assert zk.visible(x, 0.3, x, 0.3, e, s)
+        assert sk.visible(x, 0.3, x, 0.3, e, s)
         assert zk.holder(x, 0.3, e, s) == 0
     assert zk.holder(0.6 - 1e-9, 0.3, e, s) == -1
     assert zk.holder(*hole, e, s) == -1 and zk.distance(*hole, e, s) == pytest.approx(0.4, abs=1e-12)
     # the free point is 0.67 m from the donut's corner (-0.3, 0.9)
-    assert not zk.clear(*free, *free, 0.7, e, s) and zk.clear(*free, *free, 0.5, e, s)
+    assert not sk.clear(*free, *free, 0.7, e, s) and sk.clear(*free, *free, 0.5, e, s)
 
 
 def test_grazing_a_zone_then_crossing_another():
@@ -428,7 +429,7 @@ def test_grazing_a_zone_then_crossing_another():
     t = ZoneTable.from_polygons([near, far])
     e, s = t.edges, t.zone_start
     p, q = np.array([-1.0, 1.0]), np.array([2.5, 1.0])  # along the near zone's top edge, into the far zone
-    assert zk.blocks(*p, *q, 1, e, s) and not zk.blocks(*p, *q, 0, e, s)
-    assert zk.first_obstacle(*p, *q, e, s) == 1
-    assert zk.too_close(*p, *q, CLEARANCE, e, s)[0] == 0  # both at distance 0: the first zone
-    assert zk.first_obstacle(*q, *p, e, s) == 1
+    assert sk.blocks(*p, *q, 1, e, s) and not sk.blocks(*p, *q, 0, e, s)
+    assert sk.first_obstacle(*p, *q, e, s) == 1
+    assert sk.too_close(*p, *q, CLEARANCE, e, s)[0] == 0  # both at distance 0: the first zone
+    assert sk.first_obstacle(*q, *p, e, s) == 1
