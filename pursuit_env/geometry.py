@@ -124,7 +124,8 @@ class ZoneMap:
         zone's boundary (runs along an edge, passes through a vertex, ends on the boundary) is clear, and a point-like
         one (length <= 1e-12) is clear unless it lies in a zone's interior.  This is the planner's reading too
         (``baselines.zone_queries.line_of_sight``, whose docstring says why touching cannot block there), so the
-        env's line-of-sight sensing and the planner agree on every segment.
+        env's line-of-sight sensing and the planner agree on every segment that does not come within ~1e-12 of
+        touching a zone (there the planner's compiled geometry reads it as touching; here shapely decides exactly).
 
         A segment that meets no zone edge (both parameters of every edge crossing outside ``[0, 1]`` by more than
         1e-9) and has both ends outside the closed zones is clear; the others are decided by the same exact shapely
