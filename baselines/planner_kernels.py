@@ -3,7 +3,7 @@
 The reading of the algorithm is :class:`baselines.planner.Planner`'s (its docstring lists every choice); this module
 is its per-step loop as numba code on arrays, so that one call plans a pursuer without Python in between, and a
 batched controller can plan the pursuers of many worlds in one loop.  The zone geometry is
-``baselines.zone_kernels``'s, the SDP (2) ``baselines.ellipse_solver``'s dedicated solver.
+``baselines.zone_kernels``' and ``baselines.segment_kernels``', the SDP (2) ``baselines.ellipse_solver``'s dedicated solver.
 
 What stays in Python, signalled by the status :func:`plan` returns:
 
@@ -29,7 +29,8 @@ import numpy as np
 from pursuit_env.compiled import compiled
 
 from .ellipse_solver import INFEASIBLE, SOLVED, solve_ellipse
-from .zone_kernels import clear, first_obstacle, holder, nearest_boundary_point, samples_near, too_close, visible
+from .segment_kernels import clear, first_obstacle, too_close, visible
+from .zone_kernels import holder, nearest_boundary_point, samples_near
 
 __all__ = ["ESCAPE", "FALLBACK", "NEEDS_SDP", "OK", "PlanGeometry", "plan"]
 

@@ -7,6 +7,7 @@ import pytest
 
 import pursuit_env
 from baselines import planner_kernels as pk
+from baselines import segment_kernels as sk
 from baselines import zone_kernels as zk
 from baselines.planner import Planner
 
@@ -19,7 +20,7 @@ def _brute_route(planner: Planner, k: int, p: np.ndarray, e: np.ndarray) -> tupl
     pts = g.ring_points
 
     def clear(a, b):
-        return zk.clear(a[0], a[1], b[0], b[1], c, g.edges, g.zone_start)
+        return sk.clear(a[0], a[1], b[0], b[1], c, g.edges, g.zone_start)
 
     goals = [t for t in free if clear(pts[t], e)]
     if not goals and free:
@@ -73,7 +74,7 @@ def _brute_cost_from(planner: Planner, k: int, s: int, p: np.ndarray, e: np.ndar
     lo, hi = g.ring_start[k], g.ring_start[k + 1]
     pts = g.ring_points
     free = [i for i in range(lo, hi) if g.ring_free[i]]
-    goals = [t for t in free if zk.clear(pts[t, 0], pts[t, 1], e[0], e[1], c, g.edges, g.zone_start)]
+    goals = [t for t in free if sk.clear(pts[t, 0], pts[t, 1], e[0], e[1], c, g.edges, g.zone_start)]
     if not goals:
         j = pk.nearest_visible(g, k, e[0], e[1])
         goals = [j if j >= 0 else min(free, key=lambda t: np.hypot(*(pts[t] - e)))]
