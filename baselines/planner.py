@@ -303,4 +303,6 @@ def _geometry(space: FreeSpace, rings: Sequence[_Ring]) -> PlanGeometry:
         np.r_[0, np.cumsum(ring_sizes)].astype(np.int64),
         np.array([r.length for r in rings], dtype=float),
         np.array([r.closed for r in rings], dtype=bool),
+        np.array([-1.0, np.nan, np.nan, 0.0]),
+        np.zeros(max(ring_sizes, default=0), dtype=bool),
     )  # fmt: skip

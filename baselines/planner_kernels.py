@@ -16,7 +16,10 @@ What stays in Python, signalled by the status :func:`plan` returns:
 
 Geometry (:class:`PlanGeometry`, built once per planner): the zones' edge table, their boundary samples, and each
 zone's ring ``E_Z`` as points with their arc length, whether each is free (keeps the clearance from every zone),
-the run of free points holding it, the perimeter and whether every point is free.
+the run of free points holding it, the perimeter and whether every point is free; and one memo, the ring points
+with a clear segment to the last evader asked about (the pursuers of a world chase the same one), keyed by the exact
+bits of the ring and point, so that an answer never depends on whether it was remembered.  A geometry is not to be
+shared between threads.
 """
 
 from __future__ import annotations
@@ -57,6 +60,8 @@ class PlanGeometry(NamedTuple):
     ring_start: np.ndarray
     ring_length: np.ndarray
     ring_closed: np.ndarray
+    goal_key: np.ndarray  # (4,): ring, e_x, e_y, found of the goals in goal_mask (a memo: the pursuers of a step
+    goal_mask: np.ndarray  # share the evader); (max ring size,) bool
 
 
 class PlanParameters(NamedTuple):
@@ -159,8 +164,12 @@ def route(g, k, px, py, ex, ey, clearance):  # pragma: no cover - compiled
     points are tried in the order of that cost (of equal costs the lower index first) and the first with a clear
     segment from ``p`` wins, so only a few clearance tests are made."""
     lo, hi = g.ring_start[k], g.ring_start[k + 1]
-    goal = np.empty(hi - lo, dtype=np.bool_)
-    if not _goals(g, k, ex, ey, clearance, goal):
+    goal = g.goal_mask[: hi - lo]
+    key = g.goal_key
+    if not (key[0] == k and key[1] == ex and key[2] == ey):  # the same ring and evader: the goals are those computed
+        key[0], key[1], key[2] = k, ex, ey
+        key[3] = 1.0 if _goals(g, k, ex, ey, clearance, goal) else 0.0
+    if key[3] == 0.0:
         return -1
     h = np.empty(hi - lo)
     _goal_costs(g, k, goal, ex, ey, h)

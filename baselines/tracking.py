@@ -272,7 +272,9 @@ class SafeTracker(Tracker):
                 certified, self.keep_ellipse, self._use_library, self.state, self._library, 1e-7,
                 step.u, step.dummy, step.alpha, step.source, step.events,
             )  # fmt: skip
-            pending = np.flatnonzero(step.events[:, 0] != EVENT_NONE)
+            done = step.events[:, 0] == EVENT_NONE
+            cursor[done] = n  # nothing left in these worlds: the next pass skips them
+            pending = np.flatnonzero(~done)
             if not len(pending):
                 break
             for w in pending:

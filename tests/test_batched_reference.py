@@ -40,6 +40,11 @@ def _run_side_by_side(policy: str, scenario: str, evader: str, worlds: int, step
             np.testing.assert_array_equal(together[w], _observation_array(single, names))
             observations[w], *_ = env.step(single)
             hidden += not env.unwrapped.sim.evader_visible[0]
+            tracker, single_tracker = batch.tracker, alone[w].tracker
+            assert tracker.fallback_counts(w) == single_tracker.fallbacks
+            assert tracker.world_solves[w] == single_tracker.solves
+            assert tracker.world_library_hits[w] == single_tracker.library_hits
+            assert tracker.world_reused[w] == single_tracker.reused
             if not env.agents:  # the episode ended: the next seed, in both controllers
                 seeds[w] += 1
                 observations[w] = env.reset(seed=seeds[w])[0]
