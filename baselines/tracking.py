@@ -5,14 +5,17 @@ strategy, its coverage variants and the learned "waypoint" pursuers all use it, 
 
 Re-solving (``resolve=``): ``"every_step"`` solves the RMPC at every step, as the paper does.
 ``"certified"`` keeps a pursuer's last solution while its certificate still holds for the new state and safety
-ellipse and re-solves only when it fails.  The check (``RobustMPC.rescaled``, numpy alone, no solve) uses
-that Theorem 1's LMIs are homogeneous in ``(Q, G, gamma)``: the same gain is certified on every scaled ellipsoid
-``E(alpha Q)``, so the solution is rescaled to the smallest one holding the new deviation and kept if the input
-limits and Proposition 2's output condition (at every model of the box) still hold there.  Before solving it also
-tries the team's ``pool_size`` most recent feasible solutions the same way (all pursuers share the nominal model and
-its box, so one pursuer's solution is as good for another).  The guarantee is the same: the gain in use is always
-certified for the current state, ellipse and every model in the set.  ``reused`` counts the steps a pursuer took a
-pooled solution other than its own last one.
+ellipse and re-solves only when it fails.  The check (``RobustMPC.rescaled``'s, run compiled by
+``certified_search.smallest_certified``; no solve) uses that Theorem 1's LMIs are homogeneous in ``(Q, G, gamma)``:
+the same gain is certified on every scaled ellipsoid ``E(alpha Q)``, so the solution is rescaled to the smallest one
+holding the new deviation and kept if the input limits and Proposition 2's output condition (at every model of the
+box) still hold there.  Before solving it also tries the team's ``pool_size`` most recent feasible solutions the
+same way (all pursuers share the nominal model and its box, so one pursuer's solution is as good for another), then
+the library.  The guarantee is the same: the gain in use is always certified for the current state, ellipse and
+every model in the set.  ``reused`` counts the steps a pursuer took a pooled solution other than its own last one.
+
+The step runs compiled over every world (``tracking_kernels.track_worlds``; ``docs/design.md``, "Compiled step over
+many worlds"); the solves and fallbacks below are the Python part.
 
 Fallbacks, counted per episode in ``fallbacks`` (by kind) and never NaN:
 
