@@ -17,6 +17,7 @@ from .nominal_mpc import NominalMPCPursuers
 from .reference import (
     ReferencePursuers,
     entry_hover,
+    reference_goal,
     reference_literal,
     reference_lloyd,
     reference_minimax,
@@ -31,6 +32,7 @@ PURSUER_POLICIES: dict[str, Callable[..., Any]] = {
     "reference_literal": reference_literal,
     "reference_minimax": reference_minimax,
     "reference_lloyd": reference_lloyd,
+    "reference_goal": reference_goal,
     "nominal_mpc": NominalMPCPursuers,
     "greedy": GreedyPursuers,
     "entry_hover": entry_hover,

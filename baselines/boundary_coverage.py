@@ -7,7 +7,8 @@ rules place the pursuers on a closed curve (the waiting ring: the zone dilated b
 those points:
 
 * :func:`boundary_lloyd`: Lloyd's iteration (Algorithm 2) in arc length along the ring, on the uniform density over
-  the reachable part of the ring (Remark 1 with the density of the emergence point): the mean-square cost.
+  the reachable part of the ring (Remark 1 with the density of the emergence point), or on weighted samples (the
+  goal rule's density): the mean-square cost.
 * :func:`boundary_minimax`: the circumcentre law of Cortes and Bullo (2005): the largest distance from the
   reachable exits to their nearest pursuer, the worst case an evader that picks where it comes out can force.
   :class:`ExitCover` is the same law for one zone with the spot-to-exit distances computed once, and its
@@ -78,17 +79,23 @@ def _nearest_ring_point(ring: shapely.LinearRing, centre: np.ndarray) -> tuple[n
 
 
 def boundary_lloyd(
-    ring: shapely.LinearRing, arcs: np.ndarray, generators: np.ndarray, max_iter: int = 100, tol: float = 1e-4
+    ring: shapely.LinearRing,
+    arcs: np.ndarray,
+    generators: np.ndarray,
+    max_iter: int = 100,
+    tol: float = 1e-4,
+    weights: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Lloyd's iteration (Algorithm 2) on a closed curve: the density is equally weighted samples at arc positions
-    ``arcs``, the generators live on ``ring`` and distance is arc length along it (the distance a pursuer on the
-    ring travels).
+    """Lloyd's iteration (Algorithm 2) on a closed curve: the density is samples at arc positions ``arcs`` (equally
+    weighted, or with ``weights``), the generators live on ``ring`` and distance is arc length along it (the
+    distance a pursuer on the ring travels).
 
     Everything happens in the arc-length coordinate ``s in [0, L)`` of the ring, circularly.  Each step assigns
-    every sample to its nearest generator and moves the generator to its cell's mean (the minimiser of the summed
-    squared arc distances), so the cost never increases; on a single arc the fixed point is the even partition,
-    and on the whole ring any evenly spaced placement.  A generator whose cell is empty (coincident starts, e.g.
-    pursuers that were chasing together) is moved to the sample farthest from every generator.
+    every sample to its nearest generator and moves the generator to its cell's (weighted) mean (the minimiser of
+    the summed weighted squared arc distances), so the cost never increases; with equal weights, on a single arc
+    the fixed point is the even partition, and on the whole ring any evenly spaced placement.  A generator whose
+    cell is empty (coincident starts, e.g. pursuers that were chasing together) is moved to the sample farthest
+    from every generator.
 
     :param ring: the closed curve the generators are held on, e.g. the boundary of the zone dilated by the
         planner's clearance (Proposition 1: the nearest points a pursuer may hold).
@@ -96,6 +103,7 @@ def boundary_lloyd(
     :param generators: starting positions, shape (n, 2) (located on the ring by their nearest ring point).
     :param max_iter: maximum number of steps (>= 1).
     :param tol: convergence tolerance on the largest move, metres (> 0).
+    :param weights: each sample's density, shape (m,), finite and > 0 (None: equal weights, the uniform density).
     :returns: ``(targets, labels)``: final positions on the ring, shape (n, 2), and each sample's generator (m,).
     """
     s_samples = np.asarray(arcs, dtype=float)
@@ -103,6 +111,7 @@ def boundary_lloyd(
         raise ValueError(f"arcs must have shape (m,) with m >= 1, got {s_samples.shape}")
     if not np.all(np.isfinite(s_samples)):
         raise ValueError("arcs must be finite")
+    w = None if weights is None else _sample_weights(weights, len(s_samples))
     g = shapely.line_locate_point(ring, shapely.points(checks.points("generators", generators, single=False)))
     steps = checks.integer("max_iter", max_iter, low=1)
     tol = checks.number("tol", tol, low=0.0, low_open=True)
@@ -116,7 +125,7 @@ def boundary_lloyd(
         d = offsets(g)
         labels = np.argmin(np.abs(d), axis=1)
         counts = np.bincount(labels, minlength=n)
-        shift = np.bincount(labels, weights=d[np.arange(len(labels)), labels], minlength=n) / np.maximum(counts, 1)
+        shift = _cell_means(labels, d[np.arange(len(labels)), labels], counts, w)
         nxt = (g + shift) % length
         empty = np.flatnonzero(counts == 0)
         for k in empty:  # one at a time, so two empty generators do not restart at the same sample
@@ -128,6 +137,24 @@ def boundary_lloyd(
             break
     labels = np.argmin(np.abs(offsets(g)), axis=1)
     return shapely.get_coordinates(shapely.line_interpolate_point(ring, g)), labels
+
+
+def _sample_weights(weights: np.ndarray, m: int) -> np.ndarray:
+    """:func:`boundary_lloyd`'s ``weights`` checked: shape (m,), finite and > 0."""
+    w = np.asarray(weights, dtype=float)
+    if w.shape != (m,) or not np.all(np.isfinite(w)) or not np.all(w > 0):
+        raise ValueError(f"weights must be finite and > 0 with the shape of arcs ({m},), got shape {w.shape}")
+    return w
+
+
+def _cell_means(labels: np.ndarray, offsets: np.ndarray, counts: np.ndarray, w: np.ndarray | None) -> np.ndarray:
+    """Each generator's move to its cell's mean: the mean of its samples' ``offsets`` (weighted by ``w``, if
+    given); 0 for an empty cell."""
+    n = len(counts)
+    if w is None:
+        return np.bincount(labels, weights=offsets, minlength=n) / np.maximum(counts, 1)
+    mass = np.bincount(labels, weights=w, minlength=n)
+    return np.bincount(labels, weights=w * offsets, minlength=n) / np.where(counts > 0, mass, 1.0)
 
 
 def boundary_minimax(

@@ -15,6 +15,8 @@ The rules, by their names in :data:`COVERAGE_RULES` (``ReferencePursuers(spec, c
   largest distance from the reachable exit points ``dZ_j ∩ R_j`` to the nearest pursuer.
 * ``"boundary"`` (:class:`BoundaryLloydCoverage`): Lloyd's iteration in arc length along the waiting ring over the
   ring's points next to the reachable exits.
+* ``"goal"`` (:class:`GoalCoverage`, ``reference_goal``): the same iteration with each of those points weighted by
+  how soon the evader reaches a goal from its exit (a scenario's ``evader_goals``); ``"boundary"`` without goals.
 * ``"entry_hover"`` (:class:`EntryHover`): every pursuer at the ring point nearest the entry.
 * ``"uniform_perimeter"`` (:class:`UniformPerimeter`): an even spread along the ring from the point nearest the
   entry.
@@ -36,6 +38,7 @@ from shapely.geometry import LinearRing, Polygon
 from shapely.geometry.base import BaseGeometry
 
 from pursuit_env import checks
+from pursuit_env.scenario import Scenario, is_disc
 
 from .area_coverage import assign_targets, centroidal_voronoi, project_to_boundary
 from .boundary_coverage import ExitCover, boundary_lloyd, emergence_points
@@ -46,15 +49,18 @@ __all__ = [
     "BoundaryLloydCoverage",
     "CoverageRule",
     "EntryHover",
+    "GoalCoverage",
     "Hiding",
     "MinimaxCoverage",
     "UniformPerimeter",
     "WaitingRings",
+    "exit_weights",
+    "goal_times",
     "make_coverage_rule",
 ]
 
 #: The names :func:`make_coverage_rule` builds (see the module docstring).
-COVERAGE_RULES = ("minimax", "boundary", "area", "entry_hover", "uniform_perimeter")
+COVERAGE_RULES = ("minimax", "boundary", "goal", "area", "entry_hover", "uniform_perimeter")
 
 
 @dataclass(frozen=True)
@@ -220,13 +226,108 @@ class BoundaryLloydCoverage(_LloydRule):
 
     name = "boundary"
 
+    def weights(self, zone_index: int, arcs: np.ndarray) -> np.ndarray | None:
+        """The density on the ring points at arc positions ``arcs`` (m,) around zone ``zone_index``: None, equal
+        weights."""
+        return None
+
     def targets(self, positions: np.ndarray, hiding: Hiding) -> tuple[np.ndarray, dict[str, Any]]:
         ring = self.waiting.rings[hiding.zone_index]
         samples, arcs = emergence_points(ring, hiding.entry, hiding.radius + self.waiting.margin)
-        spots, _ = boundary_lloyd(ring, arcs, self._start(positions), max_iter=self.lloyd_iterations, tol=self.lloyd_tol)
+        weights = self.weights(hiding.zone_index, arcs)
+        spots, _ = boundary_lloyd(
+            ring, arcs, self._start(positions), max_iter=self.lloyd_iterations, tol=self.lloyd_tol, weights=weights
+        )
         self.generators = spots
         ordered = spots[assign_targets(positions, spots)]
         return ordered, {"cells": [], "centroids": ordered, "samples": samples}
+
+
+class GoalCoverage(BoundaryLloydCoverage):
+    """The boundary rule with a density that knows the goals: each ring point next to a reachable exit is weighted
+    by :func:`exit_weights` of the evader's time from that exit (the zone-boundary point nearest the ring point) to
+    the nearest goal, :func:`goal_times`.  Remark 1 allows any density on what is covered; this one puts the
+    pursuers where an escape would be fastest.
+
+    The weight is ``1 / t_goal^2``.  A pursuer that waits ``d`` metres (of ring) from where the evader comes out has
+    about ``t_goal`` to reach it before it reaches the goal, so what counts is ``d / t_goal``, the speed it would
+    need; the weighted cost ``sum w d^2`` sums the square of that speed over the exits, and Lloyd's iteration lowers
+    it.  It is scale-free: only the weights' ratios move the spots, so the evader's speed cancels and there is no
+    time constant to choose (``exp(-t_goal / tau)`` would need a ``tau``).
+
+    The weights are tabulated once per zone, every ``spacing`` metres of ring, and read by linear interpolation in
+    arc length.  Without goals (or with ``scenario=None``) the weights are None and the rule is
+    :class:`BoundaryLloydCoverage`, bit for bit: ``reference_goal`` is then ``reference_lloyd``.
+
+    :param waiting: the zones' waiting rings.
+    :param scenario: the world whose ``evader_goals``, ``evader_speed`` and ``dt`` the weights use (a controller
+        passes its ``TeamSpec``'s scenario; the goals are part of the map the pursuers know), or None: no goals.
+    :param lloyd_iterations: cap on Lloyd iterations per step (>= 1).
+    :param lloyd_tol: Lloyd convergence tolerance, metres (> 0).
+    :param spacing: arc length between the tabulated weights, metres (> 0).
+    """
+
+    name = "goal"
+
+    def __init__(
+        self,
+        waiting: WaitingRings,
+        scenario: Scenario | None,
+        lloyd_iterations: int = 50,
+        lloyd_tol: float = 1e-3,
+        spacing: float = 0.02,
+    ) -> None:
+        if scenario is not None and not isinstance(scenario, Scenario):
+            raise ValueError(f"scenario must be a Scenario or None, got {type(scenario).__name__}")
+        spacing = checks.number("spacing", spacing, low=0.0, low_open=True)
+        super().__init__(waiting, lloyd_iterations, lloyd_tol)
+        self.scenario = scenario if scenario is not None and scenario.evader_goals else None
+        self.tables = [] if self.scenario is None else [self._table(k, spacing) for k in range(len(waiting.rings))]
+
+    def _table(self, zone_index: int, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(arcs, weights)`` every ``spacing`` metres along the zone's ring: ``exit_weights`` of the time to a
+        goal from each ring point's exit (its nearest point of ``dZ_j``)."""
+        ring, boundary = self.waiting.rings[zone_index], self.waiting.zones[zone_index].exterior
+        count = max(int(np.ceil(ring.length / spacing)), 3)
+        arcs = np.arange(count) * (ring.length / count)
+        points = shapely.line_interpolate_point(ring, arcs)
+        exits = shapely.line_interpolate_point(boundary, shapely.line_locate_point(boundary, points))
+        return arcs, exit_weights(goal_times(shapely.get_coordinates(exits), self.scenario), self.scenario.dt)
+
+    def weights(self, zone_index: int, arcs: np.ndarray) -> np.ndarray | None:
+        """The tabulated weights at ``arcs``, linearly interpolated around the ring; None without goals."""
+        if self.scenario is None:
+            return None
+        table_arcs, table_weights = self.tables[zone_index]
+        return np.interp(arcs, table_arcs, table_weights, period=self.waiting.rings[zone_index].length)
+
+
+def goal_times(points: np.ndarray, scenario: Scenario) -> np.ndarray:
+    """The evader's time from each point (m, 2) to the nearest of ``scenario.evader_goals``, seconds, shape (m,):
+    the straight-line distance to it (exact for a disc, 0 inside a goal) over ``scenario.evader_speed``.
+
+    The straight line, not a route around the zones: the zones bar the pursuers, not the evader, so the segment is
+    the evader's shortest way (and part of it may be hidden).  With no goals every time is infinite."""
+    p = checks.points("points", points, single=False)
+    distance = np.full(len(p), np.inf)
+    for goal, region in zip(scenario.evader_goals, scenario.goal_regions, strict=True):
+        if is_disc(goal):
+            gap = np.maximum(np.hypot(p[:, 0] - goal[0], p[:, 1] - goal[1]) - goal[2], 0.0)
+        else:
+            gap = shapely.distance(region, shapely.points(p))
+        distance = np.minimum(distance, gap)
+    return distance / scenario.evader_speed
+
+
+def exit_weights(times: np.ndarray, dt: float) -> np.ndarray:
+    """The goal rule's density, ``1 / max(t, dt)^2`` per time to a goal ``t`` (seconds, shape (m,)): see
+    :class:`GoalCoverage` for why.  A time is floored at one step ``dt`` (> 0), since no escape comes sooner than
+    the next step, which keeps every weight finite."""
+    step = checks.number("dt", dt, low=0.0, low_open=True)
+    t = np.asarray(times, dtype=float)
+    if t.ndim != 1 or np.isnan(t).any() or (t < 0).any():
+        raise ValueError(f"times must have shape (m,) with values >= 0, got shape {t.shape}")
+    return 1.0 / np.maximum(t, step) ** 2
 
 
 class EntryHover(CoverageRule):
@@ -267,15 +368,23 @@ class UniformPerimeter(CoverageRule):
 
 
 def make_coverage_rule(
-    name: str, waiting: WaitingRings, n_pursuers: int, lloyd_iterations: int = 50, lloyd_tol: float = 1e-3
+    name: str,
+    waiting: WaitingRings,
+    n_pursuers: int,
+    lloyd_iterations: int = 50,
+    lloyd_tol: float = 1e-3,
+    scenario: Scenario | None = None,
 ) -> CoverageRule:
     """The rule called ``name`` (one of :data:`COVERAGE_RULES`) for ``n_pursuers`` pursuers around ``waiting``;
-    ``lloyd_iterations`` and ``lloyd_tol`` go to the rules that run Lloyd's iteration ("area", "boundary")."""
+    ``lloyd_iterations`` and ``lloyd_tol`` go to the rules that run Lloyd's iteration ("area", "boundary", "goal"),
+    ``scenario`` (its goals; None: none) to the only rule that reads it, "goal"."""
     name = checks.choice("coverage", name, COVERAGE_RULES)
     if name == "area":
         return AreaCoverage(waiting, lloyd_iterations, lloyd_tol)
     if name == "boundary":
         return BoundaryLloydCoverage(waiting, lloyd_iterations, lloyd_tol)
+    if name == "goal":
+        return GoalCoverage(waiting, scenario, lloyd_iterations, lloyd_tol)
     if name == "minimax":
         return MinimaxCoverage(waiting, n_pursuers)
     if name == "entry_hover":

@@ -23,8 +23,9 @@ ring and the input-limit LMI.  Each is a keyword; :data:`LITERAL` sets every one
 (``reference_literal``).  ``docs/paper-map.md`` lists them with their measured effect.
 
 The registered variants (``baselines.PURSUER_POLICIES``), each a ``ReferencePursuers``: :func:`reference_literal`,
-:func:`reference_minimax` (the worst-case exit rule, ours), :func:`reference_lloyd`, :func:`entry_hover` and
-:func:`uniform_perimeter`.
+:func:`reference_minimax` (the worst-case exit rule, ours), :func:`reference_lloyd`, :func:`reference_goal` (Lloyd
+along the ring with the exits weighted by their time to a goal), :func:`entry_hover` and :func:`uniform_perimeter`.
+The plain reference is the paper's and uses no goals; only the goal rule reads them (from the spec's scenario).
 """
 
 from __future__ import annotations
@@ -48,14 +49,12 @@ class ReferencePursuers:
 
     :param spec: the team's :class:`~pursuit_env.team.TeamSpec` (or anything ``TeamSpec.of`` takes: a scenario,
         its name, an env): map, altitudes, limits, agent names, observation layout, nominal model and interval set.
-    :param spec: the team's :class:`~pursuit_env.team.TeamSpec` (or anything ``TeamSpec.of`` takes: a scenario,
-        its name, an env): map, altitudes, limits, agent names, observation layout, nominal model and interval set.
 
     One keyword per deviation from the paper (the paper's setting in :data:`LITERAL`):
 
     :param coverage: the coverage rule: a name in ``baselines.coverage_rules.COVERAGE_RULES`` (default ``"area"``,
-        the paper's), built around the zones' waiting rings, or a :class:`~baselines.coverage_rules.CoverageRule`
-        (used as given; it then belongs to this controller).
+        the paper's), built around the zones' waiting rings (``"goal"`` with the spec's scenario, for its goals),
+        or a :class:`~baselines.coverage_rules.CoverageRule` (used as given; it then belongs to this controller).
     :param lead: seconds ahead the reachable set is taken (>= 0; default 0, the paper's ``R_j(t)``).
     :param resolve: ``"certified"`` (default: keep a solution while its certificate holds, re-solve when it fails)
         or ``"every_step"`` (the paper: a solve every step, no pool or library).
@@ -129,7 +128,7 @@ class ReferencePursuers:
                 waiting = WaitingRings.around(self.zones, self.planner.clearance)
             else:
                 waiting = WaitingRings.on_boundaries(self.zones)
-            coverage = make_coverage_rule(coverage, waiting, spec.n_pursuers, lloyd_iterations, lloyd_tol)
+            coverage = make_coverage_rule(coverage, waiting, spec.n_pursuers, lloyd_iterations, lloyd_tol, scenario=s)
         self.coverage: CoverageRule = coverage
         # how far the evader can be from the zone it entered when last seen: two of its steps and the observation noise
         self.reach = 2 * s.evader_speed * s.dt + 3 * s.observation_noise + 1e-9
@@ -239,6 +238,13 @@ def reference_lloyd(spec: Any, **kwargs: Any) -> ReferencePursuers:
     """The reference with Lloyd's iteration along the waiting ring over the exits reachable 2 s ahead
     (``coverage="boundary"``, ``lead=2``)."""
     return ReferencePursuers(spec, **{"coverage": "boundary", "lead": 2.0, **kwargs})
+
+
+def reference_goal(spec: Any, **kwargs: Any) -> ReferencePursuers:
+    """The reference with Lloyd's iteration along the waiting ring over the exits reachable 2 s ahead, each weighted
+    by the evader's time from it to a goal (``coverage="goal"``, ``lead=2``; ours); ``reference_lloyd`` on a map
+    without goals."""
+    return ReferencePursuers(spec, **{"coverage": "goal", "lead": 2.0, **kwargs})
 
 
 def entry_hover(spec: Any, **kwargs: Any) -> ReferencePursuers:
