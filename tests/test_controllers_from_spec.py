@@ -1,8 +1,9 @@
 """Pursuer controllers are built from a TeamSpec alone and act on observations only.
 
-Each registered controller is built from ``TeamSpec.from_scenario`` with no env in existence, then flown in an env
-it has never seen; nothing it holds can reach a simulator or an env (checked on its whole object graph), and its
-actions are bit-identical to those of the same controller built from the env.
+Each registered controller (on ``paper``, and ``reference_goal`` also on ``paper_escape``, whose goals its rule
+reads) is built from ``TeamSpec.from_scenario`` with no env in existence, then flown in an env it has never seen;
+nothing it holds can reach a simulator or an env (checked on its whole object graph), and its actions are
+bit-identical to those of the same controller built from the env.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from pursuit_env.simulator import Simulation
 from pursuit_env.team import TeamSpec
 
 NAMES = sorted(baselines.PURSUER_POLICIES)
+CASES = [(name, "paper") for name in NAMES] + [("reference_goal", "paper_escape")]  # the goal rule with goals
 
 
 def _reachable(root: object, kinds: tuple[type, ...]) -> list[str]:
@@ -41,13 +43,13 @@ def test_reachability_check_finds_an_env():
     assert _reachable(holder, (PursuitEvasionEnv, Simulation)) == ["PursuitEvasionEnv", "Simulation"]
 
 
-@pytest.mark.parametrize("name", NAMES)
-def test_controller_from_a_spec_flies_like_one_from_the_env(name):
-    spec = TeamSpec.from_scenario(pursuit_env.load_scenario("paper", uncertainty="worst"))
+@pytest.mark.parametrize(("name", "scenario"), CASES)
+def test_controller_from_a_spec_flies_like_one_from_the_env(name, scenario):
+    spec = TeamSpec.from_scenario(pursuit_env.load_scenario(scenario, uncertainty="worst"))
     controller = baselines.make_pursuer_policy(name, spec)
     assert _reachable(controller, (PursuitEvasionEnv, Simulation)) == []
 
-    env = pursuit_env.parallel_env("paper", evader_policy="hide", uncertainty="worst")
+    env = pursuit_env.parallel_env(scenario, evader_policy="hide", uncertainty="worst")
     twin = baselines.make_pursuer_policy(name, env)
     steps = 0
     for c in (controller, twin):

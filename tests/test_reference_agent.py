@@ -13,6 +13,7 @@ from baselines.coverage_rules import (
     BoundaryLloydCoverage,
     CoverageRule,
     EntryHover,
+    GoalCoverage,
     Hiding,
     MinimaxCoverage,
     UniformPerimeter,
@@ -37,7 +38,9 @@ def _episode(env, controller, seed, steps):
     return violations, np.array(actions_seen)
 
 
-@pytest.mark.parametrize("name", ["reference", "reference_minimax", "reference_lloyd", "entry_hover", "uniform_perimeter"])
+@pytest.mark.parametrize(
+    "name", ["reference", "reference_minimax", "reference_lloyd", "reference_goal", "entry_hover", "uniform_perimeter"]
+)
 def test_coverage_variants_stay_out_of_zones_while_the_evader_hides(name):
     env = pursuit_env.parallel_env("paper", evader_policy="hide", uncertainty="worst")
     controller = baselines.make_pursuer_policy(name, TeamSpec.from_scenario(env.unwrapped.scenario))  # no env inside
@@ -216,7 +219,7 @@ def test_bad_arguments():
         ReferencePursuers(env, max_backoffs=-1)
     with pytest.raises(ValueError, match="pursuer policy must be one of"):
         baselines.make_pursuer_policy("telepathic", env)
-    rules = r"\['minimax', 'boundary', 'area', 'entry_hover', 'uniform_perimeter'\]"
+    rules = r"\['minimax', 'boundary', 'goal', 'area', 'entry_hover', 'uniform_perimeter'\]"
     with pytest.raises(ValueError, match=rf"coverage must be one of {rules}, got 'volume'"):
         ReferencePursuers(env, coverage="volume")
     with pytest.raises(ValueError, match="lead must be"):
@@ -236,6 +239,7 @@ VARIANTS = {  # registered name -> (rule class, lead)
     "reference_literal": (AreaCoverage, 0.0),
     "reference_minimax": (MinimaxCoverage, 2.0),
     "reference_lloyd": (BoundaryLloydCoverage, 2.0),
+    "reference_goal": (GoalCoverage, 2.0),
     "entry_hover": (EntryHover, 2.0),
     "uniform_perimeter": (UniformPerimeter, 2.0),
     "nominal_mpc": (AreaCoverage, 0.0),

@@ -2,7 +2,8 @@
 
 The reference on every built-in scenario, against the scripted ``hide`` and ``waypoints`` evaders (on the scenarios with
 goals, against the goal-seeking ``dash`` or ``hide_dash``), and its variants
-(``reference_literal`` on ``paper`` only, 100 steps: it solves at every step) against ``hide``; 200 steps each from seed 11
+(``reference_literal`` on ``paper`` only, 100 steps: it solves at every step; ``reference_goal`` on ``paper_escape``,
+where its rule has goals to weight by) against ``hide``; 200 steps each from seed 11
 (an episode that ends sooner is followed by the next seed's), with worst-case models.  The hash covers the exact
 bytes of every action returned.  When a change is *meant* to change the behaviour, the new hash is written here in
 that change's commit, with the reason in its message.
@@ -41,6 +42,7 @@ VARIANTS = {
     ("reference_minimax", "two_zones"): "8181aefe5b49986ad491371f14789db186fc33b2284fc6007c9ebc4aedb674e9",
     ("reference_lloyd", "paper"): "a7c44fdf4a9b26a62dfa178802b3223b3384e3559e8e748a0a3b9c747ae93663",
     ("reference_lloyd", "two_zones"): "f663cc04c68cdb0470abb59bc40ef74502f822679662430eaadf4b142543533a",
+    ("reference_goal", "paper_escape"): "121d2b465f467307ea6bdb02679232b9950dd2fae7ed724648d7ac182d6ba43b",
     ("entry_hover", "paper"): "881812fa99d681c4078f5fafd471d4125bf06cfa237098ef72ebeb3a74ba2c28",
     ("entry_hover", "two_zones"): "503fa6ef4c2449e0fc2336dabd96e1541bbac6385cd5c5b0b25cc8acdff29610",
     ("uniform_perimeter", "paper"): "1a961a0e6e8783c2f457452d4686ffd22714543cca332167206d9cbd8c916697",
