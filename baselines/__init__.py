@@ -42,7 +42,15 @@ PURSUER_POLICIES: dict[str, Callable[..., Any]] = {
 
 #: The policies that step many worlds at once (``n_worlds=``, ``act_worlds``): the reference and its variants.
 BATCHED_POLICIES: frozenset[str] = frozenset(
-    {"reference", "reference_literal", "reference_minimax", "reference_lloyd", "entry_hover", "uniform_perimeter"}
+    {
+        "reference",
+        "reference_literal",
+        "reference_minimax",
+        "reference_lloyd",
+        "reference_goal",
+        "entry_hover",
+        "uniform_perimeter",
+    }
 )
 
 

@@ -60,9 +60,17 @@ def test_batched_reference_acts_as_each_world_alone(scenario):
         assert hidden > 0  # the coverage stage ran too
 
 
-@pytest.mark.parametrize("policy", ["reference_minimax", "uniform_perimeter", "reference_literal"])
-def test_batched_variants_act_as_each_world_alone(policy):
-    _run_side_by_side(policy, "paper", "hide", worlds=2, steps=25 if policy == "reference_literal" else STEPS)
+@pytest.mark.parametrize(
+    ("policy", "scenario", "evader"),
+    [
+        ("reference_minimax", "paper", "hide"),
+        ("uniform_perimeter", "paper", "hide"),
+        ("reference_literal", "paper", "hide"),
+        ("reference_goal", "paper_escape", "hide_dash"),
+    ],
+)
+def test_batched_variants_act_as_each_world_alone(policy, scenario, evader):
+    _run_side_by_side(policy, scenario, evader, worlds=2, steps=25 if policy == "reference_literal" else STEPS)
 
 
 def test_evader_vec_env_steps_the_reference_batched():
