@@ -30,8 +30,9 @@ RECORDING_RULE: dict[str, Any] = {"coverage": "minimax", "lead": 2.0}
 
 #: Episodes recorded by :func:`build`, in order: (scenario, evader, first seed, episodes, steps per episode).  Seeds
 #: from 900000 on are used by nothing else (tests and benchmarks use small seeds and 1000-1049, 10000-10019).  The
-#: short episodes at the end record the starts (pursuers at rest, the dummy evader up to ``r_max`` away), which
-#: every training episode begins with.
+#: short episodes after the long ones record the starts (pursuers at rest, the dummy evader up to ``r_max`` away)
+#: and the first steps, which every training episode begins with and where an untrained evader's jitter makes most
+#: of the solves.
 BUILD_EPISODES: tuple[tuple[str, str, int, int, int], ...] = (
     ("paper", "jitter", 900000, 40, 400),
     ("paper", "random", 900100, 6, 400),
@@ -44,6 +45,15 @@ BUILD_EPISODES: tuple[tuple[str, str, int, int, int], ...] = (
     ("paper", "jitter", 902000, 1000, 3),
     ("urban", "jitter", 901000, 60, 3),
     ("open", "jitter", 901100, 60, 3),
+    # the first 20 steps of many more episodes (where most of training's solves were), in groups so that each adds
+    # only what the groups before it left uncovered, then longer early phases and the other maps' starts
+    *(("paper", "jitter", 903000 + 1000 * g, 400, 20) for g in range(12)),
+    *(("paper", "jitter", 920000 + 1000 * g, 50, 100) for g in range(4)),
+    *(
+        (name, "jitter", 930000 + 10000 * j + 1000 * g, 200, 20)
+        for j, name in enumerate(("urban", "two_zones", "open"))
+        for g in range(2)
+    ),
 )
 
 

@@ -310,7 +310,7 @@ def ellipse_at(samples, n, ex, ey, px, py, prm, Q):  # pragma: no cover - compil
     dpx, dpy = px - ex, py - ey
     if dpx * dpx + dpy * dpy > prm.r_max**2 * (1.0 - prm.eps):
         return 0  # the pursuer beyond r_max sqrt(1 - eps): no Q >= I / r_max^2 holds it
-    status, q = solve_ellipse(d[:m], np.array([dpx, dpy]), prm.r_min, prm.r_max, prm.eps)
+    status, q = _solve_generated(d[:m], np.array([dpx, dpy]), prm)
     if status == INFEASIBLE:
         return 0
     if status == SOLVED:
@@ -318,6 +318,44 @@ def ellipse_at(samples, n, ex, ey, px, py, prm, Q):  # pragma: no cover - compil
         if satisfies(Q[0], Q[1], Q[2], d, m, 0.0, 0.0, dpx, dpy, prm):
             return 1
     return -1
+
+
+SECTORS = 16  # the first constraints of :func:`_solve_generated`: the nearest sample in each of these angle sectors
+ROUNDS = 6  # then at most this many rounds of adding the violated samples, before solving with all of them
+
+
+@compiled()
+def _solve_generated(d, dp, prm):  # pragma: no cover - compiled
+    """(2) for the samples ``d`` (relative to the centre) by constraint generation: solve with the nearest sample of
+    each angle sector, add every sample the answer violates, and again, until it violates none (then the answer of
+    the relaxed problem is feasible for the whole one, so it is its optimum); all samples after ``ROUNDS`` rounds.
+    Most samples are far from binding, so a solve sees a few dozen rows instead of all of them."""
+    m = d.shape[0]
+    chosen = np.zeros(m, dtype=np.bool_)
+    nearest, nearest_r2 = np.full(SECTORS, -1), np.full(SECTORS, np.inf)
+    for i in range(m):
+        sector = min(int((math.atan2(d[i, 1], d[i, 0]) + math.pi) / (2.0 * math.pi) * SECTORS), SECTORS - 1)
+        r2 = d[i, 0] * d[i, 0] + d[i, 1] * d[i, 1]
+        if r2 < nearest_r2[sector]:
+            nearest[sector], nearest_r2[sector] = i, r2
+    for sector in range(SECTORS):
+        if nearest[sector] >= 0:
+            chosen[nearest[sector]] = True
+    bound = 1.0 + prm.eps
+    for _ in range(ROUNDS):
+        status, q = solve_ellipse(d[chosen], dp, prm.r_min, prm.r_max, prm.eps)
+        if status != SOLVED:
+            return status, q
+        added = False
+        for i in range(m):
+            if not chosen[i]:
+                dx, dy = d[i, 0], d[i, 1]
+                if dx * (q[0] * dx + q[1] * dy) + dy * (q[1] * dx + q[2] * dy) < bound:
+                    chosen[i] = True
+                    added = True
+        if not added:
+            return status, q
+    return solve_ellipse(d, dp, prm.r_min, prm.r_max, prm.eps)
 
 
 @compiled(inline="always")

@@ -4,8 +4,8 @@ A feasible RMPC solution enters the arrays once, when it is solved (:func:`solut
 ``Q``, its input usage on ``E(Q)``, Proposition 2's Gram matrices (``RobustModel.output_data``), its gain, the
 identity output rotation and ``gamma``.  The library's solutions enter once per process (:func:`library_arrays`).
 The per-world state (:func:`new_state`) holds each pursuer's kept solution, the team pool (oldest first, the
-newest ``P`` kept) and the last safety ellipses; :func:`reset_worlds` empties some worlds, :func:`pool_insert`
-adds a world's new solve.
+newest ``P`` kept: the team's solves and the library images it took) and the last safety ellipses;
+:func:`reset_worlds` empties some worlds, :func:`remember` keeps a new solve.
 """
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ import numpy as np
 
 from .certificate import RMPCResult, RobustModel
 from .solution_library import SolutionLibrary
-from .tracking_kernels import Library, Solutions, TrackState
+from .tracking_kernels import Library, Solutions, TrackState, pool_insert
 
-__all__ = ["library_arrays", "new_state", "pool_insert", "reset_worlds", "solution_arrays"]
+__all__ = ["library_arrays", "new_state", "remember", "reset_worlds", "solution_arrays"]
 
 
 def _empty(shape: tuple[int, ...], model: RobustModel) -> Solutions:
@@ -69,6 +69,7 @@ def new_state(worlds: int, pursuers: int, pool_size: int, model: RobustModel) ->
         _empty((worlds, pursuers), model), np.zeros((worlds, pursuers), bool), np.full((worlds, pursuers), -1),
         _empty((worlds, pool_size), model), np.zeros(worlds, np.int64), np.full((worlds, pool_size), -1),
         np.zeros((worlds, pursuers, 2, 2)), np.zeros((worlds, pursuers), bool), np.zeros((worlds, pursuers)),
+        np.zeros(worlds, np.int64),
     )  # fmt: skip
 
 
@@ -79,28 +80,13 @@ def reset_worlds(state: TrackState, worlds: np.ndarray) -> None:
     state.pool_count[worlds] = 0
     state.pool_serial[worlds] = -1
     state.has_ellipse[worlds] = False
+    state.next_serial[worlds] = 0
 
 
-def pool_insert(state: TrackState, w: int, arrays: Solutions, serial: int) -> None:
-    """Add a new solve (``arrays``, leading dimension 1) to world ``w``'s pool with ``serial``; the oldest leaves a
-    full pool."""
-    size = state.pool_serial.shape[1]
-    if size == 0:
-        return
-    count = int(state.pool_count[w])
-    if count == size:
-        for field in (*state.pool, state.pool_serial):
-            field[w, :-1] = field[w, 1:].copy()
-        count -= 1
-    for field, value in zip(state.pool, arrays, strict=True):
-        field[w, count] = value[0]
-    state.pool_serial[w, count] = serial
-    state.pool_count[w] = count + 1
-
-
-def keep(state: TrackState, w: int, i: int, arrays: Solutions, serial: int) -> None:
-    """Make ``arrays`` (leading dimension 1) pursuer ``i``'s kept solution in world ``w``."""
+def remember(state: TrackState, w: int, i: int, arrays: Solutions) -> None:
+    """Make a new solve (``arrays``, leading dimension 1) pursuer ``i``'s kept solution in world ``w`` and offer it to
+    the world's pool (``tracking_kernels.pool_insert``)."""
     for field, value in zip(state.kept, arrays, strict=True):
         field[w, i] = value[0]
     state.has_kept[w, i] = True
-    state.kept_serial[w, i] = serial
+    pool_insert(state, w, i)

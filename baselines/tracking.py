@@ -44,7 +44,7 @@ from .common import discrete_lqr, input_limits
 from .planner import Planner, PlanResult
 from .rmpc import RobustMPC, default_weights
 from .solution_library import SolutionLibrary, fingerprint
-from .solution_store import keep, library_arrays, new_state, pool_insert, reset_worlds, solution_arrays, supported
+from .solution_store import library_arrays, new_state, remember, reset_worlds, solution_arrays, supported
 from .tracking_kernels import EVENT_NONE, EVENT_PLAN, TrackState, track_worlds
 
 RESOLVE_MODES = ("every_step", "certified")
@@ -207,7 +207,6 @@ class SafeTracker(Tracker):
             self.world_solves = np.zeros(W, np.int64)
             self.world_reused = np.zeros(W, np.int64)
             self.world_library_hits = np.zeros(W, np.int64)
-            self._serial = np.zeros(W, np.int64)
             self.previous: list[list[RMPCResult | None]] = [[None] * n for _ in range(W)]
             self.world_diagnostics: list[dict[str, Any]] = [{} for _ in range(W)]
             worlds = np.arange(W)
@@ -300,6 +299,7 @@ class SafeTracker(Tracker):
         step.u[w, i], used, solution, step.solved[w, i], seconds = self._control(w, i, states[i], result)
         step.rmpc_seconds[w, i] += seconds
         step.dummy[w, i] = used.target
+        step.used_ellipses[(w, i)] = used.Q  # a back-off's own ellipse, or None when braking
         step.gamma[w, i] = solution.gamma if solution is not None else np.nan
         step.resolved[w, i] = True
         return i + 1, False
@@ -314,7 +314,10 @@ class SafeTracker(Tracker):
         for w in range(self.n_worlds):
             self.world_diagnostics[w] = {
                 "dummy_evaders": step.dummy[w].copy(),
-                "ellipses": [_matrix(self.state, w, i) for i in range(step.u.shape[1])],
+                "ellipses": [
+                    step.used_ellipses[(w, i)] if (w, i) in step.used_ellipses else _matrix(self.state, w, i)
+                    for i in range(step.u.shape[1])
+                ],
                 "gamma": gamma[w],
                 "solved": step.solved[w],
                 "plan_seconds": np.full(step.u.shape[1], per_pursuer),
@@ -377,9 +380,7 @@ class SafeTracker(Tracker):
         if arrays is None:
             self.state.has_kept[w, i] = False
             return
-        self._serial[w] += 1
-        pool_insert(self.state, w, arrays, int(self._serial[w]))
-        keep(self.state, w, i, arrays, int(self._serial[w]))
+        remember(self.state, w, i, arrays)
         self.state.scales[w, i] = 1.0
 
     def solution_in_use(self, i: int, world: int = 0) -> RMPCResult | None:
@@ -410,6 +411,7 @@ class _Step:
         self.resolved = np.zeros((W, n), bool)  # handled in Python (solve, back-off or brake)
         self.gamma = np.full((W, n), np.nan)
         self.rmpc_seconds = np.zeros((W, n))
+        self.used_ellipses: dict[tuple[int, int], np.ndarray | None] = {}  # of the pursuers handled in Python
 
 
 def _triple(Q: np.ndarray | None) -> tuple[float, float, float]:

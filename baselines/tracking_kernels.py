@@ -58,8 +58,8 @@ class Library(NamedTuple):
 class TrackState(NamedTuple):
     """Per-world state of the certified mode: the kept solutions (``kept``, ``has_kept`` (W, n), their pool serial
     ``kept_serial`` (W, n), -1 if not from the pool), the pool (``pool``, ``pool_count`` (W,), ``pool_serial`` (W, P)),
-    the last safety ellipses (``ellipses`` (W, n, 2, 2), ``has_ellipse`` (W, n)) and the scale of each kept solution
-    at the last step (``scales`` (W, n))."""
+    the last safety ellipses (``ellipses`` (W, n, 2, 2), ``has_ellipse`` (W, n)), the scale of each kept solution
+    at the last step (``scales`` (W, n)) and the serial the next pool entry gets (``next_serial`` (W,))."""
 
     kept: Solutions
     has_kept: np.ndarray
@@ -70,6 +70,7 @@ class TrackState(NamedTuple):
     ellipses: np.ndarray
     has_ellipse: np.ndarray
     scales: np.ndarray
+    next_serial: np.ndarray
 
 
 @compiled()
@@ -93,8 +94,14 @@ def _keep_image(lib, k, m, kept, w, i):  # pragma: no cover - compiled
     _product(lib.input_maps[m], s.gains[k], SF)
     _product(SF, lib.mirrors[m], kept.gains[w, i])
     kept.usage[w, i] = s.usage[k]
-    kept.gram[w, i] = s.gram[k]
-    kept.rotations[w, i] = lib.output_maps[m]
+    # the image's output check at E is the original's at R^T E R, that is the original's Gram matrices turned by R
+    # at E itself (the same eigenvalues: W R^T E R and R W R^T E are similar)
+    R = lib.output_maps[m]
+    G = np.empty((2, 2))
+    for v in range(s.gram.shape[1]):
+        _product(R, s.gram[k, v], G)
+        _product_transposed(G, R, kept.gram[w, i, v])
+    kept.rotations[w, i] = np.eye(2)
     kept.gamma[w, i] = s.gamma[k]
 
 
@@ -107,6 +114,38 @@ def _product(a, b, out):  # pragma: no cover - compiled
             for j in range(a.shape[1]):
                 total += a[r, j] * b[j, c]
             out[r, c] = total
+
+
+@compiled(inline="always")
+def _product_transposed(a, b, out):  # pragma: no cover - compiled
+    """``out = a @ b.T`` for small matrices, summed in index order."""
+    for r in range(a.shape[0]):
+        for c in range(b.shape[0]):
+            total = 0.0
+            for j in range(a.shape[1]):
+                total += a[r, j] * b[c, j]
+            out[r, c] = total
+
+
+@compiled()
+def pool_insert(st, w, i):  # pragma: no cover - compiled
+    """Offer pursuer ``i``'s kept solution to world ``w``'s pool (the oldest leaves a full pool) under a new serial,
+    which the kept solution takes too."""
+    size = st.pool_serial.shape[1]
+    if size == 0:
+        return
+    count = st.pool_count[w]
+    pool = st.pool
+    if count == size:
+        for j in range(size - 1):
+            _copy_solution(_world(pool, w), j + 1, pool, w, j)
+            st.pool_serial[w, j] = st.pool_serial[w, j + 1]
+        count -= 1
+    _copy_solution(_world(st.kept, w), i, pool, w, count)
+    st.pool_serial[w, count] = st.next_serial[w]
+    st.kept_serial[w, i] = st.next_serial[w]
+    st.next_serial[w] += 1
+    st.pool_count[w] = count + 1
 
 
 @compiled(inline="always")
@@ -166,7 +205,8 @@ def _search(x, ellipse, st, lib, use_library, w, i, tol):  # pragma: no cover - 
         return -1, np.inf
     K = s.usage.shape[0]
     _keep_image(lib, index % K, index // K, st.kept, w, i)
-    st.has_kept[w, i], st.kept_serial[w, i] = True, -1
+    st.has_kept[w, i] = True
+    pool_insert(st, w, i)  # the team tries it before the library from now on
     return 2, alpha
 
 

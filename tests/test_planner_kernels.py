@@ -84,3 +84,32 @@ def _brute_cost_from(planner: Planner, k: int, s: int, p: np.ndarray, e: np.ndar
         d = min(d, g.ring_length[k] - d) if g.ring_closed[k] else (d if g.ring_piece[s] == g.ring_piece[t] else np.inf)
         best = min(best, d + np.hypot(*(pts[t] - e)))
     return best
+
+
+def test_constraint_generation_finds_the_optimum_of_all_the_samples():
+    """``_solve_generated`` solves (2) on a few samples at a time; its answer is the full problem's optimum (same
+    trace to the solver's accuracy) and satisfies every sample's constraint."""
+    from baselines.ellipse_solver import SOLVED, solve_ellipse
+    from baselines.zone_queries import sample_boundary
+
+    zones = list(pursuit_env.load_scenario("urban").polygons)
+    planner = Planner(zones)
+    prm = planner.parameters
+    rng = np.random.default_rng(8)
+    solved = 0
+    for _ in range(600):
+        e = rng.uniform(-2.5, 2.5, 2)
+        p = e + rng.normal(scale=0.4, size=2)
+        d = sample_boundary(zones, e, prm.sample_radius) - e
+        d = np.ascontiguousarray(d[np.einsum("ij,ij->i", d, d) <= prm.r_max**2 * (1 + prm.eps)])
+        if len(d) < 20:
+            continue
+        full_status, full = solve_ellipse(d, p - e, prm.r_min, prm.r_max, prm.eps)
+        status, q = pk._solve_generated(d, p - e, prm)
+        assert status == full_status
+        if status == SOLVED:
+            solved += 1
+            assert q[0] + q[2] == pytest.approx(full[0] + full[2], rel=1e-7)
+            values = d[:, 0] * (q[0] * d[:, 0] + q[1] * d[:, 1]) + d[:, 1] * (q[1] * d[:, 0] + q[2] * d[:, 1])
+            assert values.min() >= (1 + prm.eps) * (1 - 1e-8)
+    assert solved >= 30

@@ -24,30 +24,30 @@ STEPS = 200
 SEED = 11
 
 EXPECTED = {
-    ("open", "hide"): "88bb2d34a312848cb47edc90e66a21361e3f9fe1108e23beb50df1b5ca610cf8",
-    ("open", "waypoints"): "0ea11fa00383c8f73b25930454c6f85d026f88fd2d9b88224a94665bd67f2ff4",
-    ("paper", "hide"): "15e3c344769e04a23fbaa2d8fbdcb1d1210e564ad6a3c5561912c7f33750a520",
-    ("paper", "waypoints"): "8271b0a6eedeeb86f9caaa84c7d8f1e05d65e3118e754837697d66cbe31fcde6",
-    ("two_zones", "hide"): "5196a0733775df915eb558aa3fc40df9172498e7f91bf31bea5a2746280add1a",
-    ("two_zones", "waypoints"): "8e1cf9159270592f1592ecb2768ad0bef00cfbc57bce24de4d239e49a8e89a24",
-    ("urban", "hide"): "51730b94ab7b58998083404efe4e2e192b41b65fe5f6d614c625dcecfa737c26",
-    ("urban", "waypoints"): "9f8f26d767c0bda09d999a558bfe1f2da467ee54a8353aea72794ed948a5c859",
-    ("paper_escape", "dash"): "42ab1ded9da20aa685e27edb639434036531271a174ee356758cea049a633aef",
-    ("urban_escape", "hide_dash"): "969c1c8e27626f8b1ca7545df4fe96ad8cef0acf923f766a426884cd10b83f8b",
+    ("open", "hide"): "59aab69756e7b1c6efa4818becfc507148a2cd08c8c30b945adc812a7df94e30",
+    ("open", "waypoints"): "5848f8e0fd4a11eb26460404174fdfd6f4c7ca91d5396bc787c01265e31f1233",
+    ("paper", "hide"): "97ecf85fe585c84496b5d899a6e62e7008adbb1e59c143363ca6d6bb9936654f",
+    ("paper", "waypoints"): "c5ba27ef3eca1efc00f379fecc1504893c8b3b75140375b75da32735ff69d082",
+    ("two_zones", "hide"): "bd004c62b368526c65e15b73656d32058f30cbc4b1355c567d1af64c1343ef76",
+    ("two_zones", "waypoints"): "a3d6cc4550e86772a3ef9201a429d55de55f08a441d41d3e0b8e2b190a0d78c9",
+    ("urban", "hide"): "2804846fe4f9f79c595baf8f628b68af71631d15a65a3a2450d13d4e04d31475",
+    ("urban", "waypoints"): "adb4855f85f4e9939e415eb78fd12cbd2b3e833e39ba1970688fd4de435e756b",
+    ("paper_escape", "dash"): "c20b4dd7dffe66a39f3d0e3fdf1c0f2ae6aaf87c30127ea20d293e312e51d401",
+    ("urban_escape", "hide_dash"): "83d47995a823e0f2a766d2a2a42dd7eb3862bc110ac484a39601fec2508cec62",
 }
 
 
 VARIANTS = {
-    ("reference_minimax", "paper"): "2440160972d82d54fcc6cb7c7c69d20db3ffb8ca436af4f8109e0709a770faaa",
-    ("reference_minimax", "two_zones"): "8181aefe5b49986ad491371f14789db186fc33b2284fc6007c9ebc4aedb674e9",
-    ("reference_lloyd", "paper"): "a7c44fdf4a9b26a62dfa178802b3223b3384e3559e8e748a0a3b9c747ae93663",
-    ("reference_lloyd", "two_zones"): "f663cc04c68cdb0470abb59bc40ef74502f822679662430eaadf4b142543533a",
-    ("reference_goal", "paper_escape"): "121d2b465f467307ea6bdb02679232b9950dd2fae7ed724648d7ac182d6ba43b",
-    ("entry_hover", "paper"): "881812fa99d681c4078f5fafd471d4125bf06cfa237098ef72ebeb3a74ba2c28",
-    ("entry_hover", "two_zones"): "503fa6ef4c2449e0fc2336dabd96e1541bbac6385cd5c5b0b25cc8acdff29610",
-    ("uniform_perimeter", "paper"): "1a961a0e6e8783c2f457452d4686ffd22714543cca332167206d9cbd8c916697",
-    ("uniform_perimeter", "two_zones"): "ba9cce70e91d4635723fecd7a576519be2bdd582d50a5f68c17692df44fc79dc",
-    ("reference_literal", "paper"): "c94bdb8b81b4132e0829a30d1cf0a98ef9861aeb90868669a7e3b893b081a436",
+    ("reference_minimax", "paper"): "cb344e07b9f5126c68177c78dabb48604d7070a13c131ec1172e3a6815656bc0",
+    ("reference_minimax", "two_zones"): "4f1d3c05c576924dd730c5846779d5372f9cd801b31ec56639c1ed6c89c73c19",
+    ("reference_lloyd", "paper"): "24bde32c89078231398e8b52b558b6cc6b0a5f2e6e70dab207f108e67e99d670",
+    ("reference_lloyd", "two_zones"): "f4ad8751c8ddab55bc605146cb65c99f7bc58a7e73cebef1ce711600cd0be4dd",
+    ("reference_goal", "paper_escape"): "f3bf40b98f1d4edcedd42caab5fe22cd3a5d3c535e13b061f6291db3806df8cf",
+    ("entry_hover", "paper"): "5aca8992257683a671c75d76260fef18d442149ab6ec4a8fe0ba30a8944c6606",
+    ("entry_hover", "two_zones"): "eab7e31e53a4aa7f4a5a61f28a132920af747bec5e52a75e5aef9f9428673fd9",
+    ("uniform_perimeter", "paper"): "a4b1dd13a002ca9f6dfec0a8d73b2e3060026378b36a800853ca793bb8f9908d",
+    ("uniform_perimeter", "two_zones"): "ff382b081e976457aeebe29ffd7ff51584c30d8ff7a0cc99719ca4c2b66f3832",
+    ("reference_literal", "paper"): "fef40934a6f94d25590fb1598a7e31788245dbd4f7ccc7136bbf3423884e2e7e",
 }
 
 

@@ -25,6 +25,7 @@ from typing import Any
 
 
 import pursuit_env
+from baselines import BATCHED_POLICIES
 from pursuit_env.checks import choice, integer
 
 from .evaluate import evaluate, non_negative_int, positive_int
@@ -142,7 +143,9 @@ def train(
         "n_steps": n_steps,
         "overrides": overrides,
     }
-    venv = build_env(side, scenario, opponent, n_envs, seed, out, action_mode, overrides)
+    # the reference and its variants step every world's team in one call: one batched VecEnv beats worker processes
+    batched = side == "evader" and opponent in BATCHED_POLICIES
+    venv = build_env(side, scenario, opponent, n_envs, seed, out, action_mode, overrides, batched=batched)
     try:
         model, already, wall = _learn(venv, config, out, resume, checkpoint_every, progress)
     finally:
