@@ -10,6 +10,11 @@ episodes with seeds ``--seed``.. through ``train.evaluate``, prints one markdown
 the paired differences (the reference minus each other policy, per episode), and writes them to
 ``benchmarks/results/coverage_comparison.md`` (see ``report.py``).  Episodes run in ``--workers`` processes,
 ``--chunk`` episodes per job (the results do not depend on either).
+
+The full campaign (hours on two cores; run it in pieces, each run adds what the cache lacks)::
+
+    python benchmarks/coverage_comparison.py --scenarios paper:200 two_zones:100 --max-steps 400 --uncertainty worst \
+        --cache benchmarks/results/coverage_campaign
 """
 
 from __future__ import annotations
