@@ -33,7 +33,7 @@ import numpy as np
 
 from pursuit_env.compiled import compiled
 
-__all__ = ["ellipse_factors", "output_gain", "smallest_certified"]
+__all__ = ["ellipse_factors", "output_gain", "smallest_certified", "smallest_certified_many"]
 
 
 @compiled(inline="always")
@@ -83,13 +83,54 @@ def smallest_certified(inverse_factors, usage, gram, states, factors, check_outp
     :param tol: relative slack of both inequalities.
     :param skip: a candidate index not to consider (-1: none).
     """
+    heads = np.full(inverse_factors.shape[0], -np.inf)
+    return _pass(inverse_factors, usage, gram, states, factors, check_output, tol, skip, heads, np.inf)
+
+
+LEAD_ROWS = 2  # rows of every candidate's scale that smallest_certified_many sums at once, before the visits
+
+
+@compiled()
+def smallest_certified_many(inverse_factors, lead_rows, usage, gram, states, factors, check_output, tol):  # pragma: no cover
+    """:func:`smallest_certified` for a large set (no ``skip``), given also the first ``LEAD_ROWS`` rows of the
+    ``L^-1`` as columns, ``lead_rows`` (LEAD_ROWS, n_x, K) (``inverse_factors[:, i, :].T``): for each image the first
+    terms of every candidate's scale are summed at once (vectorised loops over the candidates), and the candidates
+    they already rule out are never visited one by one.  The same arithmetic per candidate, so the same answer."""
+    K = inverse_factors.shape[0]
+    best, best_index = np.inf, -1
+    head, row = np.empty(K), np.empty(K)
+    for m in range(states.shape[0]):
+        for k in range(K):
+            head[k] = 0.0
+        for i in range(lead_rows.shape[0]):
+            for k in range(K):
+                row[k] = 0.0
+            for j in range(lead_rows.shape[1]):
+                c, column = states[m, j], lead_rows[i, j]
+                for k in range(K):  # over the candidates: the loop the compiler vectorises
+                    row[k] += column[k] * c
+            for k in range(K):
+                head[k] += row[k] * row[k]
+        k, alpha = _pass(
+            inverse_factors, usage, gram, states[m : m + 1], factors[m : m + 1], check_output, tol, -1, head, best
+        )
+        if k >= 0 and alpha < best:
+            best, best_index = alpha, m * K + k
+    return best_index, best
+
+
+@compiled()
+def _pass(inverse_factors, usage, gram, states, factors, check_output, tol, skip, heads, best):  # pragma: no cover
+    """Every candidate in order: the first with the smallest certifying scale below ``best``.  ``heads[k]``: a lower
+    bound of candidate ``k``'s scale (the square of its first row's term; ``-inf``: none) that rules it out without a
+    visit when it reaches the best so far."""
     K, n = inverse_factors.shape[0], inverse_factors.shape[1]
     limit = 1.0 + tol
-    best, best_index = np.inf, -1
+    best_index = -1
     for m in range(states.shape[0]):
         y = states[m]
         for k in range(K):
-            if m * K + k == skip:
+            if heads[k] >= best or m * K + k == skip:
                 continue
             alpha = _partial_scale(inverse_factors[k], y, n, best)
             if alpha >= best or alpha * usage[k] > limit:

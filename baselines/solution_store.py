@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .certificate import RMPCResult, RobustModel
+from .certified_search import LEAD_ROWS
 from .solution_library import SolutionLibrary
 from .tracking_kernels import Library, Solutions, TrackState, pool_insert
 
@@ -52,7 +53,8 @@ def library_arrays(library: SolutionLibrary | None, model: RobustModel) -> tuple
     if library is None:
         empty = _empty((0,), model)
         none = np.zeros((0, model.n_x, model.n_x))
-        return Library(empty, none, none, np.zeros((0, model.n_u, model.n_u)), np.zeros((0, 2, 2))), False
+        lead_rows = np.zeros((LEAD_ROWS, model.n_x, 0))
+        return Library(empty, lead_rows, none, none, np.zeros((0, model.n_u, model.n_u)), np.zeros((0, 2, 2))), False
     F = np.stack([r.F for r in library.results])
     gamma = np.array([r.gamma for r in library.results])
     arrays = (*library.arrays(), F, np.broadcast_to(np.eye(2), (len(F), 2, 2)), gamma)
@@ -60,7 +62,8 @@ def library_arrays(library: SolutionLibrary | None, model: RobustModel) -> tuple
     maps = library.maps
     stacked = (np.stack([m.T.T for m in maps]), np.stack([m.T for m in maps]), np.stack([m.S for m in maps]),
                np.stack([m.R for m in maps]))  # fmt: skip
-    return Library(solutions, *(np.ascontiguousarray(a, dtype=float) for a in stacked)), True
+    lead_rows = np.ascontiguousarray(np.transpose(solutions.inverse_factors[:, :LEAD_ROWS, :], (1, 2, 0)))
+    return Library(solutions, lead_rows, *(np.ascontiguousarray(a, dtype=float) for a in stacked)), True
 
 
 def new_state(worlds: int, pursuers: int, pool_size: int, model: RobustModel) -> TrackState:

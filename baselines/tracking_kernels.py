@@ -24,7 +24,7 @@ import numpy as np
 
 from pursuit_env.compiled import compiled
 
-from .certified_search import ellipse_factors, smallest_certified
+from .certified_search import ellipse_factors, smallest_certified, smallest_certified_many
 from .planner_kernels import OK
 from .planner_kernels import plan as plan_kernel
 
@@ -49,6 +49,7 @@ class Library(NamedTuple):
     """The shipped library: its solutions and the symmetries its images are taken under."""
 
     solutions: Solutions
+    lead_rows: np.ndarray  # the first rows of the L^-1 as columns, (LEAD_ROWS, n_x, K): ``smallest_certified_many``
     mirrors: np.ndarray  # T^T of every map, (M, n_x, n_x)
     state_maps: np.ndarray  # T, (M, n_x, n_x)
     input_maps: np.ndarray  # S, (M, n_u, n_u)
@@ -200,7 +201,7 @@ def _search(x, ellipse, st, lib, use_library, w, i, tol):  # pragma: no cover - 
     if not ellipse_factors(ellipse, lib.output_maps, factors):
         return -2, np.inf
     s = lib.solutions
-    index, alpha = smallest_certified(s.inverse_factors, s.usage, s.gram, states, factors, True, tol, -1)
+    index, alpha = smallest_certified_many(s.inverse_factors, lib.lead_rows, s.usage, s.gram, states, factors, True, tol)
     if index < 0:
         return -1, np.inf
     K = s.usage.shape[0]

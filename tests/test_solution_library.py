@@ -358,3 +358,25 @@ def test_the_kept_solution_is_rescaled_from_its_own_scale_as_from_the_last_steps
             np.testing.assert_allclose(again.Q, later.Q, rtol=1e-10)
             np.testing.assert_array_equal(again.F, later.F)
     assert checked >= 10
+
+
+def test_the_vectorised_library_search_gives_the_same_candidate(shipped):
+    """``smallest_certified_many`` (the tracker's library search: the first rows of every candidate's scale summed
+    at once) returns exactly what ``smallest_certified`` visiting every candidate returns."""
+    from baselines import certified_search as cs
+    from baselines.solution_store import library_arrays
+
+    lib, _ = library_arrays(shipped, shipped.rmpc)
+    s = lib.solutions
+    rng = np.random.default_rng(12)
+    found = 0
+    for _ in range(120):
+        x, ellipse = _random_step(rng, reach=0.6, speed=0.4, smallest_axis=0.3)
+        states = np.ascontiguousarray(lib.mirrors @ x)
+        factors = np.empty((len(lib.output_maps), 2, 2))
+        assert cs.ellipse_factors(ellipse, lib.output_maps, factors)
+        want = cs.smallest_certified(s.inverse_factors, s.usage, s.gram, states, factors, True, 1e-7, -1)
+        got = cs.smallest_certified_many(s.inverse_factors, lib.lead_rows, s.usage, s.gram, states, factors, True, 1e-7)
+        assert got == want
+        found += got[0] >= 0
+    assert found >= 30
