@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from pursuit_env.checks import choice, flag, integer, number
+from pursuit_env.checks import choice, flag, indices, integer, number
 from pursuit_env.team import TeamSpec
 
 from .area_coverage import hiding_zone, reachable_set
@@ -149,9 +149,9 @@ class ReferencePursuers:
     # ------------------------------------------------------------------ episode state
     def reset(self, worlds: Any = None) -> None:
         """Start a new episode in ``worlds`` (every world by default)."""
-        chosen = range(self.n_worlds) if worlds is None else np.asarray(worlds, dtype=int).reshape(-1)
-        if self.n_worlds == 1 or worlds is None:
-            self.tracker.reset()
+        chosen = range(self.n_worlds) if worlds is None else indices("worlds", worlds, self.n_worlds)
+        if worlds is None or self.n_worlds == 1:
+            self.tracker.reset()  # also a custom tracker's one-world reset()
         else:
             self.tracker.reset(chosen)
         for w in chosen:

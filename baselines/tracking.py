@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from pursuit_env.checks import choice, flag, integer
+from pursuit_env.checks import choice, flag, indices, integer
 from pursuit_env.dynamics import UncertaintySet
 from pursuit_env.scenario import Scenario
 
@@ -210,7 +210,7 @@ class SafeTracker(Tracker):
             self.previous: list[list[RMPCResult | None]] = [[None] * n for _ in range(W)]
             self.world_diagnostics: list[dict[str, Any]] = [{} for _ in range(W)]
             worlds = np.arange(W)
-        worlds = np.asarray(worlds, dtype=int).reshape(-1)
+        worlds = indices("worlds", worlds, W)
         for counts in (self.world_fallbacks, self.world_solves, self.world_reused, self.world_library_hits):
             counts[worlds] = 0
         for w in worlds:

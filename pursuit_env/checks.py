@@ -67,6 +67,14 @@ def number(
     return value
 
 
+def indices(name: str, value: Any, size: int) -> np.ndarray:
+    """``value`` (an index or a sequence of them) as an int array of indices, each in ``[0, size)``."""
+    chosen = np.asarray(value).reshape(-1)
+    if chosen.size and (chosen.dtype.kind not in "iu" or chosen.min() < 0 or chosen.max() >= size):
+        raise ValueError(f"{name} must be indices in [0, {size}), got {chosen.tolist()}")
+    return chosen.astype(int)
+
+
 def flag(name: str, value: Any) -> bool:
     """``value`` if it is a ``bool`` (``0``/``1`` and strings are refused)."""
     if not isinstance(value, (bool, np.bool_)):

@@ -97,3 +97,6 @@ def test_a_batched_controller_refuses_the_one_world_interface_and_wrong_shapes()
         batch.act_worlds(np.zeros((3, 3, spec.layout.size)))
     with pytest.raises(ValueError, match="n_worlds"):
         baselines.ReferencePursuers(spec, n_worlds=0)
+    for bad in ([2], [-1], [0.5]):
+        with pytest.raises(ValueError, match=r"worlds must be indices in \[0, 2\)"):
+            batch.reset(bad)
