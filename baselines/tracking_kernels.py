@@ -11,8 +11,10 @@ left it, and a world's numbers do not depend on the others.
 
 Arrays (``W`` worlds, ``n`` pursuers, ``P`` pool slots, ``K`` stored solutions, ``M`` symmetries, ``V`` vertices):
 :class:`Solutions` holds per solution ``L^-1`` (``x^T Q^-1 x = ||L^-1 x||^2``), the input usage, Proposition 2's
-Gram matrices, the gain ``F``, the output rotation ``R`` its output check is taken under (identity but for a
-library image) and ``gamma``; the kept solutions have shape ``(W, n, ...)``, the pool ``(W, P, ...)`` (oldest
+Gram matrices (a kept library image's turned by its output map, so that it is checked at the safety ellipse
+itself), the gain ``F``, the output rotation its check is taken under (the identity for every kept or pooled
+solution, and for the stored ones, whose images the search takes through the mirrored step and ellipse) and
+``gamma``; the kept solutions have shape ``(W, n, ...)``, the pool ``(W, P, ...)`` (oldest
 first) and the library ``(K, ...)`` with its maps ``T^T`` (M, n_x, n_x), ``S`` (M, n_u, n_u) and ``R`` (M, 2, 2).
 """
 
