@@ -197,9 +197,19 @@ class ReferencePursuers:
         expected = (self.n_worlds, len(self.names), self.spec.layout.size)
         if obs.shape != expected:
             raise ValueError(f"observations must have shape {expected} (worlds, pursuers, observation), got {obs.shape}")
-        teams = [read_team(self.spec, dict(zip(self.names, obs[w], strict=True))) for w in range(self.n_worlds)]
-        targets = np.stack([self.targets(team, w)[0] for w, team in enumerate(teams)])
-        u = self.tracker.track_worlds(np.stack([t.states for t in teams]), targets)
+        fields = self.spec.layout.split(obs)
+        states = fields["own_state"]
+        evader = fields["evader_relative"][:, 0] + states[:, 0, :2]  # read_team's arithmetic, for every world at once
+        visible = fields["evader_visible"][:, 0, 0] > 0.5
+        targets = np.repeat(evader[:, None], len(self.names), axis=1)
+        for w in range(self.n_worlds):
+            if visible[w]:
+                self.coverages[w].reset()  # what targets() does while the evader is seen
+                continue
+            since = float(fields["time_since_seen"][w, 0, 0])
+            team = TeamKnowledge(states[w], evader[w], False, since, {k: v[w] for k, v in fields.items()})
+            targets[w] = self.targets(team, w)[0]
+        u = self.tracker.track_worlds(states, targets)
         return inputs_to_action(u, self.scenario)
 
     # ------------------------------------------------------------------ stage 1: targets

@@ -208,14 +208,16 @@ class SafeTracker(Tracker):
             self.world_reused = np.zeros(W, np.int64)
             self.world_library_hits = np.zeros(W, np.int64)
             self.previous: list[list[RMPCResult | None]] = [[None] * n for _ in range(W)]
-            self.world_diagnostics: list[dict[str, Any]] = [{} for _ in range(W)]
+            self._last: _Step | None = None  # the last step's arrays (world_diagnostics)
+            self._built: dict[int, dict[str, Any]] = {}
+            self._cleared: set[int] = set()
             worlds = np.arange(W)
         worlds = indices("worlds", worlds, W)
         for counts in (self.world_fallbacks, self.world_solves, self.world_reused, self.world_library_hits):
             counts[worlds] = 0
         for w in worlds:
             self.previous[w] = [None] * n
-            self.world_diagnostics[w] = {}
+        self._cleared.update(int(w) for w in worlds)  # a new episode there: no last step to report
         reset_worlds(self.state, worlds)
 
     # the counts and diagnostics of world 0 (the one world of a one-world tracker)
@@ -242,12 +244,7 @@ class SafeTracker(Tracker):
 
     @property
     def diagnostics(self) -> dict[str, Any]:
-        return self.world_diagnostics[0] if hasattr(self, "world_diagnostics") else {}
-
-    @diagnostics.setter
-    def diagnostics(self, value: dict[str, Any]) -> None:  # Tracker.reset clears it
-        if hasattr(self, "world_diagnostics"):
-            self.world_diagnostics[0] = value
+        return self.world_diagnostics(0) if hasattr(self, "_last") else {}
 
     def fallback_counts(self, w: int) -> dict[str, int]:
         """World ``w``'s fallbacks of this episode, by kind."""
@@ -305,25 +302,39 @@ class SafeTracker(Tracker):
         return i + 1, False
 
     def _finish(self, step: _Step, seconds: float) -> None:
-        """Counts and per-world diagnostics of the step just taken."""
+        """The counts of the step just taken; its per-world diagnostics are kept as arrays and built into
+        :meth:`world_diagnostics` dicts only when asked for (a batched caller rarely reads them)."""
         certified = ~step.resolved & (step.source >= 0)
         self.world_reused += np.sum(certified & (step.source == 1), axis=1)
         self.world_library_hits += np.sum(certified & (step.source == 2), axis=1)
-        gamma = np.where(certified, step.alpha * self.state.kept.gamma, step.gamma)
-        per_pursuer = seconds / step.u.shape[0] / step.u.shape[1]
-        for w in range(self.n_worlds):
-            self.world_diagnostics[w] = {
+        step.gamma = np.where(certified, step.alpha * self.state.kept.gamma, step.gamma)
+        step.ellipses, step.has_ellipse = self.state.ellipses.copy(), self.state.has_ellipse.copy()
+        step.plan_seconds = seconds / step.u.shape[0] / step.u.shape[1]
+        step.fallbacks = self.world_fallbacks.copy()
+        self._last, self._built, self._cleared = step, {}, set()
+
+    def world_diagnostics(self, w: int) -> dict[str, Any]:
+        """World ``w``'s diagnostics of the last step: dummy evaders, safety ellipses (None where there was none),
+        gamma of the gains in use, which pursuers solved, seconds, the episode's fallbacks ({} before a step)."""
+        step = self._last
+        if step is None or w in self._cleared:
+            return {}
+        if w not in self._built:
+            n = step.u.shape[1]
+            self._built[w] = {
                 "dummy_evaders": step.dummy[w].copy(),
                 "ellipses": [
-                    step.used_ellipses[(w, i)] if (w, i) in step.used_ellipses else _matrix(self.state, w, i)
-                    for i in range(step.u.shape[1])
+                    step.used_ellipses[(w, i)] if (w, i) in step.used_ellipses
+                    else (step.ellipses[w, i].copy() if step.has_ellipse[w, i] else None)
+                    for i in range(n)
                 ],
-                "gamma": gamma[w],
+                "gamma": step.gamma[w],
                 "solved": step.solved[w],
-                "plan_seconds": np.full(step.u.shape[1], per_pursuer),
+                "plan_seconds": np.full(n, step.plan_seconds),
                 "rmpc_seconds": step.rmpc_seconds[w],
-                "fallbacks": self.fallback_counts(w),
-            }
+                "fallbacks": dict(zip(self.fallback_kinds, step.fallbacks[w].tolist(), strict=True)),
+            }  # fmt: skip
+        return self._built[w]
 
     def _control(
         self, w: int, i: int, state: np.ndarray, plan: PlanResult
