@@ -103,7 +103,7 @@ def _keep_image(lib, k, m, kept, w, i):  # pragma: no cover - compiled
     G = np.empty((2, 2))
     for v in range(s.gram.shape[1]):
         _product(R, s.gram[k, v], G)
-        _product_transposed(G, R, kept.gram[w, i, v])
+        _product(G, R.T, kept.gram[w, i, v])
     kept.rotations[w, i] = np.eye(2)
     kept.gamma[w, i] = s.gamma[k]
 
@@ -116,17 +116,6 @@ def _product(a, b, out):  # pragma: no cover - compiled
             total = 0.0
             for j in range(a.shape[1]):
                 total += a[r, j] * b[j, c]
-            out[r, c] = total
-
-
-@compiled(inline="always")
-def _product_transposed(a, b, out):  # pragma: no cover - compiled
-    """``out = a @ b.T`` for small matrices, summed in index order."""
-    for r in range(a.shape[0]):
-        for c in range(b.shape[0]):
-            total = 0.0
-            for j in range(a.shape[1]):
-                total += a[r, j] * b[c, j]
             out[r, c] = total
 
 
