@@ -248,6 +248,19 @@ class ReferencePursuers:
             ax.plot(d["centroids"][:, 0], d["centroids"][:, 1], "+", color="tab:red", ms=6)
         self.tracker.draw(ax)
 
+    def overlay(self) -> dict[str, Any]:
+        """The last step's plan as plain data, for a live view (``pursuit_env.window.Window``): per pursuer its
+        ``dummy_evaders`` (n, 2) and ``ellipses`` (the (2, 2) ``Q`` of the safety ellipse ``{p : (p - e*)^T Q (p -
+        e*) <= 1}``, or None), and while the evader hides the coverage rule's ``targets`` (n, 2), the ``region`` it
+        covers (shapely), its ``cells`` and ``samples`` where the rule has them; ``{}`` before the first step."""
+        d = self.diagnostics
+        if not d:
+            return {}
+        shapes = {"dummy_evaders": d.get("dummy_evaders"), "ellipses": d.get("ellipses")}
+        if d.get("region") is not None:
+            shapes.update(targets=d["targets"], region=d["region"], cells=d.get("cells", []), samples=d.get("samples"))
+        return shapes
+
 
 LITERAL: dict[str, Any] = {
     "coverage": "area",

@@ -78,7 +78,8 @@ class PursuitEvasionEnv(ParallelEnv):
     ```
     * ``scenario``: a built-in name (``paper``, ``open``, ``two_zones``, ``urban``, ``paper_escape``,
       ``urban_escape``), a TOML path or a ``Scenario``.
-    * ``render_mode``: ``None``, ``"rgb_array"`` (H x W x 3 uint8) or ``"human"`` (a matplotlib window).
+    * ``render_mode``: ``None``, ``"rgb_array"`` (H x W x 3 uint8, matplotlib) or ``"human"`` (the live pygame window
+      of ``pursuit_env.window``, the one ``pursuit-play`` shows, paced at ``dt``; needs the ``play`` extra).
     * ``evader_policy``: ``None`` (the evader is an agent), a built-in name (``waypoints``, ``random``, ``flee``,
       ``hide``, ``dash``, ``hide_dash``) or a callable ``obs -> action`` (see ``pursuit_env.evaders``).
     * ``scenario_overrides``: any ``Scenario`` field, e.g. ``uncertainty="worst"``, ``max_steps=300``.
@@ -113,6 +114,10 @@ class PursuitEvasionEnv(ParallelEnv):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode
+        if render_mode == "human":
+            from .window import require_pygame
+
+            require_pygame()  # fail here, saying which extra to install, rather than at the first frame
         self.evader_policy = make_evader_policy(evader_policy) if evader_policy is not None else None
         policies = [self.evader_policy] if self.evader_policy is not None else None
         self.sim = Simulation(self.scenario, n_worlds=1, evader_policies=policies)
@@ -127,7 +132,9 @@ class PursuitEvasionEnv(ParallelEnv):
         self.state_space = self.sim.state_layout.space()
         self._has_reset = False
         self._renderer = None
+        self._window = None
         self._overlay: Callable[[Any], None] | None = None
+        self._shapes: Callable[[], dict[str, Any]] | None = None
         self.trail: list[np.ndarray] = []
 
     # ------------------------------------------------------------------ spaces
@@ -249,27 +256,51 @@ class PursuitEvasionEnv(ParallelEnv):
         return self.team_spec.uncertainty
 
     # ------------------------------------------------------------------ rendering
-    def set_overlay(self, draw: Callable[[Any], None] | None) -> None:
-        """Register ``draw(ax)``, called on the matplotlib axes after the env has drawn each frame, so a controller
-        can show its own state (cells, targets, ellipses).  ``None`` removes it."""
+    def set_overlay(
+        self, draw: Callable[[Any], None] | None = None, shapes: Callable[[], dict[str, Any]] | None = None
+    ) -> None:
+        """Let a controller show its own state (cells, targets, ellipses) on the frames: ``draw(ax)`` is called on
+        the matplotlib axes after the env has drawn each ``rgb_array`` frame; ``shapes()`` returns what the
+        ``human`` window draws (the overlay dict of ``pursuit_env.window``, e.g. ``ReferencePursuers.overlay``).
+        ``None`` removes either."""
         self._overlay = draw
+        self._shapes = shapes
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             return None
         if not self._has_reset:
             raise RuntimeError("render() called before reset()")
+        if self.render_mode == "human":
+            self._show()
+            return None
         if self._renderer is None:
             from .rendering import Renderer
 
-            self._renderer = Renderer(self.scenario, human=self.render_mode == "human", fps=self.metadata["render_fps"])
-        frame = self._renderer.draw(self.ground_truth(), np.array(self.trail), np.array(self._evader_trail), self._overlay)
-        return frame if self.render_mode == "rgb_array" else None
+            self._renderer = Renderer(self.scenario)
+        return self._renderer.draw(self.ground_truth(), np.array(self.trail), np.array(self._evader_trail), self._overlay)
+
+    def _show(self) -> None:
+        """Draw the live window and wait out the rest of ``dt`` since the last frame (real time)."""
+        if self._window is None:
+            from .window import Window
+
+            self._window = Window(self.scenario, title=f"pursuit-env: {self.scenario.name}", status_lines=1)
+            self._clock = self._window.pygame.time.Clock()
+        self._window.events()  # answer the system; closing the window is env.close()
+        truth = self.ground_truth()
+        status = f"{self.scenario.name}   t = {truth['time']:.1f} s" + ("   evader hidden" if truth["evader_hidden"] else "")
+        shapes = self._shapes() if self._shapes is not None else None
+        self._window.draw(truth, np.array(self.trail), np.array(self._evader_trail), shapes, [status])
+        self._clock.tick(1.0 / self.scenario.dt)
 
     def close(self) -> None:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        if self._window is not None:
+            self._window.close()
+            self._window = None
 
 
 def parallel_env(

@@ -1,4 +1,4 @@
-"""Top-down matplotlib rendering of one world, and writing episodes to GIF / MP4.
+"""Top-down matplotlib rendering of one world (``render_mode="rgb_array"``), and writing episodes to GIF / MP4.
 
 The static scene (arena, zones, the evader's goals in green) is drawn once; each frame redraws only the moving parts.
 The view is fixed to the arena with a margin, so an agent that leaves it simply goes out of frame.
@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 import shapely
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
 from matplotlib.patches import Polygon as PolygonPatch
@@ -24,36 +25,20 @@ EVADER_COLOUR = "tab:red"
 
 
 class Renderer:
-    """Draws frames of one scenario.
+    """Draws frames of one scenario off screen (matplotlib's Agg canvas); the live window is ``window.Window``.
 
     :param scenario: the world (arena and zones are drawn once).
-    :param human: show the frames in a pyplot window instead of only returning them.
-    :param fps: frame rate of the human window.
     :param size: figure size in inches (width, height); the frame is ``100 * size`` pixels.
     """
 
-    def __init__(
-        self, scenario: Scenario, human: bool = False, fps: int = 10, size: tuple[float, float] | None = None
-    ) -> None:
+    def __init__(self, scenario: Scenario, size: tuple[float, float] | None = None) -> None:
         self.scenario = scenario
-        self.human = human
-        self.fps = fps
         xmin, ymin, xmax, ymax = scenario.arena
         if size is None:
             aspect = (ymax - ymin) / (xmax - xmin)
             size = (6.0, max(3.0, min(8.0, 6.0 * aspect)) + 0.4)
-        if human:
-            import matplotlib.pyplot as plt
-
-            self._plt = plt
-            self.figure = plt.figure(figsize=size)
-        else:
-            self._plt = None
-            self.figure = Figure(figsize=size, dpi=100)
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-        if not human:
-            FigureCanvasAgg(self.figure)
+        self.figure = Figure(figsize=size, dpi=100)
+        FigureCanvasAgg(self.figure)
         self.ax = self.figure.add_axes((0.11, 0.09, 0.86, 0.84))
         margin = 0.05 * max(xmax - xmin, ymax - ymin)
         self.ax.set_xlim(xmin - margin, xmax + margin)
@@ -103,10 +88,7 @@ class Renderer:
             overlay(ax)
         self._dynamic = [a for a in ax.get_children() if a not in before]
         self.figure.canvas.draw()
-        frame = np.asarray(self.figure.canvas.buffer_rgba())[..., :3].copy()
-        if self.human:
-            self._plt.pause(1.0 / self.fps) if self._plt.isinteractive() else self.figure.canvas.flush_events()
-        return frame
+        return np.asarray(self.figure.canvas.buffer_rgba())[..., :3].copy()
 
     def _draw_reachable_set(self, truth: dict[str, Any]) -> None:
         """The evader's reachable set ``B(e(tau), v_max (t - tau)) ∩ Z_j`` and its entry point."""
@@ -136,8 +118,7 @@ class Renderer:
             )
 
     def close(self) -> None:
-        if self._plt is not None:
-            self._plt.close(self.figure)
+        self.figure.clear()
 
 
 def save_video(frames: Sequence[np.ndarray], path: str | Path, fps: int = 10) -> Path:
