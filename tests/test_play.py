@@ -203,9 +203,13 @@ def test_human_mode_is_the_live_window_with_the_controllers_overlay():
         obs, *_ = env.step(controller(obs))
     assert controller.overlay()["ellipses"] is not None
     screen = pygame.display.get_surface()
-    assert screen.get_size() == Window(env.unwrapped.scenario, show=False, status_lines=1).size
-    frame = pygame.surfarray.array3d(screen)
+    off_screen = Window(env.unwrapped.scenario, show=False, status_lines=1)  # what a headless video draws on
+    assert screen.get_size() == off_screen.size
+    frame = pygame.surfarray.array3d(screen).transpose(1, 0, 2)
     assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 20
+    trail = np.array(env.unwrapped.trail)
+    off_screen.draw(env.unwrapped.ground_truth(), trail, np.array(env.unwrapped._evader_trail), controller.overlay(), ["x"])
+    assert np.array_equal(off_screen.frame()[:-40], frame[:-40])  # the same drawing, but for the status text
     env.close()
     assert not pygame.display.get_init()
 
