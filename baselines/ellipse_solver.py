@@ -16,11 +16,19 @@ equalities): Nesterov-Todd scaling, Mehrotra's predictor-corrector, the 3 x 3 no
 O(m) and factored by Cholesky, steps to the cones' boundary computed in the scaled variables, where the iterate is well
 centred.  Feasible problems take 7-25 iterations.  It stops when every primal residual is at most ``FEASIBILITY_TOL
 max(1, max |h|)``, every dual residual at most ``FEASIBILITY_TOL max(1, sum |z|)`` (the size of the terms of ``G^T
-z``, as ``|G_ij| <= 1``) and the gap ``s . z`` at most ``GAP_TOL max(1, t)``.  It certifies no infeasibility
-beyond the two exact distance tests (a sample nearer than ``r_min sqrt(1 + eps)``, the pursuer farther than ``r_max
-sqrt(1 - eps)``): an infeasible problem runs into ``MAX_ITERATIONS`` and is reported unsolved.  Callers verify the
-answer and fall back to a general solver that does certify (``ellipsoid_sdp.SafetyEllipsoidSDP.solve``).  No
-fast-math, so the answer does not depend on the caller.
+z``, as ``|G_ij| <= 1``) and the gap ``s . z`` at most ``GAP_TOL max(1, t)``.  The iteration does not detect
+infeasibility: an infeasible problem runs into ``MAX_ITERATIONS``.  Infeasibility is proved two ways:
+
+* the exact distance tests (a sample nearer than ``r_min sqrt(1 + eps)``, the pursuer farther than ``r_max
+  sqrt(1 - eps)``), before iterating;
+* after an unsolved run, :func:`certified_infeasible`'s dual certificate that one sample and the pursuer alone rule
+  (2) out (a sample between the centre and the pursuer, or beside the line to it, where no ellipse within the
+  radius bounds can bend between them).  On the reference's own infeasible problems one such pair exists almost
+  always; without it they went to Clarabel only to be called infeasible.
+
+What neither proves is reported unsolved.  Callers verify an answer and fall back to a general solver, which
+certifies the rest (``ellipsoid_sdp.SafetyEllipsoidSDP.solve``).  No fast-math, so the answer does not depend on
+the caller.
 """
 
 from __future__ import annotations
@@ -31,12 +39,15 @@ import numpy as np
 
 from pursuit_env.compiled import compiled
 
-__all__ = ["FEASIBILITY_TOL", "GAP_TOL", "INFEASIBLE", "MAX_ITERATIONS", "NOT_SOLVED", "SOLVED", "solve_ellipse"]
+__all__ = [
+    "CHECK_TOL", "FEASIBILITY_TOL", "GAP_TOL", "INFEASIBLE", "MAX_ITERATIONS", "NOT_SOLVED", "SOLVED", "certified_infeasible",
+    "solve_ellipse",
+]  # fmt: skip
 
 SOLVED = 0
 """Status of an optimum to the tolerances."""
 INFEASIBLE = 1
-"""Status of a problem the exact distance tests rule out (a sample too near, the pursuer too far)."""
+"""Status of a problem proved infeasible (the distance tests, or the certificate of :func:`certified_infeasible`)."""
 NOT_SOLVED = 2
 """Status of no answer: the iteration cap was reached or the arithmetic broke down."""
 
@@ -79,7 +90,77 @@ def solve_ellipse(d, dp, r_min, r_max, eps):  # pragma: no cover - compiled
             return SOLVED, q
         if not _iterate(G, x, s, z, rx, rz, m):
             break
+    if _pair_certificate(G, h, d.shape[0], r_min, r_max):
+        return INFEASIBLE, q
     return NOT_SOLVED, q
+
+
+@_compiled
+def certified_infeasible(d, dp, r_min, r_max, eps):  # pragma: no cover - compiled
+    """Whether (2) for ``d``, ``dp`` (as for :func:`solve_ellipse`) is proved infeasible by the distance tests or by
+    one sample and the pursuer alone.
+
+    In ``x = (t, u)`` the radius bounds make the spindle ``S = {||u|| <= t - 2 lo, ||u|| <= 2 hi - t}`` (``lo = 1 /
+    r_max^2``, ``hi = 1 / r_min^2``), the convex hull of its apexes ``(2 lo, 0)``, ``(2 hi, 0)`` and the circle of
+    radius ``hi - lo`` at ``t = lo + hi``; the pursuer's row is ``t + u . a <= 2 A`` and a sample's ``t + u . b >= 2 B``
+    (unit ``a``, ``b``).  For every ``lambda >= 0`` weak duality bounds what the sample's row can reach:
+    ``max {t + u . b : x in S, t + u . a <= 2 A} <= g(lambda) = 2 A lambda + h_S(1 - lambda, b - lambda a)``, with
+    the support function ``h_S(c0, c) = max(2 lo c0, 2 hi c0, (lo + hi) c0 + (hi - lo) |c|)``.  So any ``lambda`` with
+    ``g(lambda) < 2 B`` proves the pair, and so (2), infeasible, however it was found: here by golden-section search
+    of the convex ``g``, a proof being accepted only below ``2 B`` by a relative ``1e-9`` (far above rounding).  The
+    proof is for (2) with every bound relaxed by ``CHECK_TOL``, the tolerance to which callers accept an answer: what
+    it rules out, no solver's answer could have passed their check either."""
+    G, h = _cone_program(d, dp, r_min, r_max, eps)
+    return G.shape[0] == 0 or _pair_certificate(G, h, d.shape[0], r_min, r_max)
+
+
+CHECK_TOL = 1e-6
+"""The relative tolerance to which an answer of (2) is accepted, on each bound (``ellipsoid_sdp.satisfies_constraints``
+and the compiled planner's check use this one)."""
+GOLDEN_STEPS = 60
+"""Golden-section steps of the certificate's search (the bracket shrinks to 0.618^60 ~ 3e-13 of itself)."""
+
+
+@_compiled
+def _pair_certificate(G, h, n, r_min, r_max):  # pragma: no cover - compiled
+    """:func:`certified_infeasible`'s pair test on the rows of :func:`_cone_program` (``n`` samples; False when the
+    pursuer's row was left out, as ``Q <= I / r_min^2`` implies it)."""
+    if G.shape[0] - 6 == n:
+        return False
+    lo, hi = (1.0 - CHECK_TOL) / (r_max * r_max), (1.0 + CHECK_TOL) / (r_min * r_min)
+    a0, a1, two_a = G[n, 1], G[n, 2], h[n] * (1.0 + CHECK_TOL)
+    # g(lambda) >= 2 lo + 2 (A - lo) lambda and g(0) = 2 hi: no lambda beyond this bound does better than 0
+    span = (hi - lo) / (0.5 * two_a - lo) if 0.5 * two_a - lo > 1e-12 * hi else 1e6
+    ratio = 0.5 * (math.sqrt(5.0) - 1.0)
+    for k in range(n):
+        b0, b1, two_b = -G[k, 1], -G[k, 2], -h[k] * (1.0 - CHECK_TOL)
+        cos_ab = a0 * b0 + a1 * b1
+        left, right = 0.0, min(span, 1e6)
+        best = 2.0 * hi  # g(0)
+        x1, x2 = right - ratio * right, ratio * right
+        g1 = _pair_bound(x1, two_a, cos_ab, lo, hi)
+        g2 = _pair_bound(x2, two_a, cos_ab, lo, hi)
+        for _ in range(GOLDEN_STEPS):
+            if g1 <= g2:
+                right, x2, g2 = x2, x1, g1
+                x1 = right - ratio * (right - left)
+                g1 = _pair_bound(x1, two_a, cos_ab, lo, hi)
+            else:
+                left, x1, g1 = x1, x2, g2
+                x2 = left + ratio * (right - left)
+                g2 = _pair_bound(x2, two_a, cos_ab, lo, hi)
+            best = min(best, g1, g2)
+        if best < two_b - 1e-9 * max(1.0, abs(two_b)):
+            return True
+    return False
+
+
+@_compiled
+def _pair_bound(lam, two_a, cos_ab, lo, hi):  # pragma: no cover - compiled
+    """``g(lambda)`` of :func:`certified_infeasible` (``|b - lambda a|^2 = 1 - 2 lambda cos + lambda^2``)."""
+    c0 = 1.0 - lam
+    norm = math.sqrt(max(0.0, 1.0 - 2.0 * lam * cos_ab + lam * lam))
+    return two_a * lam + max(2.0 * lo * c0, 2.0 * hi * c0, (lo + hi) * c0 + (hi - lo) * norm)
 
 
 @_compiled

@@ -21,7 +21,7 @@ from scipy import sparse
 
 from pursuit_env import checks
 
-from .ellipse_solver import INFEASIBLE, SOLVED, solve_ellipse
+from .ellipse_solver import CHECK_TOL, INFEASIBLE, SOLVED, solve_ellipse
 from .ellipses import quad_rows
 
 __all__ = [
@@ -43,8 +43,6 @@ DEFAULT_R_MAX = 1.0
 DEFAULT_EPS = 0.05
 """Margin of (2)'s sample and pursuer constraints."""
 
-CHECK_TOL = 1e-6
-"""Accepted violation of (2)'s constraints, relative to each bound."""
 DEDICATED = "dedicated"
 """The name, among :attr:`SafetyEllipsoidSDP.SOLVERS`, of :func:`baselines.ellipse_solver.solve_ellipse`."""
 

@@ -1,7 +1,7 @@
 """Build the shipped RMPC solution library (``baselines/data/rmpc_solutions.npz``) by recording solves.
 
 The reference (certified mode) runs on episodes that no test or benchmark uses (:data:`BUILD_EPISODES`), and every
-feasible solve of its robust MPC is kept, observed through ``RobustMPC.on_solve``.  The recording controller's
+feasible solve of its robust MPC is kept (as the solve for a slightly larger state: :class:`SolveRecorder`).  The recording controller's
 coverage rule is fixed (:data:`RECORDING_RULE`, the rule the shipped file was recorded with), so a rebuild gives the
 same file whatever the reference's default rule is; a solution certifies any step whatever rule led there.
 Deterministic; run it after changing the model, the weights or the limits::
@@ -12,6 +12,7 @@ Deterministic; run it after changing the model, the weights or the limits::
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,11 @@ from .solution_library import LIBRARY_PATH, SolutionLibrary
 
 #: The coverage keywords of the recording controller.
 RECORDING_RULE: dict[str, Any] = {"coverage": "minimax", "lead": 2.0}
+
+#: A recorded solve is stored as the solve for its state times this factor (see :class:`SolveRecorder`).  Algorithm 1
+#: leaves the pursuer at ``x^T Q_eps x = 1 - eps`` = 0.95 of the safety ellipse at most steps it plans anew, so
+#: ``sqrt(1.03)`` keeps the pushed state inside it (0.98) and leaves 3 % of room.
+RECORDING_MARGIN = math.sqrt(1.03)
 
 #: Episodes recorded by :func:`build`, in order: (scenario, evader, first seed, episodes, steps per episode).  Seeds
 #: from 900000 on are used by nothing else (tests and benchmarks use small seeds and 1000-1049, 10000-10019).  The
@@ -68,20 +74,37 @@ class JitterEvader:
 
 
 class SolveRecorder:
-    """A ``RobustMPC.on_solve`` observer that appends the feasible solutions of ``rmpc`` to ``solutions``.
+    """Wraps ``rmpc.solve`` of the recording controller and appends a solution of every feasible solve to
+    ``solutions``: the solve of the same step with the state pushed out to ``margin * x`` when that is feasible,
+    else the solve itself.
+
+    Why the push: an optimal solution is tight at its own step (the state on the boundary of its ellipsoid, and
+    Proposition 2's output condition or an input limit active), so it certifies a slightly different step only by
+    luck: most of the starts the library missed were over the bound by under 1 %.  The solution for ``margin * x``
+    certifies the recorded step at ``alpha * max(usage, gain) <= 1 / margin**2`` (every condition is homogeneous in
+    the scale), which leaves that room for the neighbouring steps.  A stored solution is still a solution of
+    Theorem 1 + Proposition 2 for the model; the margin only chooses which.
 
     A solution over the input limits by the solver's accuracy (``input_usage > 1``) is kept as the same gain on
     ``E(Q / usage)``, which keeps them, so every stored solution satisfies the limits exactly.
     """
 
-    def __init__(self, rmpc: RobustMPC, solutions: list[RMPCResult]) -> None:
+    def __init__(self, rmpc: RobustMPC, solutions: list[RMPCResult], margin: float = RECORDING_MARGIN) -> None:
         self.rmpc = rmpc
         self.solutions = solutions
+        self.margin = margin
+        self._solve = rmpc.solve
 
-    def __call__(self, result: RMPCResult) -> None:
+    def __call__(self, x: np.ndarray, ellipsoid: np.ndarray | None = None) -> RMPCResult:
+        result = self._solve(x, ellipsoid)
         if result.feasible:
-            usage = self.rmpc.input_usage(result)
-            self.solutions.append(scaled_result(result, 1.0 / usage) if usage > 1.0 else result)
+            stored = result
+            if self.margin != 1.0:
+                pushed = self._solve(self.margin * np.asarray(x, dtype=float), ellipsoid)
+                stored = pushed if pushed.feasible else result
+            usage = self.rmpc.input_usage(stored)
+            self.solutions.append(scaled_result(stored, 1.0 / usage) if usage > 1.0 else stored)
+        return result
 
 
 def _run(env: Any, pursuers: ReferencePursuers, seed: int, count: int) -> None:
@@ -105,10 +128,9 @@ def build(episodes: tuple[tuple[str, str, int, int, int], ...] = BUILD_EPISODES)
         policy = JitterEvader() if evader == "jitter" else evader
         env = pursuit_env.parallel_env(scenario, evader_policy=policy, uncertainty="worst", max_steps=max_steps)
         pursuers = ReferencePursuers(env, library=library, **RECORDING_RULE)
-        recorder = SolveRecorder(pursuers.rmpc, solutions)
-        pursuers.rmpc.on_solve.append(recorder)
+        pursuers.rmpc.solve = SolveRecorder(pursuers.rmpc, solutions)  # the tracker's solves go through it
         _run(env, pursuers, seed, count)
-        pursuers.rmpc.on_solve.remove(recorder)
+        del pursuers.rmpc.solve
         env.close()
         if solutions:
             Q, G, gamma = (np.array([getattr(r, name) for r in solutions]) for name in ("Q", "G", "gamma"))

@@ -31,7 +31,7 @@ import numpy as np
 
 from pursuit_env.compiled import compiled
 
-from .ellipse_solver import INFEASIBLE, SOLVED, solve_ellipse
+from .ellipse_solver import CHECK_TOL, INFEASIBLE, NOT_SOLVED, SOLVED, certified_infeasible, solve_ellipse
 from .segment_kernels import clear, first_obstacle, too_close, visible
 from .zone_kernels import holder, nearest_boundary_point, samples_near
 
@@ -246,7 +246,6 @@ def round_obstacle(g, px, py, ex, ey, clearance, detour):  # pragma: no cover - 
 
 # ------------------------------------------------------------------------------------------------ the SDP (2)
 
-CHECK_TOL = 1e-6  # ``baselines.ellipsoid_sdp.CHECK_TOL`` (the test checks they agree)
 
 
 @compiled(inline="always")
@@ -344,6 +343,8 @@ def _solve_generated(d, dp, prm):  # pragma: no cover - compiled
     bound = 1.0 + prm.eps
     for _ in range(ROUNDS):
         status, q = solve_ellipse(d[chosen], dp, prm.r_min, prm.r_max, prm.eps)
+        if status == NOT_SOLVED and certified_infeasible(d, dp, prm.r_min, prm.r_max, prm.eps):
+            return INFEASIBLE, q  # a pair among the samples left out proves it
         if status != SOLVED:
             return status, q
         added = False

@@ -17,7 +17,7 @@ from geometry_shapes import ZONES
 from shapely import affinity
 from shapely.geometry import Point, Polygon
 
-from baselines.ellipse_solver import INFEASIBLE, NOT_SOLVED, SOLVED, solve_ellipse
+from baselines.ellipse_solver import INFEASIBLE, NOT_SOLVED, SOLVED, certified_infeasible, solve_ellipse
 from baselines.ellipsoid_sdp import (
     DEDICATED,
     DEFAULT_EPS,
@@ -75,13 +75,13 @@ def instances(n: int, seed: int):
 
 def test_dedicated_solver_matches_clarabel_on_random_instances():
     sdp = SafetyEllipsoidSDP(512, R_MIN, R_MAX, EPS)
-    solved = fallbacks = infeasible = 0
+    solved = fallbacks = infeasible = certified = 0
     for e, p, v in instances(400, seed=11):
         d, dp = relative(e, p, v)
         status, q = solve_ellipse(d, dp, R_MIN, R_MAX, EPS)
         ruled_out = (len(d) and np.min(np.sum(d * d, axis=1)) < R_MIN**2 * (1 + EPS)) or dp @ dp > R_MAX**2 * (1 - EPS)
-        assert (status == INFEASIBLE) == bool(ruled_out)
         if ruled_out:
+            assert status == INFEASIBLE
             continue
         sdp.solve(e, p, v)  # sets the data Clarabel reads
         clarabel_status, clarabel_q = sdp._solve_clarabel()
@@ -89,7 +89,9 @@ def test_dedicated_solver_matches_clarabel_on_random_instances():
         if clarabel_status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
             assert ours is None, (e, p)
             infeasible += 1
+            certified += status == INFEASIBLE
             continue
+        assert status != INFEASIBLE, (e, p)  # the certificate never rules out what Clarabel solves
         theirs = sdp._verified(clarabel_q, d, dp) if clarabel_q is not None else None
         if theirs is None:
             continue
@@ -101,6 +103,39 @@ def test_dedicated_solver_matches_clarabel_on_random_instances():
         assert np.trace(ours) == pytest.approx(np.trace(theirs), rel=1e-6), (e, p)
     assert solved > 200 and infeasible > 10
     assert fallbacks <= 0.01 * solved
+    assert certified >= 0.9 * infeasible  # most infeasible problems are proved so without Clarabel
+
+
+def test_pair_certificate_is_sound_and_finds_what_one_sample_rules_out():
+    """On problems of one sample and the pursuer (where a pair is all there is), ``certified_infeasible`` says True
+    exactly when Clarabel finds (2) infeasible, but for problems within a hair of the boundary, where it may say
+    False; it never says True for a problem Clarabel solves, here or on the random maps' full problems."""
+    rng = np.random.default_rng(4)
+    sdp = SafetyEllipsoidSDP(512, R_MIN, R_MAX, EPS)
+    agree = infeasible = total = 0
+    for _ in range(600):
+        e = np.zeros(2)
+        p = rng.uniform(-R_MAX, R_MAX, 2)
+        v = (p * rng.uniform(0.2, 1.5) + rng.normal(0.0, 0.3, 2))[None]  # often near the line to the pursuer
+        d, dp = relative(e, p, v)
+        if (len(d) and np.min(np.sum(d * d, axis=1)) < R_MIN**2 * (1 + EPS)) or dp @ dp > R_MAX**2 * (1 - EPS):
+            continue
+        sdp.solve(e, p, v)
+        status, _ = sdp._solve_clarabel()
+        theirs = status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE)
+        ours = certified_infeasible(d, dp, R_MIN, R_MAX, EPS)
+        assert not (ours and not theirs), (p, v)
+        total += 1
+        infeasible += theirs
+        agree += ours == theirs
+    assert infeasible > 50 and agree >= 0.98 * total
+    for e, p, v in instances(300, seed=12):
+        d, dp = relative(e, p, v)
+        if certified_infeasible(d, dp, R_MIN, R_MAX, EPS) and not (
+            (len(d) and np.min(np.sum(d * d, axis=1)) < R_MIN**2 * (1 + EPS)) or dp @ dp > R_MAX**2 * (1 - EPS)
+        ):
+            sdp.solve(e, p, v)
+            assert sdp._solve_clarabel()[0] in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE), (e, p)
 
 
 def test_single_wall_has_the_analytic_optimum():
@@ -126,7 +161,7 @@ def test_exact_infeasibility_tests_and_failures_give_nan():
         ((near, np.zeros(2)), INFEASIBLE),
         ((np.zeros((1, 2)), np.zeros(2)), INFEASIBLE),  # a sample at the centre
         ((np.zeros((0, 2)), np.array([R_MAX, 0.0])), INFEASIBLE),  # pursuer beyond r_max sqrt(1 - eps)
-        ((np.array([[0.3, 0.0]]), np.array([0.6, 0.0])), NOT_SOLVED),  # a sample between centre and pursuer
+        ((np.array([[0.3, 0.0]]), np.array([0.6, 0.0])), INFEASIBLE),  # a sample between centre and pursuer: the pair
         ((np.array([[np.nan, 0.5]]), np.zeros(2)), NOT_SOLVED),
     ]:
         status, q = solve_ellipse(*args, R_MIN, R_MAX, EPS)

@@ -24,30 +24,30 @@ STEPS = 200
 SEED = 11
 
 EXPECTED = {
-    ("open", "hide"): "59aab69756e7b1c6efa4818becfc507148a2cd08c8c30b945adc812a7df94e30",
-    ("open", "waypoints"): "5848f8e0fd4a11eb26460404174fdfd6f4c7ca91d5396bc787c01265e31f1233",
-    ("paper", "hide"): "97ecf85fe585c84496b5d899a6e62e7008adbb1e59c143363ca6d6bb9936654f",
-    ("paper", "waypoints"): "c5ba27ef3eca1efc00f379fecc1504893c8b3b75140375b75da32735ff69d082",
-    ("two_zones", "hide"): "bd004c62b368526c65e15b73656d32058f30cbc4b1355c567d1af64c1343ef76",
-    ("two_zones", "waypoints"): "a3d6cc4550e86772a3ef9201a429d55de55f08a441d41d3e0b8e2b190a0d78c9",
-    ("urban", "hide"): "2804846fe4f9f79c595baf8f628b68af71631d15a65a3a2450d13d4e04d31475",
-    ("urban", "waypoints"): "adb4855f85f4e9939e415eb78fd12cbd2b3e833e39ba1970688fd4de435e756b",
-    ("paper_escape", "dash"): "c20b4dd7dffe66a39f3d0e3fdf1c0f2ae6aaf87c30127ea20d293e312e51d401",
-    ("urban_escape", "hide_dash"): "83d47995a823e0f2a766d2a2a42dd7eb3862bc110ac484a39601fec2508cec62",
+    ("open", "hide"): "bde0921dfd2d170dee0ffb42f38c637e9d1aa53bf89db9bfe30214dc849392cb",
+    ("open", "waypoints"): "241ddc6a44fc2cb6c3315575b74aa54b445f0e46808d1393c220c3429aeb9594",
+    ("paper", "hide"): "9b53e0b629f3ee8d9a7924e71efa6626bc30b35d0888c0e522b417803099b5e7",
+    ("paper", "waypoints"): "e67282633d0476f34f3daae14e47cb52288332e1d460df18fe68bcaf31306871",
+    ("two_zones", "hide"): "fbeaa8b0ca233a7007b6702548887c23e3827972e117b67c9176b19be69500e0",
+    ("two_zones", "waypoints"): "e3c57951506c8bb7daff44ebc390819a487b77286da2e9f977435ba756458e76",
+    ("urban", "hide"): "5d464951bfa9c7c20dd13dd5778dabc1ef98d555e99373199e2d2265c0313f42",
+    ("urban", "waypoints"): "b2ac60f44137108cb2de2c5235d8f31f610f904a7a056f9931c9369beb07eee2",
+    ("paper_escape", "dash"): "57e95d7add3ab4aaf26ac76b943d5f13b2b75d2ba55bc6fafb2b923906c232b6",
+    ("urban_escape", "hide_dash"): "ae2e7e19da67ec8553d8fbfa2d7f35826accdc47b47481abf7ee100d962d1353",
 }
 
 
 VARIANTS = {
-    ("reference_minimax", "paper"): "cb344e07b9f5126c68177c78dabb48604d7070a13c131ec1172e3a6815656bc0",
-    ("reference_minimax", "two_zones"): "4f1d3c05c576924dd730c5846779d5372f9cd801b31ec56639c1ed6c89c73c19",
-    ("reference_lloyd", "paper"): "24bde32c89078231398e8b52b558b6cc6b0a5f2e6e70dab207f108e67e99d670",
-    ("reference_lloyd", "two_zones"): "f4ad8751c8ddab55bc605146cb65c99f7bc58a7e73cebef1ce711600cd0be4dd",
-    ("reference_goal", "paper_escape"): "f3bf40b98f1d4edcedd42caab5fe22cd3a5d3c535e13b061f6291db3806df8cf",
-    ("entry_hover", "paper"): "5aca8992257683a671c75d76260fef18d442149ab6ec4a8fe0ba30a8944c6606",
-    ("entry_hover", "two_zones"): "eab7e31e53a4aa7f4a5a61f28a132920af747bec5e52a75e5aef9f9428673fd9",
-    ("uniform_perimeter", "paper"): "a4b1dd13a002ca9f6dfec0a8d73b2e3060026378b36a800853ca793bb8f9908d",
-    ("uniform_perimeter", "two_zones"): "ff382b081e976457aeebe29ffd7ff51584c30d8ff7a0cc99719ca4c2b66f3832",
-    ("reference_literal", "paper"): "fef40934a6f94d25590fb1598a7e31788245dbd4f7ccc7136bbf3423884e2e7e",
+    ("reference_minimax", "paper"): "720e3804fccc7ae542e6e9077e485bfccb6c5893237832fad4f00334b68f7b66",
+    ("reference_minimax", "two_zones"): "ce95fd238befccb21664b4ffb5ba130adcf21d641f3809d29872d4219e565645",
+    ("reference_lloyd", "paper"): "3c9614bd8afdfb0e89937b948d87a0a57d2355d4a5ef51d7d835983b3022b94d",
+    ("reference_lloyd", "two_zones"): "dc227c3306d1d95221796f6874c91a653aaa66ef9a3316cf5e2bdaf6dc22790f",
+    ("reference_goal", "paper_escape"): "beee3e4ff04f990ae7daa91653abe659bed0e6f33dbb8b67d2cb172e37b3805d",
+    ("entry_hover", "paper"): "ba32e0c731296c5f99f7f9ff63613de6587bb3ff0a38fbab253601ebf722b8db",
+    ("entry_hover", "two_zones"): "be2e26154da50a461dd6267d942f080ace00ca52c13c18aec95e5e4e4a9a090b",
+    ("uniform_perimeter", "paper"): "ed141100a4a7d3eb16f4f7564184d62f66aabdbb83b68dbae57fe1d4cad51e92",
+    ("uniform_perimeter", "two_zones"): "084d35450911b3d6ed644316bfe2483409d85b79dfc4ffc8566185889336422a",
+    ("reference_literal", "paper"): "79ead2886c8efd5ba980e3ebd8b74cbdb4a816706dadc70dcaa06b9a13834768",
 }
 
 

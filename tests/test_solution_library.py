@@ -202,32 +202,56 @@ def test_a_damaged_file_is_refused(shipped, tmp_path):
         SolutionLibrary.load(shipped.rmpc, path)
 
 
-def test_the_builder_records_exactly_the_feasible_solves_through_the_hook(monkeypatch, tmp_path):
-    """``library_build.build`` on one short episode keeps every feasible solve of the run, in order (the ones over
-    the input limits by solver accuracy scaled onto them), and none of the failed ones; the result saves and loads."""
-    seen: list[RMPCResult] = []
+def test_the_builder_keeps_a_pushed_solve_of_every_feasible_solve(monkeypatch, tmp_path):
+    """``library_build.build`` on one short episode keeps, for every feasible solve of the run and in order, the solve
+    of the same step with the state pushed out by ``RECORDING_MARGIN`` (which certifies the recorded step with that
+    room to spare), or the solve itself where the pushed one failed; nothing of the failed solves.  The ones over the
+    input limits by solver accuracy are scaled onto them.  The result saves and loads."""
+    calls: list[tuple[np.ndarray, np.ndarray | None, RMPCResult]] = []
 
     class Observed(library_build.ReferencePursuers):
         def __init__(self, *args, **kwargs):
             super().__init__(*args, **kwargs)
-            self.rmpc.on_solve.append(seen.append)
-            real, calls = self.rmpc._solve_problem, itertools.count()
-            # every other solve fails, so the run has failures not to record
-            self.rmpc._solve_problem = lambda problem: "infeasible" if next(calls) % 2 == 0 else real(problem)
+            real, inner, count = self.rmpc.solve, self.rmpc._solve_problem, itertools.count()
+            # every fourth solve fails, so the run has failed solves and failed pushes
+            self.rmpc._solve_problem = lambda problem: "infeasible" if next(count) % 4 == 0 else inner(problem)
+
+            def solve(x, ellipsoid=None):
+                result = real(x, ellipsoid)
+                calls.append((np.array(x, dtype=float), ellipsoid, result))
+                return result
+
+            self.rmpc.solve = solve  # the builder's recorder wraps this
 
     monkeypatch.setattr(library_build, "ReferencePursuers", Observed)
     library = library_build.build((("paper", "jitter", 900000, 1, 3),))
-    feasible = [r for r in seen if r.feasible]
-    assert 1 <= len(feasible) < len(seen) and len(library) == len(feasible)
-    for r, stored in zip(feasible, library.results, strict=True):
-        usage = library.rmpc.input_usage(r)
+    margin = library_build.RECORDING_MARGIN
+    expected, pushed, k = [], 0, 0
+    while k < len(calls):
+        x, E, result = calls[k]
+        k += 1
+        if not result.feasible:
+            continue
+        wide_x, wide_E, wide = calls[k]  # the push follows every feasible solve
+        k += 1
+        np.testing.assert_array_equal(wide_x, margin * x)
+        assert wide_E is E
+        stored = wide if wide.feasible else result
+        pushed += wide.feasible
+        usage = library.rmpc.input_usage(stored)
         if usage > 1.0:  # over the limits by the solver's accuracy: the same gain on E(Q / usage)
             assert usage <= 1.0 + 1e-6
-            r = scaled_result(r, 1.0 / usage)
+            stored = scaled_result(stored, 1.0 / usage)
+        if wide.feasible:  # room to spare at the recorded step: alpha * max(usage, gain) <= 1 / margin^2
+            rescaled = library.rmpc.rescaled(x * margin, E, stored)
+            assert rescaled is not None
+        expected.append(stored)
+    assert 1 <= pushed < len(expected) and len(library) == len(expected)
+    for r, stored in zip(expected, library.results, strict=True):
         np.testing.assert_array_equal(stored.Q, r.Q)
         np.testing.assert_array_equal(stored.G, r.G)
         assert stored.gamma == r.gamma
-    assert library.rmpc.on_solve == [seen.append]  # the builder's recorder is gone
+    assert "solve" not in vars(library.rmpc)  # the builder's recorder is gone
     loaded = SolutionLibrary.load(library.rmpc, library.save(tmp_path / "built.npz"))
     assert loaded is not None
     for a, b in zip(_arrays(loaded), _arrays(library), strict=True):
