@@ -162,7 +162,8 @@ def route(g, k, px, py, ex, ey, clearance):  # pragma: no cover - compiled
 
     The cost of starting at ``a`` is ``|a - p|`` plus the cheapest way on from ``a`` (:func:`_goal_costs`); the
     points are tried in the order of that cost (of equal costs the lower index first) and the first with a clear
-    segment from ``p`` wins, so only a few clearance tests are made."""
+    segment from ``p`` wins, so only a few clearance tests are made (and the costs are never sorted: the first or
+    second cheapest point usually wins)."""
     lo, hi = g.ring_start[k], g.ring_start[k + 1]
     goal = g.goal_mask[: hi - lo]
     key = g.goal_key
@@ -178,13 +179,17 @@ def route(g, k, px, py, ex, ey, clearance):  # pragma: no cover - compiled
         i = lo + j
         lead = math.hypot(g.ring_points[i, 0] - px, g.ring_points[i, 1] - py)
         cost[j] = lead + h[j] if g.ring_free[i] else np.inf
-    for j in np.argsort(cost, kind="mergesort"):
-        if not np.isfinite(cost[j]):
+    while True:  # the cheapest point left (the lowest index of equal costs): the order of a stable sort, unsorted
+        j, best = -1, np.inf
+        for c in range(hi - lo):
+            if cost[c] < best:
+                j, best = c, cost[c]
+        if j < 0:
             return -1
         i = lo + j
         if clear(px, py, g.ring_points[i, 0], g.ring_points[i, 1], clearance, g.edges, g.zone_start):
             return i
-    return -1
+        cost[j] = np.inf
 
 
 @compiled()
