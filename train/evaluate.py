@@ -2,9 +2,13 @@
 
     pursuit-eval                                   # the reference on `paper` against `waypoints`, a table
     pursuit-eval --pursuers greedy --evader hide --episodes 20 --uncertainty worst --json out.json --plot fig4.png
+    pursuit-eval --dynamics nonlinear --wind-mean 1 0.5 0 --wind-gust 0.5 --settings identified.toml
 
 Episode ``k`` uses seed ``--seed + k``, so two policies evaluated with the same arguments meet the same worlds
-(same spawns, same true models, same scripted evader).  Metric definitions are in ``train.metrics``.
+(same spawns, same true models, same scripted evader).  Metric definitions are in ``train.metrics``.  The plant
+options (``--dynamics``, ``--wind-mean``, ...) set the true plant; ``--settings FILE`` (``baselines.settings``, as
+``python -m baselines.identify`` writes them) sets its plant and box in the scenario and its controller keywords on
+the reference and its variants.
 """
 
 from __future__ import annotations
@@ -19,7 +23,9 @@ from typing import Any
 
 import numpy as np
 
+import baselines
 import pursuit_env
+from baselines.settings import Settings, add_plant_arguments, plant_overrides
 from pursuit_env.checks import integer
 from pursuit_env.scenario import UNCERTAINTY_MODES
 
@@ -81,20 +87,24 @@ def evaluate(
     max_steps: int | None = DEFAULT_MAX_STEPS,
     progress: bool = False,
     video: str | Path | None = None,
+    plant: dict[str, Any] | None = None,
+    settings: str | Path | None = None,
 ) -> tuple[dict[str, Any], list[EpisodeTrace]]:
     """Evaluate and return ``({"aggregate": ..., "episodes": [...], "config": ..., "featured": k}, traces)``.
 
     ``featured`` is the episode the plot and the video show: the first in which the evader hid (the paper's Fig. 4
-    shows a hiding phase), else episode 0.  With ``video`` frames are rendered until that episode is known."""
+    shows a hiding phase), else episode 0.  With ``video`` frames are rendered until that episode is known.
+    ``plant``: scenario fields of the true plant (``baselines.settings.PLANT_FIELDS``); ``settings``: an identified
+    settings file (its plant must agree with ``plant``)."""
     integer("episodes", episodes, low=1)
-    overrides: dict[str, Any] = {}
+    overrides, controller = _settings(settings, plant or {}, pursuers)
     if uncertainty is not None:
         overrides["uncertainty"] = uncertainty
     if max_steps is not None:
         overrides["max_steps"] = max_steps
     render_mode = "rgb_array" if video is not None else None
     env = pursuit_env.parallel_env(scenario, render_mode=render_mode, evader_policy=make_evader(evader), **overrides)
-    policy = make_pursuers(pursuers, env.unwrapped.team_spec)
+    policy = make_pursuers(pursuers, env.unwrapped.team_spec, **controller)
     if video is not None and hasattr(policy, "draw"):
         env.unwrapped.set_overlay(policy.draw)
     iterator = range(episodes)
@@ -116,6 +126,8 @@ def evaluate(
             "seed": seed,
             "episodes": episodes,
             "uncertainty": env.unwrapped.scenario.uncertainty,
+            "dynamics": env.unwrapped.scenario.dynamics,
+            "settings": None if settings is None else str(settings),
             "max_steps": env.unwrapped.scenario.max_steps,
             "goals": len(env.unwrapped.scenario.evader_goals),
         },
@@ -124,6 +136,22 @@ def evaluate(
         "featured": featured,
     }
     return report, traces
+
+
+def _settings(path: str | Path | None, plant: dict[str, Any], pursuers: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``(scenario overrides, controller keywords)`` from the plant options and an identified settings file."""
+    unknown = sorted(set(plant) - set(plant_overrides(plant)))
+    if unknown:
+        raise ValueError(f"plant may set only the plant's fields, got {unknown}")
+    if path is None:
+        return dict(plant), {}
+    found = Settings.load(path)
+    clash = {k: v for k, v in plant.items() if k in found.plant and found.plant[k] != v}
+    if clash:
+        raise ValueError(f"--settings {path} was identified on another plant: {found.plant}, not {clash}")
+    if found.controller and pursuers not in baselines.BATCHED_POLICIES:
+        raise ValueError(f"--settings: [controller] keywords apply to the reference and its variants, not {pursuers!r}")
+    return {**found.scenario, **plant}, dict(found.controller)
 
 
 ESCAPE_METRICS = ("escape_rate", "mean_time_to_escape")
@@ -136,7 +164,7 @@ def format_table(report: dict[str, Any]) -> str:
     lines = [
         f"pursuers: {describe_pursuers(c['pursuers'])}",
         f"{c['pursuers']} vs {c['evader']} on {c['scenario']} ({c['episodes']} episodes, seeds {c['seed']}.."
-        f"{c['seed'] + c['episodes'] - 1}, uncertainty {c['uncertainty']}, max {c['max_steps']} steps)",
+        f"{c['seed'] + c['episodes'] - 1}, {_plant_text(c)}, max {c['max_steps']} steps)",
         "",
         "| metric | value |",
         "|---|---|",
@@ -147,6 +175,12 @@ def format_table(report: dict[str, Any]) -> str:
             shown = "n/a (no goals)"
         lines.append(f"| {key} | {shown} |")
     return "\n".join(lines)
+
+
+def _plant_text(config: dict[str, Any]) -> str:
+    """``uncertainty worst`` (the linear plant's draw) or ``nonlinear plant`` (and the settings file, if any)."""
+    text = f"uncertainty {config['uncertainty']}" if config.get("dynamics", "linear") == "linear" else "nonlinear plant"
+    return text + (f", settings {config['settings']}" if config.get("settings") else "")
 
 
 def write_csv(report: dict[str, Any], path: str | Path) -> None:
@@ -181,6 +215,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--video", type=Path, default=None, help="GIF/MP4 of the first episode in which the evader hid")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    parser.add_argument("--settings", type=Path, default=None, help="identified settings (python -m baselines.identify)")
+    add_plant_arguments(parser)
     return parser
 
 
@@ -205,6 +241,8 @@ def cli(argv: list[str] | None = None) -> dict[str, Any]:
             args.max_steps,
             progress=not args.no_progress,
             video=args.video,
+            plant=plant_overrides(args),
+            settings=args.settings,
         )
     except ValueError as exc:
         parser.error(str(exc))

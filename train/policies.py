@@ -140,13 +140,16 @@ def make_evader(spec: str | Path | Any) -> Any:
     raise ValueError(f"evader must be a scripted evader name, a saved model (.zip) or a callable, got {type(spec).__name__}")
 
 
-def make_pursuers(spec: str | Path | Any, team: Any) -> Any:
+def make_pursuers(spec: str | Path | Any, team: Any, **kwargs: Any) -> Any:
     """A pursuer controller for ``team`` (a ``TeamSpec`` or what ``TeamSpec.of`` takes) from a name in
-    ``baselines.PURSUER_POLICIES`` or a saved model path; a callable is returned as is."""
+    ``baselines.PURSUER_POLICIES`` (built with the keywords ``kwargs``) or a saved model path; a callable is returned
+    as is."""
+    if kwargs and (not isinstance(spec, str) or _is_model_path(spec)):
+        raise ValueError(f"controller keywords {sorted(kwargs)} apply to a policy built by name, not to {spec!r}")
     if _is_model_path(spec):
         return ModelPursuers(load_model(spec), team, model_config(spec).get("action_mode", "direct"))
     if isinstance(spec, str):
-        return baselines.make_pursuer_policy(spec, team)
+        return baselines.make_pursuer_policy(spec, team, **kwargs)
     if callable(spec):
         return spec
     raise ValueError(f"pursuers must be a policy name or a saved model path, got {type(spec).__name__}")
