@@ -1,9 +1,10 @@
 """Build the shipped RMPC solution library (``baselines/data/rmpc_solutions.npz``) by recording solves.
 
 The reference (certified mode) runs on episodes that no test or benchmark uses (:data:`BUILD_EPISODES`), and every
-feasible solve of its robust MPC is kept (as the solve for a slightly larger state: :class:`SolveRecorder`).  The recording controller's
-coverage rule is fixed (:data:`RECORDING_RULE`, the rule the shipped file was recorded with), so a rebuild gives the
-same file whatever the reference's default rule is; a solution certifies any step whatever rule led there.
+feasible solve of its robust MPC is kept (as the solve for a slightly larger state: :class:`SolveRecorder`).  The
+recording controller's coverage rule is fixed (:data:`RECORDING_RULE`, the rule the shipped file was recorded with),
+so a rebuild gives the same file whatever the reference's default rule is; a solution certifies any step whatever
+rule led there.
 Deterministic; run it after changing the model, the weights or the limits::
 
     python -m baselines.library_build [--out PATH]

@@ -252,7 +252,6 @@ def round_obstacle(g, px, py, ex, ey, clearance, detour):  # pragma: no cover - 
 # ------------------------------------------------------------------------------------------------ the SDP (2)
 
 
-
 @compiled(inline="always")
 def _eigenvalues(a, b, c):  # pragma: no cover - compiled
     """The eigenvalues ``(low, high)`` of the symmetric ``[[a, b], [b, c]]``."""
