@@ -31,7 +31,7 @@ class PursuitEvasionEnv(ParallelEnv):
     and is hidden while inside.  The world is given by a ``Scenario`` (see ``pursuit_env.scenario``).
 
     ## Agents
-    ``pursuer_0`` ... ``pursuer_{n-1}`` and ``evader``.  With ``evader_policy`` the evader is driven inside the
+    ``pursuer_0`` ... ``pursuer_{n-1}`` and ``evader_0`` (``pursuit_env.EVADER``).  With ``evader_policy`` the evader is driven inside the
     env by that policy and only the pursuers are agents.
 
     ## Action Space
@@ -91,7 +91,7 @@ class PursuitEvasionEnv(ParallelEnv):
     >>> env = pursuit_env.parallel_env(scenario="paper")
     >>> obs, infos = env.reset(seed=7)
     >>> sorted(obs)
-    ['evader', 'pursuer_0', 'pursuer_1', 'pursuer_2']
+    ['evader_0', 'pursuer_0', 'pursuer_1', 'pursuer_2']
     >>> obs["pursuer_0"].shape
     (34,)
     """

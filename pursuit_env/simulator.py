@@ -20,7 +20,7 @@ from .checks import integer
 from .geometry import GoalMap, ZoneMap, ray_directions
 from .observations import evader_layout, pursuer_layout, state_layout
 from .scenario import Scenario
-from .team import input_limits, model_set
+from .team import EVADER, input_limits, model_set
 
 _SPAWN_BATCH = 64
 _SPAWN_ROUNDS = 50
@@ -144,7 +144,7 @@ class Simulation:
         evader_obs = self.observe()[1]
         return np.stack(
             [
-                check_action("evader", policy(evader_obs[w]), 2, source="evader_policy")
+                check_action(EVADER, policy(evader_obs[w]), 2, source="evader_policy")
                 for w, policy in enumerate(self.evader_policies)
             ]
         )

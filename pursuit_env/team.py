@@ -25,8 +25,9 @@ from .observations import Layout, pursuer_layout
 from .scenario import Scenario
 from .scenarios import load_scenario
 
-EVADER = "evader"
-"""The evader's agent name."""
+EVADER = "evader_0"
+"""The evader's agent name, ``<type>_<n>`` as PettingZoo recommends (SuperSuit's ``agent_indicator_v0`` and
+others parse it)."""
 
 
 def pursuer_names(n_pursuers: int) -> tuple[str, ...]:

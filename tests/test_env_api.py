@@ -174,12 +174,12 @@ def test_capture_terminates_everyone_with_the_bonus():
         "open", pursuer_spawns=[[0.0, 0.0], [1.5, 1.5], [-1.5, 1.5]], evader_spawn=[0.12, 0.0], min_spawn_distance=0.0
     )
     env.reset(seed=0)
-    _, rew, term, trunc, info = env.step({**{p: np.zeros(3) for p in env.unwrapped.pursuers}, "evader": np.array([-1.0, 0.0])})
+    _, rew, term, trunc, info = env.step({**{p: np.zeros(3) for p in env.unwrapped.pursuers}, "evader_0": np.array([-1.0, 0.0])})
     assert all(term.values()) and not any(trunc.values())
     assert info["pursuer_0"]["captured"] and env.agents == []
     s = env.unwrapped.scenario
     expected = s.capture_reward - s.distance_weight * s.dt * 0.095
-    assert rew["pursuer_0"] == pytest.approx(expected) and rew["evader"] == pytest.approx(-expected)
+    assert rew["pursuer_0"] == pytest.approx(expected) and rew["evader_0"] == pytest.approx(-expected)
 
 
 def test_zone_cost_penalty_and_optional_termination():
@@ -236,7 +236,7 @@ def test_observation_layout_splits_into_named_fields():
     np.testing.assert_allclose(
         fields["others"][:3], truth["pursuer_states"][0, :3] - truth["pursuer_states"][1, :3], atol=1e-6
     )
-    ev = env.unwrapped.observation_layout("evader").split(obs["evader"])
+    ev = env.unwrapped.observation_layout("evader_0").split(obs["evader_0"])
     np.testing.assert_allclose(ev["own_position"], truth["evader_position"], atol=1e-6)
     assert "| 0-5 | `own_state`" in layout.table()
 
@@ -257,7 +257,7 @@ def test_envs_are_freed_after_use():
 
     env = pursuit_env.parallel_env("paper")
     env.reset(seed=0)
-    env.observation_space("pursuer_0"), env.action_space("evader")
+    env.observation_space("pursuer_0"), env.action_space("evader_0")
     ref = weakref.ref(env)
     del env
     gc.collect()

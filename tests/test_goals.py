@@ -90,7 +90,7 @@ def _walk(scenario, action, steps=200, seed=0):
     env = pursuit_env.parallel_env(scenario, uncertainty="nominal")
     env.reset(seed=seed)
     for _ in range(steps):
-        result = env.step({a: (np.asarray(action, float) if a == "evader" else np.zeros(3)) for a in env.agents})
+        result = env.step({a: (np.asarray(action, float) if a == "evader_0" else np.zeros(3)) for a in env.agents})
         info = result[4]["pursuer_0"]
         if env.agents:
             assert not info["escaped"] and not info["captured"]
@@ -112,14 +112,14 @@ def test_escape_terminates_everyone_with_the_escape_reward(goal):
     assert env.unwrapped.sim.goals.reached(truth["evader_position"])
     d = np.min(np.linalg.norm(truth["pursuer_states"][:, :2] - truth["evader_position"], axis=1))
     expected = -7.5 - s.distance_weight * s.dt * d
-    assert rewards["pursuer_0"] == pytest.approx(expected) and rewards["evader"] == -rewards["pursuer_0"]
+    assert rewards["pursuer_0"] == pytest.approx(expected) and rewards["evader_0"] == -rewards["pursuer_0"]
 
 
 def test_capture_wins_a_step_with_capture_and_escape():
     s = Scenario(evader_goals=[LEFT_EXIT], pursuer_spawns=[[-2.25, 0.0], *FAR_PURSUERS[1:]], evader_spawn=[-2.29, 0.0])
     env, (_, rewards, terms, _, infos) = _walk(s, [-1.0, 0.0], steps=1)
     assert env.unwrapped.sim.goals.reached(env.unwrapped.ground_truth()["evader_position"])
-    assert infos["evader"]["captured"] and not infos["evader"]["escaped"] and all(terms.values())
+    assert infos["evader_0"]["captured"] and not infos["evader_0"]["escaped"] and all(terms.values())
     assert rewards["pursuer_0"] > s.capture_reward - 1  # the capture bonus, no escape penalty
 
 
@@ -160,7 +160,7 @@ def test_goal_observations_are_the_nearest_points_with_finite_bounds():
         for _ in range(2):
             truth = env.unwrapped.ground_truth()
             bodies = {f"pursuer_{i}": truth["pursuer_states"][i, :2] for i in range(s.n_pursuers)}
-            bodies["evader"] = truth["evader_position"]
+            bodies[pursuit_env.EVADER] = truth["evader_position"]
             for agent, position in bodies.items():
                 fields = env.unwrapped.observation_layout(agent).split(obs[agent])
                 vectors = fields["goal_vectors"].reshape(G, 2)

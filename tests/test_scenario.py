@@ -130,7 +130,7 @@ def test_bad_actions_and_call_order():
     good = {a: np.zeros(env.action_space(a).shape) for a in env.agents}
     for agent, bad, msg in [
         ("pursuer_1", np.zeros(2), "pursuer_1.*shape \\(3,\\)"),
-        ("evader", np.array([np.nan, 0.0]), "evader.*finite"),
+        ("evader_0", np.array([np.nan, 0.0]), "evader_0.*finite"),
         ("pursuer_0", np.array([np.inf, 0, 0]), "pursuer_0.*finite"),
         ("pursuer_2", "up", "pursuer_2"),
     ]:
@@ -146,11 +146,11 @@ def test_bad_actions_and_call_order():
         pursuit_env.parallel_env(evader_policy="teleport")
     hidden = pursuit_env.parallel_env("paper", evader_policy="hide")
     hidden.reset(seed=0)
-    with pytest.raises(ValueError, match="'evader'.*not live"):
-        hidden.step({**{a: np.zeros(3) for a in hidden.agents}, "evader": np.zeros(2)})
+    with pytest.raises(ValueError, match="'evader_0'.*not live"):
+        hidden.step({**{a: np.zeros(3) for a in hidden.agents}, "evader_0": np.zeros(2)})
     broken = pursuit_env.parallel_env("paper", evader_policy=lambda obs: np.array([np.nan, 1.0]))
     broken.reset(seed=0)
-    with pytest.raises(ValueError, match="evader_policy for agent 'evader' must be finite"):
+    with pytest.raises(ValueError, match="evader_policy for agent 'evader_0' must be finite"):
         broken.step({a: np.zeros(3) for a in broken.agents})
 
 
