@@ -15,12 +15,17 @@ from .team import EVADER, TeamSpec
 
 
 def _register() -> None:
-    """Gymnasium ids of the single-side views in ``train.views`` (they need the ``train`` extra)."""
+    """Gymnasium ids of the single-side views in ``train.views`` (they need the ``train`` extra).  Gymnasium 1.x has no
+    plugin discovery, so ``gymnasium.make("pursuit_env:PursuitEvader-v0")`` (which imports this package first) is the
+    way to make one without an explicit ``import pursuit_env``."""
     import gymnasium
 
-    for env_id, entry in (("PursuitEvader-v0", "train.views:EvaderEnv"), ("PursuitPursuers-v0", "train.views:PursuersEnv")):
+    for env_id, entry, vector in (
+        ("PursuitEvader-v0", "train.views:EvaderEnv", "train.views:evader_vector_env"),
+        ("PursuitPursuers-v0", "train.views:PursuersEnv", "train.views:pursuers_vector_env"),
+    ):
         if env_id not in gymnasium.registry:
-            gymnasium.register(env_id, entry_point=entry)
+            gymnasium.register(env_id, entry_point=entry, vector_entry_point=vector)
 
 
 _register()

@@ -31,8 +31,8 @@ class PursuitEvasionEnv(ParallelEnv):
     and is hidden while inside.  The world is given by a ``Scenario`` (see ``pursuit_env.scenario``).
 
     ## Agents
-    ``pursuer_0`` ... ``pursuer_{n-1}`` and ``evader_0`` (``pursuit_env.EVADER``).  With ``evader_policy`` the evader is driven inside the
-    env by that policy and only the pursuers are agents.
+    ``pursuer_0`` ... ``pursuer_{n-1}`` and ``evader_0`` (``pursuit_env.EVADER``).  With ``evader_policy`` the evader
+    is driven inside the env by that policy and only the pursuers are agents.
 
     ## Action Space
     Pursuer: ``Box(-1, 1, (3,), float32)``, scaled to ``[dU, phi_d, theta_d] = a * [max_thrust_deviation,
@@ -42,7 +42,9 @@ class PursuitEvasionEnv(ParallelEnv):
     Finite actions outside [-1, 1] are clipped; wrong shapes, NaN or inf raise ``ValueError``.
 
     ## Observation Space
-    Flat float32 Boxes whose fields are defined once, with meanings and bounds, in ``pursuit_env.observations``:
+    Flat float32 Boxes with finite bounds (entries beyond them are clipped: only a pursuer far outside the arena or
+    faster than about 6 m/s on ``paper`` is; see ``observations.Bounds``), whose fields are defined once, with
+    meanings and bounds, in ``pursuit_env.observations``:
     ``print(env.observation_layout(agent).table())`` shows them for the env's scenario (34 values for a pursuer on
     ``paper``, 32 for the evader) and ``env.observation_layout(agent).split(obs)`` names the slices.  A pursuer sees
     its own state, the other pursuers, the last known evader position (the entry point while it hides), whether it
@@ -82,7 +84,8 @@ class PursuitEvasionEnv(ParallelEnv):
       of ``pursuit_env.window``, the one ``pursuit-play`` shows, paced at ``dt``; needs the ``play`` extra).
     * ``evader_policy``: ``None`` (the evader is an agent), a built-in name (``waypoints``, ``random``, ``flee``,
       ``hide``, ``dash``, ``hide_dash``) or a callable ``obs -> action`` (see ``pursuit_env.evaders``).
-    * ``scenario_overrides``: any ``Scenario`` field, e.g. ``uncertainty="worst"``, ``max_steps=300``.
+    * ``scenario_overrides``: any ``Scenario`` field, e.g. ``uncertainty="worst"``, ``max_steps=300``
+      (``max_cycles`` is accepted as PettingZoo's name for ``max_steps``).
 
     ## Version History
     * v0: initial release.
@@ -110,7 +113,7 @@ class PursuitEvasionEnv(ParallelEnv):
         evader_policy: str | EvaderPolicy | None = None,
         **scenario_overrides: Any,
     ) -> None:
-        self.scenario = load_scenario(scenario, **scenario_overrides)
+        self.scenario = load_scenario(scenario, **_max_cycles_alias(scenario_overrides))
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode
@@ -266,7 +269,12 @@ class PursuitEvasionEnv(ParallelEnv):
         self._overlay = draw
         self._shapes = shapes
 
-    def render(self) -> np.ndarray | None:
+    def render(self, mode: str | None = None) -> np.ndarray | None:
+        """The frame of the mode given at construction (``render_mode``).  ``mode`` is accepted for the clients that
+        still pass one (RLlib's PettingZoo wrappers call ``render(self.render_mode)``) and ignored, as Gymnasium and
+        PettingZoo fix the mode at construction; a value that is not a render mode at all raises ``ValueError``."""
+        if mode is not None and mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render mode must be None or one of {self.metadata['render_modes']}, got {mode!r}")
         if self.render_mode is None:
             return None
         if not self._has_reset:
@@ -303,13 +311,36 @@ class PursuitEvasionEnv(ParallelEnv):
             self._window = None
 
 
+def _max_cycles_alias(overrides: dict[str, Any]) -> dict[str, Any]:
+    """``max_cycles`` (PettingZoo's name, which its ``max_cycles_test`` and BenchMARL pass) as ``max_steps``; both
+    given and different raises ``ValueError``."""
+    if "max_cycles" not in overrides:
+        return overrides
+    overrides = dict(overrides)
+    cycles = overrides.pop("max_cycles")
+    if "max_steps" in overrides and overrides["max_steps"] != cycles:
+        raise ValueError(f"max_cycles={cycles!r} and max_steps={overrides['max_steps']!r} disagree; give one of them")
+    overrides["max_steps"] = cycles
+    return overrides
+
+
 def parallel_env(
-    scenario: str | Path | Scenario = "paper", render_mode: str | None = None, **kwargs: Any
-) -> PursuitEvasionEnv:
-    """The ParallelEnv (see ``PursuitEvasionEnv`` for the arguments)."""
-    return PursuitEvasionEnv(scenario=scenario, render_mode=render_mode, **kwargs)
+    scenario: str | Path | Scenario = "paper", render_mode: str | None = None, uniform_spaces: bool = False, **kwargs: Any
+) -> ParallelEnv:
+    """The ParallelEnv (see ``PursuitEvasionEnv`` for the arguments).  ``uniform_spaces=True`` wraps it in
+    ``pursuit_env.uniform.UniformSpaces``: one observation and one action space for every agent."""
+    if not isinstance(uniform_spaces, bool):
+        raise ValueError(f"uniform_spaces must be True or False, got {uniform_spaces!r}")
+    game = PursuitEvasionEnv(scenario=scenario, render_mode=render_mode, **kwargs)
+    if uniform_spaces:
+        from .uniform import UniformSpaces
+
+        return UniformSpaces(game)
+    return game
 
 
-def env(scenario: str | Path | Scenario = "paper", render_mode: str | None = None, **kwargs: Any) -> AECEnv:
+def env(
+    scenario: str | Path | Scenario = "paper", render_mode: str | None = None, uniform_spaces: bool = False, **kwargs: Any
+) -> AECEnv:
     """The AEC form of ``parallel_env`` (PettingZoo's ``parallel_to_aec`` conversion)."""
-    return parallel_to_aec(parallel_env(scenario=scenario, render_mode=render_mode, **kwargs))
+    return parallel_to_aec(parallel_env(scenario=scenario, render_mode=render_mode, uniform_spaces=uniform_spaces, **kwargs))

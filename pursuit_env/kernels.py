@@ -248,7 +248,8 @@ def step_outcome(
 @_compiled()
 def observe(
     pursuer_state, evader, last_seen, visible, time_since, inside, edges, inverse, directions, sensor_range,
-    evader_speed, discs, bounds, goal_edges, goal_range, offsets, pursuer_gather, evader_gather, pursuer_obs, evader_obs,
+    evader_speed, discs, bounds, goal_edges, goal_range, offsets, pursuer_gather, evader_gather, pursuer_low, pursuer_high,
+    evader_low, evader_high, pursuer_obs, evader_obs,
 ):  # fmt: skip  # pragma: no cover - compiled
     """Every observation of every world.
 
@@ -256,7 +257,8 @@ def observe(
     the first index of: state, evader, last seen, visible, time since seen, reach, evader inside, zero, zone
     vectors, zone distances, ranges, goal vectors, goal distances), sensing the n pursuers and the evader
     (``inside`` (W, n + 1)) against the zones and the goals (``goal_queries``' numbers), then each observation entry
-    as ``float32(source[a] - source[b])`` for its gather pair ``(a, b)``.
+    as ``float32(source[a] - source[b])`` for its gather pair ``(a, b)``, clipped to its bounds (``*_low``,
+    ``*_high``: the layouts' float32 bounds as float64, so an entry inside them is cast unchanged).
     """
     W, n, _ = pursuer_state.shape
     K = directions.shape[0]
@@ -290,6 +292,8 @@ def observe(
                 source[o_goal_distance + G * b + g] = min(gd, goal_range)
         for i in range(n):
             for j in range(pursuer_gather.shape[2]):
-                pursuer_obs[w, i, j] = np.float32(source[pursuer_gather[0, i, j]] - source[pursuer_gather[1, i, j]])
+                value = source[pursuer_gather[0, i, j]] - source[pursuer_gather[1, i, j]]
+                pursuer_obs[w, i, j] = np.float32(min(max(value, pursuer_low[j]), pursuer_high[j]))
         for j in range(evader_gather.shape[1]):
-            evader_obs[w, j] = np.float32(source[evader_gather[0, j]] - source[evader_gather[1, j]])
+            value = source[evader_gather[0, j]] - source[evader_gather[1, j]]
+            evader_obs[w, j] = np.float32(min(max(value, evader_low[j]), evader_high[j]))

@@ -6,10 +6,14 @@ observations: ``Layout.table()`` renders them (the README's table is that render
 the two equal), ``Layout.split(obs)`` names the slices of a vector or batch, ``Layout.space()`` is the Box.
 Nothing in a pursuer's observation depends on where a hidden evader is.  A scenario with goals appends the same goal
 fields to both layouts (``goal_fields``); without goals the layouts are exactly those of the pure pursuit game.
+
+Every bound is finite (``Bounds``, from the arena, the speeds and the limits), and the simulation clips each entry to
+its field's bounds: only a pursuer far outside the arena or faster than ``Bounds.speed`` is ever clipped.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,7 +21,46 @@ from gymnasium import spaces
 
 from .scenario import Scenario
 
-INF = np.inf
+
+@dataclass(frozen=True)
+class Bounds:
+    """The finite bounds of the observations, derived from a scenario (``Bounds.of``).
+
+    With ``D`` the arena's diagonal: positions lie in the arena padded by ``D`` on every side (altitudes: the pursuers'
+    altitudes padded by ``D``); a relative position in ``±3 D`` (any two points of the padded arena); a velocity
+    component in ``±speed``, the speed a pursuer reaches from rest accelerating at its largest command (with the
+    uncertainty set's largest gain) across the distance ``D``: ``sqrt(2 D g max(max_tilt, max_thrust_deviation)
+    (1 + uncertainty_b))``, about 6.1 m/s on ``paper``; times in ``[0, max_steps dt]``.  A pursuer that leaves the
+    padded arena or flies faster is clipped in what everyone observes (``ground_truth()`` is never clipped).
+    """
+
+    position_low: tuple[float, float, float]
+    position_high: tuple[float, float, float]
+    relative: float
+    speed: float
+    horizon: float
+
+    @classmethod
+    def of(cls, scenario: Scenario) -> Bounds:
+        s, D = scenario, scenario.arena_diagonal
+        xmin, ymin, xmax, ymax = s.arena
+        altitudes = s.altitudes
+        gain = s.g * max(s.max_tilt, s.max_thrust_deviation) * (1.0 + s.uncertainty_b)
+        return cls(
+            position_low=(xmin - D, ymin - D, float(altitudes.min()) - D),
+            position_high=(xmax + D, ymax + D, float(altitudes.max()) + D),
+            relative=3.0 * D,
+            speed=math.sqrt(2.0 * D * gain),
+            horizon=s.max_steps * s.dt,
+        )
+
+    def body(self, relative_position: bool) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """``(low, high)`` of a body's ``[x, y, z, vx, vy, vz]``, its position absolute or relative."""
+        v = self.speed
+        if relative_position:
+            R = self.relative
+            return (-R, -R, -R, -v, -v, -v), (R, R, R, v, v, v)
+        return (*self.position_low, -v, -v, -v), (*self.position_high, v, v, v)
 
 
 @dataclass(frozen=True)
@@ -35,7 +78,8 @@ class Layout:
     """An ordered list of named fields of a flat float32 observation vector.
 
     ``layout.split(obs)`` maps a vector (or a batch of shape (..., size)) to ``{name: slice of it}``;
-    ``layout.space()`` is the matching ``gymnasium.spaces.Box``; ``layout.slices[name]`` is the index slice.
+    ``layout.space()`` is the matching ``gymnasium.spaces.Box`` (bounds ``layout.low`` / ``layout.high``, float32);
+    ``layout.slices[name]`` is the index slice.
     """
 
     def __init__(self, fields: list[Field]) -> None:
@@ -47,10 +91,19 @@ class Layout:
             start += f.size
         self.size = start
 
+        self.low, self.high = (
+            np.concatenate([np.broadcast_to(np.asarray(getattr(f, side), dtype=np.float32), (f.size,)) for f in self.fields])
+            if self.fields
+            else np.zeros(0, np.float32)
+            for side in ("low", "high")
+        )
+
     def space(self) -> spaces.Box:
-        low = np.concatenate([np.broadcast_to(np.asarray(f.low, dtype=np.float32), (f.size,)) for f in self.fields])
-        high = np.concatenate([np.broadcast_to(np.asarray(f.high, dtype=np.float32), (f.size,)) for f in self.fields])
-        return spaces.Box(low=low, high=high, dtype=np.float32)
+        return spaces.Box(low=self.low, high=self.high, dtype=np.float32)
+
+    def clip(self, values: np.ndarray) -> np.ndarray:
+        """``values`` (..., size) clipped to the bounds, as float32."""
+        return np.clip(values, self.low, self.high).astype(np.float32)
 
     def split(self, observation: np.ndarray) -> dict[str, np.ndarray]:
         observation = np.asarray(observation)
@@ -69,20 +122,38 @@ class Layout:
 
 
 def _bound(value: float | tuple[float, ...]) -> str:
-    return f"{value:g}" if np.isscalar(value) else "(" + ", ".join(f"{v:g}" for v in value) + ")"
+    """A bound as the table shows it: one number, or the shortest repeating tuple with its count (``(a, b) × 3``)."""
+    if np.isscalar(value):
+        return f"{value:.4g}"
+    values = tuple(value)
+    period = next(p for p in range(1, len(values) + 1) if len(values) % p == 0 and values == values[:p] * (len(values) // p))
+    if period == 1:
+        return f"{values[0]:.4g}"
+    text = "(" + ", ".join(f"{v:.4g}" for v in values[:period]) + ")"
+    return text if period == len(values) else f"{text} × {len(values) // period}"
 
 
 def pursuer_layout(scenario: Scenario) -> Layout:
     n, k, r = scenario.n_pursuers, scenario.n_rays, scenario.sensor_range
+    b = Bounds.of(scenario)
+    R, T = b.relative, b.horizon
+    own_low, own_high = b.body(relative_position=False)
+    other_low, other_high = b.body(relative_position=True)
     return Layout(
         [
-            Field("own_state", 6, -INF, INF, "own `[x, y, z, vx, vy, vz]` (world frame, m and m/s)"),
-            Field("others", 6 * (n - 1), -INF, INF, "each other pursuer in index order: relative position (3), velocity (3)"),
-            Field("evader_relative", 2, -INF, INF, "last known evader `[x, y]` minus own `[x, y]`"),
+            Field("own_state", 6, own_low, own_high, "own `[x, y, z, vx, vy, vz]` (world frame, m and m/s)"),
+            Field(
+                "others",
+                6 * (n - 1),
+                other_low * (n - 1),
+                other_high * (n - 1),
+                "each other pursuer in index order: relative position (3), velocity (3)",
+            ),
+            Field("evader_relative", 2, -R, R, "last known evader `[x, y]` minus own `[x, y]`"),
             Field("evader_visible", 1, 0.0, 1.0, "1 if the evader is seen this step, else 0"),
-            Field("time_since_seen", 1, 0.0, INF, "`t - tau` (s), 0 while visible"),
-            Field("reachable_radius", 1, 0.0, INF, "`evader_speed (t - tau)` (m), the ball of Sec. III"),
-            Field("zone_vector", 2, -INF, INF, "own `[x, y]` to the nearest zone-boundary point"),
+            Field("time_since_seen", 1, 0.0, T, "`t - tau` (s), 0 while visible"),
+            Field("reachable_radius", 1, 0.0, scenario.evader_speed * T, "`evader_speed (t - tau)` (m), the ball of Sec. III"),
+            Field("zone_vector", 2, -R, R, "own `[x, y]` to the nearest zone-boundary point (0 without zones)"),
             Field("zone_distance", 1, -r, r, "signed distance to it (negative inside a zone), capped at the sensor range"),
             Field("ranges", k, 0.0, r, "distance to the first zone edge along K fixed world directions, the first along +x"),
             *goal_fields(scenario),
@@ -104,19 +175,21 @@ def goal_fields(scenario: Scenario) -> list[Field]:
 def evader_layout(scenario: Scenario) -> Layout:
     n, k, r = scenario.n_pursuers, scenario.n_rays, scenario.sensor_range
     xmin, ymin, xmax, ymax = scenario.arena
-    own = Field("own_position", 2, min(xmin, ymin), max(xmax, ymax), "own `[x, y]`")
+    b = Bounds.of(scenario)
+    low, high = b.body(relative_position=True)
+    low, high = (*low[:2], b.position_low[2], *low[3:]), (*high[:2], b.position_high[2], *high[3:])
     return Layout(
         [
-            own,
+            Field("own_position", 2, (xmin, ymin), (xmax, ymax), "own `[x, y]`"),
             Field(
                 "pursuers",
                 6 * n,
-                -INF,
-                INF,
+                low * n,
+                high * n,
                 "each pursuer: position relative to the evader (3; the third is its altitude), velocity (3)",
             ),
             Field("inside_zone", 1, 0.0, 1.0, "1 while the evader is inside a zone (hidden from the pursuers)"),
-            Field("zone_vector", 2, -INF, INF, "own `[x, y]` to the nearest zone-boundary point"),
+            Field("zone_vector", 2, -b.relative, b.relative, "own `[x, y]` to the nearest zone-boundary point"),
             Field("zone_distance", 1, -r, r, "signed distance to it (negative inside a zone)"),
             Field("ranges", k, 0.0, r, "distance to the first zone edge along K fixed world directions"),
             *goal_fields(scenario),
@@ -126,13 +199,16 @@ def evader_layout(scenario: Scenario) -> Layout:
 
 def state_layout(scenario: Scenario) -> Layout:
     """Global state for centralized critics (it includes the true evader position, hidden or not)."""
+    n, b = scenario.n_pursuers, Bounds.of(scenario)
+    low, high = b.body(relative_position=False)
+    xy_low, xy_high = tuple(scenario.arena[:2]), tuple(scenario.arena[2:])
     return Layout(
         [
-            Field("pursuer_states", 6 * scenario.n_pursuers, -INF, INF, "every pursuer's `[x, y, z, vx, vy, vz]`"),
-            Field("evader_position", 2, -INF, INF, "the true evader `[x, y]`, hidden or not"),
+            Field("pursuer_states", 6 * n, low * n, high * n, "every pursuer's `[x, y, z, vx, vy, vz]`"),
+            Field("evader_position", 2, xy_low, xy_high, "the true evader `[x, y]`, hidden or not"),
             Field("evader_visible", 1, 0.0, 1.0, "1 if the pursuers see the evader"),
-            Field("last_seen", 2, -INF, INF, "the last seen evader position (the entry point while it hides)"),
-            Field("time_since_seen", 1, 0.0, INF, "`t - tau` (s)"),
-            Field("time", 1, 0.0, INF, "time since reset (s)"),
+            Field("last_seen", 2, xy_low, xy_high, "the last seen evader position (the entry point while it hides)"),
+            Field("time_since_seen", 1, 0.0, b.horizon, "`t - tau` (s)"),
+            Field("time", 1, 0.0, b.horizon, "time since reset (s)"),
         ]
     )

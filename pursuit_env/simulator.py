@@ -83,6 +83,11 @@ class Simulation:
         self.state_layout = state_layout(s)
         self._others = np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=int).reshape(n, n - 1)
         self._observation_gathers()
+        self._bounds = tuple(
+            getattr(layout, side).astype(np.float64)
+            for layout in (self.pursuer_layout, self.evader_layout)
+            for side in ("low", "high")
+        )
 
         self.rngs = [np.random.default_rng() for _ in range(W)]
         self.pursuer_state = np.zeros((W, n, 6))
@@ -272,7 +277,8 @@ class Simulation:
             (self.step_count - self.last_seen_step) * s.dt, self._inside, self.zones.edges, self._ray_inverse,
             self.ray_directions, self.zones.sensor_range, s.evader_speed, self.goals.discs, self.goals.bounds,
             self.goals.edges, self.goals.goal_range, self._source_offsets,
-            self._pursuer_gather, self._evader_gather, pursuer_obs, evader_obs,
+            self._pursuer_gather, self._evader_gather, self._bounds[0], self._bounds[1], self._bounds[2], self._bounds[3],
+            pursuer_obs, evader_obs,
         )  # fmt: skip
         self._observation_cache = (pursuer_obs, evader_obs)
         return self._observation_cache
@@ -336,10 +342,10 @@ class Simulation:
         return pairs + [(first["goal_distance"] + G * body + g, zero) for g in range(G)]
 
     def state(self) -> np.ndarray:
-        """Global state (W, S) for centralized critics (layout ``observations.state_layout``)."""
+        """Global state (W, S) for centralized critics (layout ``observations.state_layout``, clipped to its bounds)."""
         s, W = self.scenario, self.n_worlds
         time_since = (self.step_count - self.last_seen_step) * s.dt
-        return np.concatenate(
+        state = np.concatenate(
             [
                 self.pursuer_state.reshape(W, -1),
                 self.evader_position,
@@ -349,7 +355,8 @@ class Simulation:
                 (self.step_count * s.dt)[:, None],
             ],
             axis=-1,
-        ).astype(np.float32)
+        )
+        return self.state_layout.clip(state)
 
     def ground_truth(self, w: int = 0) -> dict:
         """World ``w``'s true state, for plots and metrics (never for pursuer policies)."""

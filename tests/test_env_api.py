@@ -18,13 +18,12 @@ CONFIGS = [
 ]
 
 
+# The one departure of the plain env from PettingZoo's recommendations: a quadrotor and a ground robot have different
+# spaces (as MPE's simple_tag's agents do).  ``uniform_spaces=True`` removes it (test_compliance.py, strict).
 KNOWN_API_WARNINGS = (
     "Agents have different action space sizes",
     "Agents have different observation space sizes",
     "Observations are different shapes",
-    "We recommend agents to be named in the format",
-    "Agent's minimum observation space value is -infinity",
-    "Agent's maximum observation space value is infinity",
 )
 
 
@@ -39,8 +38,6 @@ def test_parallel_api(config):
 def test_aec_api(config):
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # api_test reports most of its checks as warnings
-        # Known departures from PettingZoo's recommendations, each named exactly: the evader and the pursuers have
-        # different spaces, position-like fields are unbounded, and the evader is called "evader".
         for known in KNOWN_API_WARNINGS:
             warnings.filterwarnings("ignore", message=known)
         api_test(pursuit_env.env(max_steps=100, **config), num_cycles=150)
@@ -174,7 +171,9 @@ def test_capture_terminates_everyone_with_the_bonus():
         "open", pursuer_spawns=[[0.0, 0.0], [1.5, 1.5], [-1.5, 1.5]], evader_spawn=[0.12, 0.0], min_spawn_distance=0.0
     )
     env.reset(seed=0)
-    _, rew, term, trunc, info = env.step({**{p: np.zeros(3) for p in env.unwrapped.pursuers}, "evader_0": np.array([-1.0, 0.0])})
+    _, rew, term, trunc, info = env.step(
+        {**{p: np.zeros(3) for p in env.unwrapped.pursuers}, "evader_0": np.array([-1.0, 0.0])}
+    )
     assert all(term.values()) and not any(trunc.values())
     assert info["pursuer_0"]["captured"] and env.agents == []
     s = env.unwrapped.scenario

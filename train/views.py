@@ -5,7 +5,12 @@ Gymnasium envs (registered as ``PursuitEvader-v0`` and ``PursuitPursuers-v0``; `
 - ``EvaderEnv``: the evader learns; the pursuers are driven by ``opponent`` (a pursuer policy name such as
   ``"reference"`` or ``"greedy"``, or a saved model).  Reward: the evader's (the negative of the team reward).
 - ``PursuersEnv``: one joint agent for all pursuers (observations concatenated in agent order, actions likewise);
-  the evader is driven by ``evader`` (a scripted name or a saved model).  Reward: the team reward.
+  the evader is driven by ``evader`` (a scripted name or a saved model).  Reward: the team reward; ``info["cost"]``
+  the number of pursuers inside a zone.
+
+``gymnasium.make_vec(id, num_envs=N)`` of either id builds the batched form (``vector_entry_point``:
+``evader_vector_env`` / ``pursuers_vector_env``, a ``GymnasiumVectorEnv`` over ``EvaderVecEnv`` /
+``JointPursuersVecEnv``: the same single-env spaces and numbers, one simulation for all N worlds).
 
 SB3 vectorized envs over the batched simulation core (``pursuit_env.simulator.Simulation`` with ``n_envs``
 worlds; no second copy of the physics), with per-world auto-reset as SB3 expects (``terminal_observation`` in the
@@ -14,6 +19,7 @@ info of the slot that finished):
 - ``SharedPursuersVecEnv``: parameter sharing, one slot per pursuer per world (``n_envs * n_pursuers`` slots), so
   PPO trains one network for every pursuer.  Slot ``w * n + i`` is pursuer ``i`` of world ``w``.
 - ``EvaderVecEnv``: one slot per world, an opponent controller per world.
+- ``JointPursuersVecEnv``: one slot per world holding ``PursuersEnv``'s joint agent.
 
 ``GymnasiumVectorEnv(venv)`` exposes either of them as a ``gymnasium.vector.VectorEnv`` (the same worlds and
 numbers; Gymnasium's ``SAME_STEP`` auto-reset), for libraries that speak Gymnasium's vector API rather than SB3's.
@@ -62,11 +68,11 @@ class EvaderEnv(gym.Env):
 
     :param scenario: a scenario name, TOML path or ``Scenario``.
     :param opponent: pursuer policy name (``baselines.PURSUER_POLICIES``) or saved SB3 model (.zip).
-    :param render_mode: ``None`` or ``"rgb_array"``.
+    :param render_mode: ``None``, ``"rgb_array"`` or ``"human"`` (the env's live window, drawn every step).
     :param scenario_overrides: ``Scenario`` fields to override.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}  # noqa: RUF012 - Gymnasium's convention
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}  # noqa: RUF012 - Gymnasium's convention
 
     def __init__(
         self, scenario: Any = "paper", opponent: Any = "reference", render_mode: str | None = None, **scenario_overrides: Any
@@ -103,11 +109,11 @@ class PursuersEnv(gym.Env):
     :param scenario: a scenario name, TOML path or ``Scenario``.
     :param evader: scripted evader name or saved SB3 model (.zip).
     :param action_mode: ``"direct"`` or ``"waypoint"``.
-    :param render_mode: ``None`` or ``"rgb_array"``.
+    :param render_mode: ``None``, ``"rgb_array"`` or ``"human"`` (the env's live window, drawn every step).
     :param scenario_overrides: ``Scenario`` fields to override.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}  # noqa: RUF012
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}  # noqa: RUF012
 
     def __init__(
         self,
@@ -145,7 +151,8 @@ class PursuersEnv(gym.Env):
             joint = self.waypoints(np.stack([self._observations[a] for a in self.names]), joint)
         self._observations, rewards, terms, truncs, infos = self.game.step({a: joint[i] for i, a in enumerate(self.names)})
         first = self.names[0]
-        return self._joint(self._observations), float(rewards[first]), bool(terms[first]), bool(truncs[first]), infos[first]
+        info = {**infos[first], "cost": float(sum(infos[a]["cost"] for a in self.names))}
+        return self._joint(self._observations), float(rewards[first]), bool(terms[first]), bool(truncs[first]), info
 
     def _joint(self, observations: dict[str, np.ndarray]) -> np.ndarray:
         return np.concatenate([observations[a] for a in self.names]).astype(np.float32)
@@ -268,21 +275,29 @@ class SharedPursuersVecEnv(_BatchedVecEnv):
     :param overrides: ``Scenario`` fields to override.
     """
 
+    joint = False  # JointPursuersVecEnv: one slot per world holding every pursuer
+
     def __init__(
         self, scenario: Any = "paper", n_envs: int = 1, evader: Any = "flee", action_mode: str = "direct", **overrides: Any
     ) -> None:
-        action_space = _pursuer_action_space(action_mode)
         self.team_spec = TeamSpec.from_scenario(load_scenario(scenario, **overrides))
-        self.slots_per_world = self.team_spec.n_pursuers
+        n = self.team_spec.n_pursuers
+        self.slots_per_world = 1 if self.joint else n
         self.action_mode = action_mode
         self.waypoints = [WaypointActions(self.team_spec) for _ in range(n_envs)] if action_mode == "waypoint" else None
-        super().__init__(self.team_spec, n_envs, evader, self.team_spec.layout.space(), action_space)
+        single = self.team_spec.layout.space()
+        if self.joint:
+            observation_space = spaces.Box(np.tile(single.low, n), np.tile(single.high, n), dtype=np.float32)
+        else:
+            observation_space = single
+        action_space = _pursuer_action_space(action_mode, n if self.joint else 1)
+        super().__init__(self.team_spec, n_envs, evader, observation_space, action_space)
 
     def _observe(self) -> np.ndarray:
         return self.sim.observe()[0].reshape(self.num_envs, -1).copy()
 
     def _world_actions(self, actions: np.ndarray) -> tuple[np.ndarray, None]:
-        per_world = actions.reshape(self.n_worlds, self.slots_per_world, -1)
+        per_world = actions.reshape(self.n_worlds, self.team_spec.n_pursuers, -1)
         if self.waypoints is not None:
             observations = self.sim.observe()[0]
             per_world = np.stack([self.waypoints[w](observations[w], per_world[w]) for w in range(self.n_worlds)])
@@ -298,6 +313,20 @@ class SharedPursuersVecEnv(_BatchedVecEnv):
         if self.waypoints is not None:
             for w in worlds:
                 self.waypoints[w].reset()
+
+
+class JointPursuersVecEnv(SharedPursuersVecEnv):
+    """``PursuersEnv`` over ``n_envs`` batched worlds: one slot per world with the joint observation and action of
+    all pursuers (agent order), the team reward, ``cost`` the number of pursuers inside a zone.  Arguments as
+    ``SharedPursuersVecEnv``."""
+
+    joint = True
+
+    def _slot_rewards(self, team_reward: np.ndarray) -> np.ndarray:
+        return team_reward.astype(np.float32)
+
+    def _slot_cost(self, costs: list[float], index: int) -> float:
+        return float(sum(costs))
 
 
 class EvaderVecEnv(_BatchedVecEnv):
@@ -402,4 +431,27 @@ class GymnasiumVectorEnv(VectorEnv):
         return observations, rewards, terminations, truncations, infos
 
     def close_extras(self, **kwargs: Any) -> None:
-        self.venv.close()
+        venv = getattr(self, "venv", None)  # absent when __init__ refused its argument
+        if venv is not None:
+            venv.close()
+
+
+def evader_vector_env(num_envs: int = 1, render_mode: str | None = None, **kwargs: Any) -> GymnasiumVectorEnv:
+    """``PursuitEvader-v0``'s ``vector_entry_point``: ``EvaderVecEnv(n_envs=num_envs, **kwargs)`` as a Gymnasium
+    vector env (``gymnasium.make_vec("PursuitEvader-v0", num_envs=8, opponent="greedy")``)."""
+    _no_vector_render(render_mode)
+    return GymnasiumVectorEnv(EvaderVecEnv(n_envs=num_envs, **kwargs))
+
+
+def pursuers_vector_env(num_envs: int = 1, render_mode: str | None = None, **kwargs: Any) -> GymnasiumVectorEnv:
+    """``PursuitPursuers-v0``'s ``vector_entry_point``: ``JointPursuersVecEnv(n_envs=num_envs, **kwargs)``."""
+    _no_vector_render(render_mode)
+    return GymnasiumVectorEnv(JointPursuersVecEnv(n_envs=num_envs, **kwargs))
+
+
+def _no_vector_render(render_mode: str | None) -> None:
+    if render_mode is not None:
+        raise ValueError(
+            f"render_mode must be None for the batched vector envs, got {render_mode!r}; render a single env "
+            "(gymnasium.make) or use vectorization_mode='sync'"
+        )
