@@ -118,8 +118,8 @@ def test_make_vec_builds_the_batched_form_of_the_same_env(env_id, kwargs):
 
 def test_views_render_human_and_pass_gymnasiums_checker():
     pytest.importorskip("pygame")
-    for env_id in ("PursuitEvader-v0", "PursuitPursuers-v0"):
-        env = gym.make(env_id, render_mode="human", max_steps=5)
+    for env_id, kwargs in (("PursuitEvader-v0", {"opponent": "greedy"}), ("PursuitPursuers-v0", {})):
+        env = gym.make(env_id, render_mode="human", max_steps=5, **kwargs)
         env.reset(seed=0)
         assert env.unwrapped.game._window is not None or env.render() is None
         env.step(env.action_space.sample())
@@ -127,7 +127,7 @@ def test_views_render_human_and_pass_gymnasiums_checker():
         env.close()
         with warnings.catch_warnings():
             warnings.simplefilter("error")
-            check_env(gym.make(env_id, max_steps=50).unwrapped, skip_render_check=True)
+            check_env(gym.make(env_id, max_steps=50, **kwargs).unwrapped, skip_render_check=True)
 
 
 def test_record_video_writes_an_mp4(tmp_path):
