@@ -3,6 +3,7 @@
     pursuit-train evader   --algo ppo --timesteps 50000 --opponent reference --n-envs 2 --out runs/evader
     pursuit-train pursuers --algo ppo --timesteps 50000 --opponent flee --action-mode waypoint --out runs/pursuers
     pursuit-train rounds   --rounds 2 --timesteps 20000 --out runs/league
+    pursuit-train rllib    --mode selfplay --iterations 10 --num-env-runners 2 --out runs/rllib   # Ray RLlib PPO
 
 ``--opponent`` takes the names and saved-model paths of ``pursuit-eval`` (a pursuer policy for ``evader``, an
 evader for ``pursuers``).  Each run writes to ``--out``: ``model.zip`` and ``model.json`` (the resolved config, read
@@ -12,7 +13,8 @@ back when the model is evaluated), ``monitor/`` (Monitor CSV logs), ``tb/`` (Ten
 
 The evader trains on ``EvaderEnv`` copies in ``SubprocVecEnv`` workers (the reference opponent solves SDPs, so it
 is spread over the cores); the pursuers train with parameter sharing on ``SharedPursuersVecEnv`` (one batched
-simulation, ``n_envs`` worlds x n pursuer slots, so one network flies every pursuer).
+simulation, ``n_envs`` worlds x n pursuer slots, so one network flies every pursuer).  ``rllib`` trains with Ray
+RLlib instead (``train.rllib_train``: self-play or one side, env runners, a cluster through ``--address``).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import pursuit_env
 from baselines import BATCHED_POLICIES
 from pursuit_env.checks import choice, integer
 
+from . import rllib_train
 from .evaluate import evaluate, non_negative_int, positive_int
 from .policies import check_spec, describe_policies
 
@@ -396,6 +399,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--rounds", type=positive_int, default=2)
     r.add_argument("--action-mode", choices=("direct", "waypoint"), default="waypoint")
     r.add_argument("--n-steps", type=positive_int, default=256, help="PPO rollout length per env")
+    rllib_train.add_parser(sub)
     return parser
 
 
@@ -404,6 +408,9 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     overrides = {k: v for k, v in (("max_steps", args.max_steps), ("uncertainty", args.uncertainty)) if v is not None}
     try:
+        if args.command == "rllib":
+            rllib_train.run_cli(args, overrides)
+            return
         if args.command == "rounds":
             result = rounds(
                 args.rounds,

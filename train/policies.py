@@ -12,6 +12,7 @@ import baselines
 from pursuit_env.evaders import EVADER_POLICIES, make_evader_policy
 from pursuit_env.team import TeamSpec
 
+from .rllib_policy import RLlibEvader, RLlibPursuers, check_checkpoint, is_rllib_path
 from .waypoints import ACTION_MODES, WaypointActions
 
 SB3_ALGORITHMS = ("PPO", "SAC", "TD3", "A2C")
@@ -19,8 +20,9 @@ SB3_ALGORITHMS = ("PPO", "SAC", "TD3", "A2C")
 
 def describe_policies() -> str:
     return (
-        f"pursuer policies: {', '.join(sorted(baselines.PURSUER_POLICIES))} or a saved SB3 model (.zip); "
-        f"evaders: {', '.join(sorted(EVADER_POLICIES))} or a saved SB3 model (.zip)"
+        f"pursuer policies: {', '.join(sorted(baselines.PURSUER_POLICIES))}, a saved SB3 model (.zip) or an RLlib "
+        f"checkpoint (directory); evaders: {', '.join(sorted(EVADER_POLICIES))}, a saved SB3 model (.zip) or an "
+        "RLlib checkpoint (directory)"
     )
 
 
@@ -31,6 +33,8 @@ def describe_pursuers(spec: Any) -> str:
         doc = (baselines.PURSUER_POLICIES[spec].__doc__ or "").strip()
         first = " ".join(doc.split("\n\n")[0].split()).split(". ")[0].rstrip(".")
         return f"{spec} ({first})" if first else spec
+    if _is_rllib(spec, baselines.PURSUER_POLICIES):
+        return f"RLlib checkpoint {spec}"
     if isinstance(spec, (str, Path)):
         return f"saved model {spec}"
     return type(spec).__name__
@@ -113,28 +117,43 @@ def _is_model_path(spec: Any) -> bool:
     return isinstance(spec, (str, Path)) and str(spec).endswith(".zip")
 
 
+def _is_rllib(spec: Any, names: Any) -> bool:
+    """A directory that is not a policy name (a name wins over a folder of that name): an RLlib checkpoint or run."""
+    return not (isinstance(spec, str) and spec in names) and is_rllib_path(spec)
+
+
 def check_spec(side: str, spec: Any) -> None:
-    """Raise ValueError unless ``spec`` names a known policy for ``side`` ("pursuers" or "evader") or an existing
-    saved model; callables pass."""
+    """Raise ValueError unless ``spec`` names a known policy for ``side`` ("pursuers" or "evader"), an existing
+    saved model, or an RLlib checkpoint (or run directory) holding a policy for ``side``; callables pass."""
     if callable(spec) and not isinstance(spec, (str, Path)):
+        return
+    names = sorted(baselines.PURSUER_POLICIES) if side == "pursuers" else sorted(EVADER_POLICIES)
+    if _is_rllib(spec, names):
+        check_checkpoint(side, spec)
         return
     if _is_model_path(spec):
         if not Path(spec).is_file():
             raise ValueError(f"saved model {str(spec)!r} does not exist")
         return
-    names = sorted(baselines.PURSUER_POLICIES) if side == "pursuers" else sorted(EVADER_POLICIES)
     if spec not in names:
         what = "pursuer policy" if side == "pursuers" else "evader"
-        raise ValueError(f"{what} must be one of {names} or a saved SB3 model (.zip), got {spec!r}")
+        raise ValueError(
+            f"{what} must be one of {names}, a saved SB3 model (.zip) or an RLlib checkpoint directory, got {spec!r}"
+        )
 
 
 def make_evader(spec: str | Path | Any) -> Any:
     """A fresh evader policy: a scripted evader by name (a new instance per call: scripted evaders keep per-episode
-    state, one per world), a saved model path, or a callable (returned as is)."""
+    state, one per world), a saved SB3 model path, an RLlib checkpoint directory, or a callable (returned as is)."""
     if _is_model_path(spec):
         return ModelEvader(load_model(spec))
+    if _is_rllib(spec, EVADER_POLICIES):
+        return RLlibEvader(spec)
     if isinstance(spec, str) and spec not in EVADER_POLICIES:
-        raise ValueError(f"evader must be one of {sorted(EVADER_POLICIES)} or a saved SB3 model (.zip), got {spec!r}")
+        raise ValueError(
+            f"evader must be one of {sorted(EVADER_POLICIES)}, a saved SB3 model (.zip) or an RLlib checkpoint "
+            f"directory, got {spec!r}"
+        )
     if isinstance(spec, str) or callable(spec):
         return make_evader_policy(spec)
     raise ValueError(f"evader must be a scripted evader name, a saved model (.zip) or a callable, got {type(spec).__name__}")
@@ -142,9 +161,12 @@ def make_evader(spec: str | Path | Any) -> Any:
 
 def make_pursuers(spec: str | Path | Any, team: Any) -> Any:
     """A pursuer controller for ``team`` (a ``TeamSpec`` or what ``TeamSpec.of`` takes) from a name in
-    ``baselines.PURSUER_POLICIES`` or a saved model path; a callable is returned as is."""
+    ``baselines.PURSUER_POLICIES``, a saved SB3 model path or an RLlib checkpoint directory; a callable is returned
+    as is."""
     if _is_model_path(spec):
         return ModelPursuers(load_model(spec), team, model_config(spec).get("action_mode", "direct"))
+    if _is_rllib(spec, baselines.PURSUER_POLICIES):
+        return RLlibPursuers(spec, team)
     if isinstance(spec, str):
         return baselines.make_pursuer_policy(spec, team)
     if callable(spec):
