@@ -59,7 +59,9 @@ def test_selfplay_writes_a_checkpoint_and_resume_runs_one_more_iteration(selfpla
     assert [r["iteration"] for r in report["iterations"]] == [1]
     assert report["iterations"][0]["env_steps"] >= 128 and set(report["iterations"][0]["returns"]) <= {"evader", "pursuer"}
 
-    cli.main(["rllib", "--mode", "selfplay", "--iterations", "2", "--resume", "--out", str(selfplay), "--eval-episodes", "0", *TINY])
+    cli.main(
+        ["rllib", "--mode", "selfplay", "--iterations", "2", "--resume", "--out", str(selfplay), "--eval-episodes", "0", *TINY]
+    )
     assert "iteration 2" in capsys.readouterr().out
     second = selfplay / "checkpoints" / "iter_000002"
     assert checkpoint_config(selfplay)["iteration"] == 2  # the run directory stands for its newest checkpoint

@@ -164,8 +164,12 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog=describe_policies(),
     )
-    parser.add_argument("--pursuers", default="reference", help="pursuer policy name, saved SB3 model (.zip) or RLlib checkpoint (dir)")
-    parser.add_argument("--evader", default="waypoints", help="scripted evader name, saved SB3 model (.zip) or RLlib checkpoint (dir)")
+    parser.add_argument(
+        "--pursuers", default="reference", help="pursuer policy name, saved SB3 model (.zip) or RLlib checkpoint (dir)"
+    )
+    parser.add_argument(
+        "--evader", default="waypoints", help="scripted evader name, saved SB3 model (.zip) or RLlib checkpoint (dir)"
+    )
     parser.add_argument("--scenario", default="paper", help=f"one of {pursuit_env.scenario_names()} or a .toml path")
     parser.add_argument("--uncertainty", choices=UNCERTAINTY_MODES, default=None, help="override the scenario's model draw")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of the first episode")

@@ -127,9 +127,7 @@ class ModuleActor:
 
         batch = np.asarray(batch, dtype=np.float32)
         if batch.ndim != 2 or batch.shape[1] != self.observation_size:
-            raise ValueError(
-                f"observations must have shape (B, {self.observation_size}) for this RLModule, got {batch.shape}"
-            )
+            raise ValueError(f"observations must have shape (B, {self.observation_size}) for this RLModule, got {batch.shape}")
         threads = torch.get_num_threads()
         torch.set_num_threads(1)  # a few rows through a small MLP: threads only add waiting (and thread-count bits)
         try:

@@ -35,7 +35,6 @@ import argparse
 import json
 import math
 import os
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -164,7 +163,7 @@ def train_rllib(
     progress: bool = True,
 ) -> dict[str, Any]:
     """Train with RLlib PPO up to ``iterations`` in total; returns the report written to ``out/report.json``."""
-    run = _run_config(
+    run = run_config(
         mode, scenario, opponent, seed, action_mode, train_batch_size, minibatch_size, epochs, lr, hidden, overrides
     )
     for name, value, low in (
@@ -211,7 +210,7 @@ def train_rllib(
     return report
 
 
-def _run_config(
+def run_config(
     mode: str,
     scenario: str,
     opponent: str | None,
