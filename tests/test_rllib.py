@@ -126,6 +126,18 @@ def test_evader_mode_trains_against_the_reference_inside_the_env(tmp_path, ray_u
     assert evaluated["aggregate"]["episodes"] == 2
 
 
+def test_the_seed_fixes_a_run_without_remote_runners(tmp_path, ray_up):
+    def weights(seed, name):
+        out = tmp_path / name
+        train_rllib("selfplay", 1, seed=seed, out=out, eval_episodes=0, overrides={"max_steps": 30}, **TINY_KWARGS)
+        return [load_module(out, m).state_dict() for m in ("pursuer", "evader")]
+
+    same = lambda a, b: all(bool((x[k] == y[k]).all()) for x, y in zip(a, b, strict=True) for k in x)  # noqa: E731
+    first = weights(5, "a")
+    assert same(first, weights(5, "b"))
+    assert not same(first, weights(6, "c"))
+
+
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
