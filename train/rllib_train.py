@@ -185,7 +185,7 @@ def train_rllib(
     import torch
 
     torch.set_num_threads(1)  # small networks: one thread each for the learner and every runner
-    rows = _previous_rows(out) if start_from is not None else []
+    rows = _previous_rows(out, start_from) if start_from is not None else []
     with ray_session(address, num_cpus):
         algo = ppo_config(run, num_env_runners).build_algo()
         try:
@@ -282,9 +282,13 @@ def _resume_point(out: Path, run: dict[str, Any]) -> Path:
     return found[-1]
 
 
-def _previous_rows(out: Path) -> list[dict[str, Any]]:
+def _previous_rows(out: Path, checkpoint: Path) -> list[dict[str, Any]]:
+    """The iteration records of ``out/report.json`` up to ``checkpoint``'s iteration (a run stopped after its last
+    checkpoint goes on from there)."""
     report = out / "report.json"
-    return json.loads(report.read_text()).get("iterations", []) if report.is_file() else []
+    rows = json.loads(report.read_text()).get("iterations", []) if report.is_file() else []
+    reached = json.loads((checkpoint / SIDECAR).read_text())["iteration"]
+    return [row for row in rows if row["iteration"] <= reached]
 
 
 def _iterate(algo: Any, run: dict[str, Any], out: Path, iterations: int, every: int, progress: bool):
