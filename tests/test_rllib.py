@@ -6,14 +6,13 @@ import sys
 
 import numpy as np
 import pytest
+import ray  # the rllib extra: every test here runs in CI
 
-ray = pytest.importorskip("ray")
-
-import pursuit_env  # noqa: E402
-from train import cli  # noqa: E402
-from train import evaluate as pursuit_eval  # noqa: E402
-from train.rllib_policy import INSTALL_HINT, RLlibEvader, RLlibPursuers, checkpoint_config, load_module  # noqa: E402
-from train.rllib_train import train_rllib  # noqa: E402
+import pursuit_env
+from train import cli
+from train import evaluate as pursuit_eval
+from train.rllib_policy import INSTALL_HINT, RLlibEvader, RLlibPursuers, checkpoint_config, load_module
+from train.rllib_train import train_rllib
 
 TINY = ["--train-batch-size", "128", "--minibatch-size", "64", "--epochs", "1", "--max-steps", "40", "--hidden", "16,16"]
 TINY_KWARGS = {"train_batch_size": 128, "minibatch_size": 64, "epochs": 1, "hidden": (16, 16), "progress": False}
