@@ -141,7 +141,7 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
 # ---------------------------------------------------------------------------------------------- training
 def train_rllib(
     mode: str,
-    iterations: int = 1,
+    iterations: int = 10,
     scenario: str = "paper",
     opponent: str | None = None,
     seed: int = 0,
