@@ -2,15 +2,19 @@
 
     pursuit-eval                                   # the reference on `paper` against `waypoints`, a table
     pursuit-eval --pursuers greedy --evader hide --episodes 20 --uncertainty worst --json out.json --plot fig4.png
+    pursuit-eval --episodes 200 --ray [--address HOST:PORT] [--ray-workers N]   # episodes as Ray tasks
 
 Episode ``k`` uses seed ``--seed + k``, so two policies evaluated with the same arguments meet the same worlds
-(same spawns, same true models, same scripted evader).  Metric definitions are in ``train.metrics``.
+(same spawns, same true models, same scripted evader), whether they run here or, with ``--ray``, as Ray tasks on
+this machine or a cluster (``train.distributed``; the report is the same to the bit, outside the ``controller_ms_*``
+wall times).  Metric definitions are in ``train.metrics``.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import json
 import sys
 import time
@@ -24,7 +28,8 @@ from pursuit_env.checks import integer
 from pursuit_env.scenario import UNCERTAINTY_MODES
 
 from .metrics import EpisodeRecorder, EpisodeTrace, aggregate
-from .policies import describe_policies, describe_pursuers, make_evader, make_pursuers
+from .distributed import RayOptions, RayUnavailable
+from .policies import check_spec, describe_policies, describe_pursuers, make_evader, make_pursuers
 
 DEFAULT_EPISODES = 5
 DEFAULT_MAX_STEPS = 400
@@ -81,28 +86,39 @@ def evaluate(
     max_steps: int | None = DEFAULT_MAX_STEPS,
     progress: bool = False,
     video: str | Path | None = None,
+    distributed: RayOptions | None = None,
 ) -> tuple[dict[str, Any], list[EpisodeTrace]]:
     """Evaluate and return ``({"aggregate": ..., "episodes": [...], "config": ..., "featured": k}, traces)``.
 
     ``featured`` is the episode the plot and the video show: the first in which the evader hid (the paper's Fig. 4
-    shows a hiding phase), else episode 0.  With ``video`` frames are rendered until that episode is known."""
+    shows a hiding phase), else episode 0.  With ``video`` frames are rendered until that episode is known.
+    With ``distributed`` the episodes run as Ray tasks (``train.distributed``), with the same report (outside the
+    ``controller_ms_*`` timings) and traces; the video's episode is then run again here to render it."""
     integer("episodes", episodes, low=1)
-    overrides: dict[str, Any] = {}
-    if uncertainty is not None:
-        overrides["uncertainty"] = uncertainty
-    if max_steps is not None:
-        overrides["max_steps"] = max_steps
     render_mode = "rgb_array" if video is not None else None
-    env = pursuit_env.parallel_env(scenario, render_mode=render_mode, evader_policy=make_evader(evader), **overrides)
-    policy = make_pursuers(pursuers, env.unwrapped.team_spec)
-    if video is not None and hasattr(policy, "draw"):
-        env.unwrapped.set_overlay(policy.draw)
-    iterator = range(episodes)
-    if progress:
-        from tqdm import tqdm
+    env = _make_env(evader, scenario, uncertainty, max_steps, render_mode)
+    if distributed is None:
+        policy = make_pursuers(pursuers, env.unwrapped.team_spec)
+        if video is not None and hasattr(policy, "draw"):
+            env.unwrapped.set_overlay(policy.draw)
+        iterator = range(episodes)
+        if progress:
+            from tqdm import tqdm
 
-        iterator = tqdm(iterator, desc=f"{pursuers} vs {evader}", unit="episode", file=sys.stderr)
-    results, traces, controller_ms, featured, frames = _run_episodes(env, policy, seed, iterator, video is not None)
+            iterator = tqdm(iterator, desc=f"{pursuers} vs {evader}", unit="episode", file=sys.stderr)
+        results, traces, controller_ms, featured, frames = _run_episodes(env, policy, seed, iterator, video is not None)
+    else:
+        check_spec("pursuers", pursuers)
+        job = functools.partial(_episode_chunk, pursuers, evader, scenario, uncertainty, max_steps, seed)
+        done = distributed.map(job, range(episodes), progress=f"{pursuers} vs {evader}" if progress else None)
+        results, traces, controller_ms = (list(column) for column in zip(*done, strict=True))
+        featured = next((k for k, summary in enumerate(results) if summary["hidden_steps"]), 0)
+        if video is not None:
+            policy = make_pursuers(pursuers, env.unwrapped.team_spec)
+            if hasattr(policy, "draw"):
+                env.unwrapped.set_overlay(policy.draw)
+            frames = []
+            run_episode(env, policy, seed + featured, frames)
     env.close()
     if video is not None:
         from pursuit_env.rendering import save_video
@@ -124,6 +140,28 @@ def evaluate(
         "featured": featured,
     }
     return report, traces
+
+
+def _make_env(evader: Any, scenario: Any, uncertainty: str | None, max_steps: int | None, render_mode: str | None) -> Any:
+    """The evaluation's ParallelEnv: ``scenario`` with its overrides and a fresh ``evader``."""
+    overrides: dict[str, Any] = {}
+    if uncertainty is not None:
+        overrides["uncertainty"] = uncertainty
+    if max_steps is not None:
+        overrides["max_steps"] = max_steps
+    return pursuit_env.parallel_env(scenario, render_mode=render_mode, evader_policy=make_evader(evader), **overrides)
+
+
+def _episode_chunk(
+    pursuers: Any, evader: Any, scenario: Any, uncertainty: str | None, max_steps: int | None, seed: int, indices: list
+) -> list[tuple[dict[str, Any], EpisodeTrace, np.ndarray]]:
+    """Episodes ``seed + k`` for ``k`` in ``indices`` on one env and controller: ``(summary, trace, controller ms)``
+    each (what a Ray task of ``evaluate(distributed=...)`` runs)."""
+    env = _make_env(evader, scenario, uncertainty, max_steps, None)
+    policy = make_pursuers(pursuers, env.unwrapped.team_spec)
+    results, traces, controller_ms, _, _ = _run_episodes(env, policy, seed, indices, False)
+    env.close()
+    return list(zip(results, traces, controller_ms, strict=True))
 
 
 ESCAPE_METRICS = ("escape_rate", "mean_time_to_escape")
@@ -185,6 +223,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--video", type=Path, default=None, help="GIF/MP4 of the first episode in which the evader hid")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    ray = parser.add_argument_group(
+        "distributed (Ray, the rllib extra)", "episodes as Ray tasks; the report equals a serial run's (timings aside)"
+    )
+    ray.add_argument("--ray", action="store_true", help="run the episodes as Ray tasks (Ray in this process by default)")
+    ray.add_argument("--address", default=None, help="join this Ray cluster (HOST:PORT of `ray start --head`, or auto)")
+    ray.add_argument(
+        "--ray-workers", type=positive_int, default=None, help="tasks at once (default: every CPU of Ray/the cluster)"
+    )
     return parser
 
 
@@ -198,7 +244,11 @@ def cli(argv: list[str] | None = None) -> dict[str, Any]:
             parser.error(f"--{name}: directory {str(path.parent)!r} does not exist")
     if args.video is not None and args.video.suffix.lower() not in (".gif", ".mp4"):
         parser.error(f"--video must end in .gif or .mp4, got {str(args.video)!r}")
+    for name in ("address", "ray_workers"):
+        if getattr(args, name) is not None and not args.ray:
+            parser.error(f"--{name.replace('_', '-')} needs --ray")
     try:
+        distributed = RayOptions(args.address, args.ray_workers) if args.ray else None
         report, traces = evaluate(
             args.pursuers,
             args.evader,
@@ -209,8 +259,9 @@ def cli(argv: list[str] | None = None) -> dict[str, Any]:
             args.max_steps,
             progress=not args.no_progress,
             video=args.video,
+            distributed=distributed,
         )
-    except ValueError as exc:
+    except (ValueError, RayUnavailable) as exc:
         parser.error(str(exc))
     print(format_table(report))
     if args.json is not None:
