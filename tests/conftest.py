@@ -30,3 +30,18 @@ if _x86_64_v3():
     os.environ.setdefault("NPY_DISABLE_CPU_FEATURES", "X86_V4 AVX512_ICL AVX512_SPR")
     if "numpy" in sys.modules:  # too late for the pins: say so rather than record machine-dependent hashes
         raise RuntimeError("numpy was imported before tests/conftest.py: the CPU pins above would not apply")
+
+
+
+import pytest  # noqa: E402  (after the CPU pins above, which must come before anything imports numpy)
+
+
+@pytest.fixture(scope="session")
+def ray_cluster():
+    """A local two-node Ray cluster (a head and a worker node, one CPU each, started with ``ray start`` on their own
+    ports and temporary folder; see ``tests/ray_cluster.py``), shared by the tests that join it through its
+    ``address`` and stopped at the end of the session, also when a test fails."""
+    from ray_cluster import LocalRayCluster
+
+    with LocalRayCluster(cpus_per_node=1, workers=1) as cluster:
+        yield cluster

@@ -102,18 +102,25 @@ def session(address: str | None = None, workers: int | None = None) -> Iterator[
 
     Without ``address`` Ray starts in this process with ``workers`` CPUs (default: the usable cores) and stops at
     the end; with ``address`` it joins that cluster (``workers`` defaults to the cluster's CPUs) and leaves it at the
-    end.  If Ray is already initialized (a caller's own ``ray.init``) it is used as it is and left running.
+    end.  If Ray is already initialized (a caller's own ``ray.init``) it is used as it is and left running (and an
+    ``address`` is refused: it could name another cluster).
     """
     ray = import_ray()
     if workers is not None:
         integer("workers", workers, low=1)
+    if address is not None:
+        check_address(address)
     if ray.is_initialized():
+        if address is not None:
+            raise ValueError(
+                f"address {address!r}: Ray is already initialized in this process; leave the address out to use "
+                "that Ray, or call ray.shutdown() first"
+            )
         yield workers or _cluster_cpus(ray)
         return
     if address is None:
         ray.init(num_cpus=workers or usable_cores(), include_dashboard=False)
     else:
-        check_address(address)
         try:
             ray.init(address=address)
         except (ConnectionError, ray.exceptions.RayError) as exc:
