@@ -2,6 +2,7 @@
 
     python benchmarks/coverage_comparison.py [--episodes 50] [--seed 0] [--max-steps 400] [--uncertainty worst]
                                              [--scenarios NAME ...] [--workers 2] [--chunk 5] [--json PATH]
+                                             [--ray [--address ADDR]]
                                              [--policies NAME ...] [--evaders NAME ...] [--smoke] [--results-dir DIR]
 
 For each scenario (default `paper`), each evader (`waypoints`, `hide`) and each pursuer policy (default: `reference`,
@@ -9,7 +10,9 @@ For each scenario (default `paper`), each evader (`waypoints`, `hide`) and each 
 episodes with seeds ``--seed``.. through ``train.evaluate``, prints one markdown table of the aggregates and one of
 the paired differences (the reference minus each other policy, per episode), and writes them to
 ``benchmarks/results/coverage_comparison.md`` (see ``report.py``).  Episodes run in ``--workers`` processes,
-``--chunk`` episodes per job (the results do not depend on either).
+``--chunk`` episodes per job, or with ``--ray`` one job per Ray task (``train.distributed``: in this process's Ray,
+or on the cluster at ``--address``, ``--workers`` tasks at once, default every CPU); the results depend on none of
+these.
 
 The full campaign (hours on two cores; run it in pieces, each run adds what the cache lacks)::
 
@@ -29,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from pursuit_env import checks
+from train import distributed
 from train.evaluate import evaluate
 from train.metrics import aggregate
 
@@ -48,6 +52,11 @@ def _chunk(job: tuple[str, str, str, str, int, int, int]) -> list[dict]:
         pursuers, evader, scenario, uncertainty=uncertainty, seed=seed, episodes=episodes, max_steps=max_steps
     )
     return evaluation["episodes"]
+
+
+def _chunks(jobs: list[tuple]) -> list[list[dict]]:
+    """A Ray task: its jobs' episodes."""
+    return [_chunk(job) for job in jobs]
 
 
 def _paired(results: dict[Row, list[dict]], policies: tuple[str, ...]) -> dict:
@@ -98,10 +107,13 @@ def _cached(jobs: list[tuple], cache: Path, commits: set[str]) -> dict[int, list
     return found
 
 
-def _run_jobs(jobs: list[tuple], workers: int, cache: Path | None, commits: set[str]) -> list[list[dict]]:
+def _run_jobs(
+    jobs: list[tuple], workers: int | None, cache: Path | None, commits: set[str], on_ray: distributed.RayOptions | None
+) -> list[list[dict]]:
     """Each job's episodes, in order: read from ``cache`` where a job's file is there, else run (in ``workers``
-    processes) and, with ``cache``, written there as soon as it finishes.  ``commits`` collects the commits of
-    the jobs read and run (a cache is meant for one behaviour of the policies: clear it when one changes)."""
+    processes, or one Ray task per job with ``on_ray``) and, with ``cache``, written there as soon as it finishes.
+    ``commits`` collects the commits of the jobs read and run (a cache is meant for one behaviour of the policies:
+    clear it when one changes)."""
     commit = report.git_commit(Path(__file__).resolve().parent, cache)
     done = _cached(jobs, cache, commits) if cache is not None else {}
     if len(done) < len(jobs):
@@ -113,7 +125,9 @@ def _run_jobs(jobs: list[tuple], workers: int, cache: Path | None, commits: set[
             _job_file(cache, jobs[k]).write_text(json.dumps({"commit": commit, "episodes": episodes}))
 
     todo = [k for k in range(len(jobs)) if k not in done]
-    if workers > 1 and len(todo) > 1:
+    if on_ray is not None:
+        on_ray.map(_chunks, [jobs[k] for k in todo], on_result=lambda i, episodes: keep(todo[i], episodes))
+    elif workers > 1 and len(todo) > 1:
         with ProcessPoolExecutor(workers) as pool:
             futures = {pool.submit(_chunk, jobs[k]): k for k in todo}
             for future in as_completed(futures):
@@ -129,13 +143,15 @@ def run(
     max_steps: int = 400,
     uncertainty: str = "worst",
     seed: int = 0,
-    workers: int = 2,
+    workers: int | None = None,
     chunk: int = 5,
     json_path: Path | None = None,
     policies: tuple[str, ...] = POLICIES,
     evaders: tuple[str, ...] = EVADERS,
     scenarios: tuple[str, ...] = ("paper",),
     cache: Path | None = None,
+    ray: bool = False,
+    address: str | None = None,
 ) -> dict:
     """Run every (scenario, evader, policy) row, print both tables, return the aggregates by
     ``scenario/evader/policy`` (and the paired differences by ``scenario/evader/reference-other``); ``json_path``
@@ -143,10 +159,16 @@ def run(
 
     A scenario may be given as ``NAME:EPISODES`` to run another number of episodes on it.  With ``cache`` every job's
     episodes are kept in that folder (one JSON file per job, named by its arguments, holding the commit that ran it)
-    and a job whose file exists is read instead of run, so a long campaign can be run in pieces."""
+    and a job whose file exists is read instead of run, so a long campaign can be run in pieces.  Jobs run in
+    ``workers`` processes (default 2), or with ``ray`` as Ray tasks, ``workers`` at once (default every CPU of Ray;
+    ``address`` joins a cluster)."""
     checks.integer("episodes", episodes, 1)
     checks.integer("max_steps", max_steps, 1)
-    checks.integer("workers", workers, 1)
+    on_ray = distributed.options(ray, address, workers, chunk=1)  # a job is already --chunk episodes
+    if workers is None and on_ray is None:
+        workers = 2
+    if workers is not None:
+        checks.integer("workers", workers, 1)
     checks.integer("chunk", chunk, 1)
     for evader in evaders:
         checks.choice("evaders", evader, EVADERS)
@@ -160,14 +182,15 @@ def run(
     ]
     start = time.perf_counter()
     commits: set[str] = set()
-    chunks = _run_jobs(jobs, workers, cache, commits)
+    chunks = _run_jobs(jobs, workers, cache, commits, on_ray)
     results: dict[Row, list[dict]] = {}
     for job, done in zip(jobs, chunks, strict=True):
         results.setdefault(job[:3], []).extend(done)
     runs = ", ".join(f"`{name}` {n} episodes (seeds {seed}..{seed + n - 1})" for name, n in counts.items())
     print(
         f"{runs}, uncertainty `{uncertainty}`, at most {max_steps} steps per episode; "
-        f"wall time {time.perf_counter() - start:.0f} s with {workers} workers"
+        f"wall time {time.perf_counter() - start:.0f} s with "
+        + (f"{workers} workers" if on_ray is None else on_ray.describe())
         + (f" (jobs found in `{cache}` were read, not run)" if cache is not None else "")
         + f"; episodes run at commit {', '.join(sorted(commits))}"
         + "\n"
@@ -201,7 +224,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--max-steps", type=int, default=400)
     parser.add_argument("--uncertainty", default="worst")
     parser.add_argument("--seed", type=int, default=0, help="first seed (episodes use seed, seed + 1, ...)")
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--workers", type=int, default=None, help="processes (default 2), or with --ray tasks at once")
     parser.add_argument("--chunk", type=int, default=5, help="episodes per job")
     parser.add_argument(
         "--json", dest="json_path", type=Path, default=None, help="also write the aggregates to this JSON file"
@@ -212,6 +235,7 @@ def main(argv: list[str] | None = None) -> dict:
         "--scenarios", nargs="+", default=["paper"], help="scenarios (the same seeds on each); NAME:EPISODES for another count"
     )
     parser.add_argument("--cache", type=Path, default=None, help="keep each job's episodes here and reuse them")
+    distributed.add_arguments(parser, workers=None)
     smoke = {"episodes": 1, "max_steps": 20, "workers": 1, "chunk": 1, "policies": ["reference", "uniform_perimeter"]}
     return report.main(__file__, parser, run, argv, smoke=smoke)
 

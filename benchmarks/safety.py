@@ -1,12 +1,15 @@
 """Safety campaign: the reference on random maps nobody tuned for, under the harshest model draws.
 
-    python benchmarks/safety.py [--episodes 500] [--max-steps 200] [--workers 2] [--smoke] [--results-dir DIR]
+    python benchmarks/safety.py [--episodes 500] [--max-steps 200] [--workers 2] [--ray [--address ADDR]] [--smoke]
+                                [--results-dir DIR]
 
 Episode ``k`` runs on ``random_scenario(k, n_zones=1 + k % 3)`` with uncertainty ``worst`` (k even) or
 ``time_varying`` (k odd) and the ``hide`` (k % 4 < 2) or ``flee`` evader, episode seed ``k``.  Prints one markdown
 table per (uncertainty, evader) and overall: pursuer-steps inside zones (must be 0), minimum clearance, fallbacks by
 kind, capture rate, and writes them to ``benchmarks/results/safety.md`` (see ``report.py``).  ``run`` and ``main``
-return the totals (a test runs a small slice).
+return the totals (a test runs a small slice).  Episodes run in ``--workers`` processes, or with ``--ray`` as Ray
+tasks (``train.distributed``: in this process's Ray, or on the cluster at ``--address``, ``--workers`` tasks at once,
+default every CPU); the tables do not depend on how.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from baselines import ReferencePursuers
 from pursuit_env import checks
 from pursuit_env.geometry import ZoneMap
 from pursuit_env.scenarios import random_scenario
+from train import distributed
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # report.py beside this file, also when it is loaded by path
 import report
@@ -64,22 +68,38 @@ def _job(args: tuple[int, int]) -> dict:
     return episode(*args)
 
 
-def run(episodes: int = 500, max_steps: int = 200, workers: int = 2) -> dict:
-    """Run episodes ``0 .. episodes - 1`` in ``workers`` processes, print the tables, return the overall totals."""
+def _jobs(jobs: list[tuple[int, int]]) -> list[dict]:
+    """A Ray task's chunk of episodes."""
+    return [episode(*job) for job in jobs]
+
+
+def run(
+    episodes: int = 500, max_steps: int = 200, workers: int | None = None, ray: bool = False, address: str | None = None
+) -> dict:
+    """Run episodes ``0 .. episodes - 1`` in ``workers`` processes (default 2), or with ``ray`` as Ray tasks,
+    ``workers`` at once (default: every CPU of Ray; ``address`` joins a cluster); print the tables, return the
+    overall totals."""
     checks.integer("episodes", episodes, 1)
     checks.integer("max_steps", max_steps, 1)
-    checks.integer("workers", workers, 1)
+    on_ray = distributed.options(ray, address, workers)
+    if workers is None and on_ray is None:
+        workers = 2
+    if workers is not None:
+        checks.integer("workers", workers, 1)
     start = time.perf_counter()
     jobs = [(k, max_steps) for k in range(episodes)]
-    if workers > 1:
+    if on_ray is not None:
+        results = on_ray.map(_jobs, jobs)
+    elif workers > 1:
         with ProcessPoolExecutor(workers) as pool:
             results = list(pool.map(_job, jobs, chunksize=4))
     else:
         results = [_job(j) for j in jobs]
     wall = time.perf_counter() - start
+    where = f"{workers} workers" if on_ray is None else on_ray.describe()
     print(
         f"Reference (certified re-solve) on {episodes} random maps, at most {max_steps} steps each; "
-        f"{sum(r['steps'] for r in results):,} env steps in {wall:.0f} s with {workers} workers\n"
+        f"{sum(r['steps'] for r in results):,} env steps in {wall:.0f} s with {where}\n"
     )
     print(
         "| uncertainty | evader | episodes | pursuer-steps in zones | min clearance (m) | capture rate |"
@@ -113,7 +133,8 @@ def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=500)
     parser.add_argument("--max-steps", type=int, default=200)
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--workers", type=int, default=None, help="processes (default 2), or with --ray tasks at once")
+    distributed.add_arguments(parser, workers=None)
     return report.main(__file__, parser, run, argv, smoke={"episodes": 2, "max_steps": 20, "workers": 1})
 
 

@@ -32,7 +32,6 @@ if _x86_64_v3():
         raise RuntimeError("numpy was imported before tests/conftest.py: the CPU pins above would not apply")
 
 
-
 import pytest  # noqa: E402  (after the CPU pins above, which must come before anything imports numpy)
 
 

@@ -6,6 +6,7 @@ user would.  Wall-clock fields (``controller_ms_*``) are the only ones compared 
 """
 
 import csv
+import importlib.util
 import json
 import os
 import subprocess
@@ -79,9 +80,7 @@ def _slow_pid(items):
 
 def test_chunks_come_back_in_item_order_from_two_workers(ray_here):
     finished = []
-    results = distributed.map_chunks(
-        _slow_pid, range(5), workers=ray_here, chunk=1, on_result=lambda k, r: finished.append(k)
-    )
+    results = distributed.map_chunks(_slow_pid, range(5), workers=ray_here, chunk=1, on_result=lambda k, r: finished.append(k))
     assert [item for item, _ in results] == [0, 1, 2, 3, 4]
     assert len({pid for _, pid in results}) == 2
     assert finished != sorted(finished) and sorted(finished) == [0, 1, 2, 3, 4]
@@ -125,6 +124,37 @@ def test_without_ray_the_error_says_how_to_install_it(monkeypatch, capsys):
     with pytest.raises(SystemExit):
         evaluate.cli(["--ray", "--episodes", "1", "--plot", "", "--no-progress"])
     assert 'pip install "pursuit-env[rllib]" -c constraints.txt' in capsys.readouterr().err
+
+
+def _load_benchmark(name):
+    spec = importlib.util.spec_from_file_location(f"benchmarks_{name}", ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_safety_campaign_on_ray_gives_the_serial_totals(ray_here, capsys):
+    """The benchmark's own episode function, from a module loaded by path, sent to the workers by value."""
+    safety = _load_benchmark("safety")
+    serial = safety.main(["--episodes", "3", "--max-steps", "20", "--workers", "1"])
+    serial_text = capsys.readouterr().out
+    spread = safety.main(["--episodes", "3", "--max-steps", "20", "--ray"])
+    spread_text = capsys.readouterr().out
+    assert spread == serial and "Ray (in this process, every CPU at once)" in spread_text
+    tables = lambda text: [line for line in text.splitlines() if line.startswith("| ")]  # noqa: E731
+    assert tables(spread_text) == tables(serial_text) and len(tables(serial_text)) >= 3
+
+
+def test_the_coverage_comparison_on_ray_gives_the_serial_table_and_fills_its_cache(ray_here, tmp_path, capsys):
+    comparison = _load_benchmark("coverage_comparison")
+    args = ["--episodes", "2", "--max-steps", "20", "--chunk", "1", "--policies", "reference", "greedy"]
+    serial = comparison.main([*args, "--workers", "1", "--evaders", "hide"])
+    spread = comparison.main([*args, "--evaders", "hide", "--ray", "--workers", "2", "--cache", str(tmp_path)])
+    strip = lambda table: {k: {m: v for m, v in a.items() if not m.startswith("controller_ms")} for k, a in table.items()}  # noqa: E731
+    assert strip(spread) == strip(serial) and len(list(tmp_path.glob("*.json"))) == 4  # 2 policies x 2 one-episode jobs
+    with pytest.raises(ValueError, match="--address needs --ray"):
+        comparison.main([*args, "--address", "127.0.0.1:1"])
 
 
 def _run(args, timeout=240):

@@ -17,6 +17,7 @@ point here raises ``RayUnavailable`` saying how to install it.
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import dataclasses
 import functools
@@ -152,6 +153,10 @@ class RayOptions:
         if self.address is not None:
             parse_address(self.address)
 
+    def describe(self) -> str:
+        """Where and how wide, for a benchmark's header: ``Ray (in this process, every CPU at once)``."""
+        return f"Ray ({self.address or 'in this process'}, {self.workers or 'every CPU'} at once)"
+
     def map(
         self,
         function: Callable[[list], list],
@@ -175,6 +180,38 @@ class RayOptions:
                         on_result(index, result)
 
                 return map_chunks(function, items, workers=workers, chunk=self.chunk, on_result=done)
+
+
+def add_arguments(parser: argparse.ArgumentParser, workers: str | None = "--ray-workers") -> None:
+    """Add ``--ray`` and ``--address`` (and, unless ``workers`` is None, that option: tasks at once) to ``parser``;
+    ``options(args.ray, args.address, ...)`` turns them into ``RayOptions``."""
+    group = parser.add_argument_group(
+        "distributed (Ray, the rllib extra)", "episodes as Ray tasks; the results equal a serial run's (timings aside)"
+    )
+    group.add_argument("--ray", action="store_true", help="run the episodes as Ray tasks (Ray in this process by default)")
+    group.add_argument(
+        "--address", default=None, help="with --ray, join this cluster (HOST:PORT of `ray start --head`, or auto)"
+    )
+    if workers is not None:
+        group.add_argument(workers, type=_positive, default=None, help="with --ray, tasks at once (default: every CPU of Ray)")
+
+
+def _positive(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        return integer("value", int(text), low=1)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
+
+
+def options(ray: bool, address: str | None = None, workers: int | None = None, chunk: int | None = None) -> RayOptions | None:
+    """``RayOptions`` from the command line's ``--ray``, ``--address`` and workers (None without ``--ray``); an
+    address without ``--ray`` is refused rather than ignored."""
+    if not ray:
+        if address is not None:
+            raise ValueError("--address needs --ray")
+        return None
+    return RayOptions(address, workers, chunk)
 
 
 def chunk_size(items: int, workers: int) -> int:
@@ -225,8 +262,10 @@ def map_chunks(
                 f"version of pursuit-env on every node, or run from the same checkout at the same path"
             )
         if len(chunk_results) != len(items[start : start + chunk]):
-            raise RuntimeError(f"{_name(function)} returned {len(chunk_results)} results for a chunk of "
-                               f"{len(items[start : start + chunk])} items")
+            raise RuntimeError(
+                f"{_name(function)} returned {len(chunk_results)} results for a chunk of "
+                f"{len(items[start : start + chunk])} items"
+            )
         for offset, result in enumerate(chunk_results):
             results[start + offset] = result
             if on_result is not None:

@@ -29,6 +29,8 @@ from pursuit_env.scenario import UNCERTAINTY_MODES
 
 from .metrics import EpisodeRecorder, EpisodeTrace, aggregate
 from .distributed import RayOptions, RayUnavailable
+from .distributed import add_arguments as add_ray_arguments
+from .distributed import options as ray_options
 from .policies import check_spec, describe_policies, describe_pursuers, make_evader, make_pursuers
 
 DEFAULT_EPISODES = 5
@@ -223,14 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--video", type=Path, default=None, help="GIF/MP4 of the first episode in which the evader hid")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    ray = parser.add_argument_group(
-        "distributed (Ray, the rllib extra)", "episodes as Ray tasks; the report equals a serial run's (timings aside)"
-    )
-    ray.add_argument("--ray", action="store_true", help="run the episodes as Ray tasks (Ray in this process by default)")
-    ray.add_argument("--address", default=None, help="join this Ray cluster (HOST:PORT of `ray start --head`, or auto)")
-    ray.add_argument(
-        "--ray-workers", type=positive_int, default=None, help="tasks at once (default: every CPU of Ray/the cluster)"
-    )
+    add_ray_arguments(parser)
     return parser
 
 
@@ -238,17 +233,9 @@ def cli(argv: list[str] | None = None) -> dict[str, Any]:
     """Run the command line and return the report (``main`` is the console-script entry point)."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    for name in ("json", "csv", "plot", "video"):
-        path = getattr(args, name)
-        if path is not None and not path.resolve().parent.is_dir():
-            parser.error(f"--{name}: directory {str(path.parent)!r} does not exist")
-    if args.video is not None and args.video.suffix.lower() not in (".gif", ".mp4"):
-        parser.error(f"--video must end in .gif or .mp4, got {str(args.video)!r}")
-    for name in ("address", "ray_workers"):
-        if getattr(args, name) is not None and not args.ray:
-            parser.error(f"--{name.replace('_', '-')} needs --ray")
+    _check_arguments(parser, args)
     try:
-        distributed = RayOptions(args.address, args.ray_workers) if args.ray else None
+        distributed = ray_options(args.ray, args.address, args.ray_workers)
         report, traces = evaluate(
             args.pursuers,
             args.evader,
@@ -285,6 +272,18 @@ def cli(argv: list[str] | None = None) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> None:
     cli(argv)
+
+
+def _check_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Exit with a message on what argparse cannot check alone: output folders, video format, Ray options."""
+    for name in ("json", "csv", "plot", "video"):
+        path = getattr(args, name)
+        if path is not None and not path.resolve().parent.is_dir():
+            parser.error(f"--{name}: directory {str(path.parent)!r} does not exist")
+    if args.video is not None and args.video.suffix.lower() not in (".gif", ".mp4"):
+        parser.error(f"--video must end in .gif or .mp4, got {str(args.video)!r}")
+    if args.ray_workers is not None and not args.ray:
+        parser.error("--ray-workers needs --ray")
 
 
 def _optional_path(text: str) -> Path | None:
