@@ -8,7 +8,7 @@ the cluster is torn down by terminating the two ``ray start`` commands, on succe
     with LocalRayCluster(cpus_per_node=1) as cluster:
         ...  # ray.init(address=cluster.address), or pursuit-eval --ray --address <cluster.address>
 
-The ``ray_cluster`` fixture in ``conftest.py`` gives one such cluster per test module.
+The ``ray_cluster`` fixture in ``conftest.py`` gives one such cluster to every test of a session that asks for it.
 """
 
 from __future__ import annotations
@@ -77,13 +77,18 @@ class LocalRayCluster:
         self.stop()
 
     def start(self) -> None:
+        # Ray's token authentication (on by default) needs a token on every node before `ray start --head`: the
+        # user's ~/.ray/auth_token, which this makes if there is none (as `ray.init()` does for a local Ray)
+        subprocess.run([_ray_executable(), "get-auth-token", "--generate"], capture_output=True, check=True, timeout=120)
         port = free_ports(1)[0]
         self.address = f"127.0.0.1:{port}"
+        deadline = time.monotonic() + START_TIMEOUT
         self._start_node(["--head", "--port", str(port), "--node-ip-address", "127.0.0.1", "--include-dashboard=false"])
-        self._wait_for_nodes(1)
+        self._wait_for_start(1, deadline)
         for _ in range(self.workers):
             self._start_node(["--address", self.address, "--node-ip-address", "127.0.0.1"])
-        self._wait_for_nodes(1 + self.workers)
+        self._wait_for_start(1 + self.workers, deadline)
+        self._wait_for_alive(1 + self.workers, deadline)
 
     def _start_node(self, role: list[str]) -> None:
         ports = free_ports(8)
@@ -129,19 +134,45 @@ class LocalRayCluster:
                 )
             )
 
-    def _wait_for_nodes(self, count: int) -> None:
-        """Wait until the first ``count`` nodes say ``Ray runtime started`` (``ray start`` prints it once the node
-        has registered with the head)."""
-        deadline = time.monotonic() + START_TIMEOUT
-        while time.monotonic() < deadline:
-            for node, log in zip(self._nodes, self._logs, strict=True):
-                if node.poll() is not None:
-                    raise RuntimeError(f"ray start exited with {node.returncode}:\n{log.read_text()[-3000:]}")
-            if all("Ray runtime started" in log.read_text() for log in self._logs[:count]):
-                return
+    def _wait_for_start(self, count: int, deadline: float) -> None:
+        """Wait until the first ``count`` nodes say ``Ray runtime started``."""
+        while not all("Ray runtime started" in log.read_text() for log in self._logs[:count]):
+            self._check_running()
+            if time.monotonic() > deadline:
+                raise RuntimeError(
+                    f"the local Ray cluster did not start {count} nodes in {START_TIMEOUT:.0f} s:\n{self._tails()}"
+                )
             time.sleep(0.5)
-        logs = "\n".join(log.read_text()[-2000:] for log in self._logs)
-        raise RuntimeError(f"the local Ray cluster did not reach {count} nodes in {START_TIMEOUT:.0f} s:\n{logs}")
+
+    def _wait_for_alive(self, count: int, deadline: float) -> None:
+        """Wait until the head counts ``count`` live nodes (asked by a driver in a subprocess, so that this process
+        stays out of Ray; a node's ``Ray runtime started`` can come before the head lists it)."""
+        script = (
+            "import sys, time, ray\n"
+            "ray.init(address=sys.argv[1], log_to_driver=False)\n"
+            "deadline = time.monotonic() + float(sys.argv[3])\n"
+            "while sum(n['Alive'] for n in ray.nodes()) < int(sys.argv[2]) and time.monotonic() < deadline:\n"
+            "    time.sleep(0.5)\n"
+            "print(sum(n['Alive'] for n in ray.nodes()))\n"
+        )
+        left = max(1.0, deadline - time.monotonic())
+        done = subprocess.run(
+            [sys.executable, "-c", script, self.address, str(count), str(left)],
+            capture_output=True,
+            text=True,
+            timeout=left + 60,
+        )
+        alive = done.stdout.split()[-1:] == [str(count)]
+        if done.returncode != 0 or not alive:
+            raise RuntimeError(f"the head counts {done.stdout.strip()!r} live nodes, not {count}:\n{done.stderr[-2000:]}")
+
+    def _check_running(self) -> None:
+        for node, log in zip(self._nodes, self._logs, strict=True):
+            if node.poll() is not None:
+                raise RuntimeError(f"ray start exited with {node.returncode}:\n{log.read_text()[-3000:]}")
+
+    def _tails(self) -> str:
+        return "\n".join(log.read_text()[-2000:] for log in self._logs)
 
     def stop(self) -> None:
         """Terminate every node (worker nodes first), killing what does not stop in time; remove the temp folder."""
