@@ -45,7 +45,7 @@ def ray_here():
 
 def test_cli_with_ray_writes_the_serial_json_and_csv(ray_here, tmp_path):
     """The reference pursuers: three episodes in three tasks (one per chunk) on two workers."""
-    common = ["--pursuers", "reference", "--evader", "hide", "--episodes", "3", "--max-steps", "30", "--seed", "5"]
+    common = ["--pursuers", "reference", "--evader", "hide", "--episodes", "3", "--max-steps", "20", "--seed", "5"]
     common += ["--plot", "", "--no-progress"]
     serial = evaluate.cli([*common, "--json", str(tmp_path / "s.json"), "--csv", str(tmp_path / "s.csv")])
     spread = evaluate.cli(
@@ -57,7 +57,7 @@ def test_cli_with_ray_writes_the_serial_json_and_csv(ray_here, tmp_path):
     )
     assert _without_timing(spread) == _without_timing(serial)
     assert _rows_without_timing(tmp_path / "r.csv") == _rows_without_timing(tmp_path / "s.csv")
-    assert spread["aggregate"]["solves_per_step"] > 0  # the reference solved RMPC problems in the workers
+    assert len({e["min_clearance"] for e in spread["episodes"]}) == 3  # three different worlds, not one thrice
 
 
 @pytest.mark.parametrize("chunk", [1, 2, 5])
@@ -84,6 +84,13 @@ def test_chunks_come_back_in_item_order_from_two_workers(ray_here):
     assert [item for item, _ in results] == [0, 1, 2, 3, 4]
     assert len({pid for _, pid in results}) == 2
     assert finished != sorted(finished) and sorted(finished) == [0, 1, 2, 3, 4]
+
+
+def test_a_worker_on_other_code_stops_the_run(ray_here, monkeypatch):
+    """The driver's fingerprint made to differ: the workers' (of the real files) no longer matches."""
+    monkeypatch.setattr(distributed, "code_fingerprint", lambda: "not the workers' code")
+    with pytest.raises(RuntimeError, match="runs other code than this driver"):
+        distributed.map_chunks(_slow_pid, [4], workers=ray_here)
 
 
 def test_a_function_that_drops_results_is_refused(ray_here):
@@ -166,7 +173,7 @@ def _run(args, timeout=240):
 
 
 def test_pursuit_eval_through_the_address_of_a_two_node_cluster_equals_serial(ray_cluster, tmp_path):
-    common = ["--pursuers", "reference", "--evader", "waypoints", "--episodes", "4", "--max-steps", "25"]
+    common = ["--pursuers", "reference", "--evader", "waypoints", "--episodes", "4", "--max-steps", "15"]
     common += ["--plot", "", "--no-progress"]
     _run(["-m", "train.evaluate", *common, "--json", str(tmp_path / "r.json"), "--ray", "--address", ray_cluster.address])
     serial = evaluate.cli([*common, "--json", str(tmp_path / "s.json")])

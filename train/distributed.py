@@ -39,6 +39,8 @@ INSTALL_HINT = 'pip install "pursuit-env[rllib]" -c constraints.txt'
 #: The packages whose code the workers must share with the driver (they sit in one folder: the repository root).
 PACKAGES = ("pursuit_env", "baselines", "train")
 CODE_ROOT = Path(__file__).resolve().parent.parent
+#: What the fingerprint of the workers' code covers (caches, editor files and the like are left out).
+CODE_SUFFIXES = (".py", ".npz", ".toml", ".json")
 #: Environment variables that fix the bits of the linear algebra (docs/design.md); passed on to the workers as set.
 CPU_PINS = ("OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES")
 #: Tasks per worker when the chunk size is left to ``map_chunks``: a few, so that a slow chunk does not leave the
@@ -290,11 +292,13 @@ def worker_environment() -> dict[str, Any]:
 
 @functools.cache
 def code_fingerprint() -> str:
-    """SHA-256 over the files of ``PACKAGES`` as imported here (names and contents, caches left out)."""
+    """SHA-256 over the source and data files (``CODE_SUFFIXES``) of ``PACKAGES`` as imported here: their paths
+    inside the packages and their contents."""
     digest = hashlib.sha256()
     for package in PACKAGES:
         folder = Path(importlib.import_module(package).__file__).resolve().parent
-        for path in sorted(p for p in folder.rglob("*") if p.is_file() and "__pycache__" not in p.parts):
+        files = (p for p in folder.rglob("*") if p.suffix in CODE_SUFFIXES and "__pycache__" not in p.parts)
+        for path in sorted(p for p in files if p.is_file()):
             digest.update(f"{package}/{path.relative_to(folder).as_posix()}\0".encode())
             digest.update(path.read_bytes())
     return digest.hexdigest()
