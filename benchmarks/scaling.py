@@ -1,6 +1,6 @@
 """Scaling out on Ray: episodes per second of distributed evaluation, serial and with 1 and 2 Ray workers.
 
-    python benchmarks/scaling.py [--episodes 20] [--max-steps 100] [--workers 1 2] [--pursuers reference]
+    python benchmarks/scaling.py [--episodes 40] [--max-steps 100] [--workers 1 2] [--pursuers reference]
                                  [--evader waypoints] [--scenario paper] [--sections NAME ...] [--smoke] [--results-dir DIR]
 
 Writes ``benchmarks/results/scaling.md`` (see ``report.py``): one markdown section per entry of ``SECTIONS``.  A
@@ -51,7 +51,7 @@ def _same(a: dict[str, Any], b: dict[str, Any]) -> bool:
 
 
 def evaluation(
-    episodes: int = 20,
+    episodes: int = 40,
     max_steps: int = 100,
     workers: tuple[int, ...] = (1, 2),
     pursuers: str = "reference",
@@ -145,7 +145,7 @@ def run(sections: tuple[str, ...] | list[str] = tuple(SECTIONS), **options: Any)
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sections", nargs="+", default=list(SECTIONS), choices=list(SECTIONS))
-    parser.add_argument("--episodes", type=int, default=20, help="evaluation: episodes per run")
+    parser.add_argument("--episodes", type=int, default=40, help="evaluation: episodes per run")
     parser.add_argument("--max-steps", type=int, default=100, help="evaluation: steps per episode at most")
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2], help="evaluation: Ray worker counts")
     parser.add_argument("--pursuers", default="reference", help="evaluation: pursuer policy")
