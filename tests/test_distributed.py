@@ -72,6 +72,15 @@ def test_a_scripted_pursuer_gives_the_serial_report_and_traces_whatever_the_chun
     )
 
 
+def test_the_video_of_a_ray_run_is_the_serial_one(ray_here, tmp_path):
+    """The featured episode is found among the tasks' results, then rendered here: the same frames, the same GIF."""
+    common = ["--pursuers", "greedy", "--evader", "hide", "--episodes", "2", "--max-steps", "8", "--plot", "", "--no-progress"]
+    serial = evaluate.cli([*common, "--video", str(tmp_path / "s.gif")])
+    spread = evaluate.cli([*common, "--video", str(tmp_path / "r.gif"), "--ray"])
+    assert spread["featured"] == serial["featured"]
+    assert (tmp_path / "r.gif").read_bytes() == (tmp_path / "s.gif").read_bytes()
+
+
 def _slow_pid(items):
     """Sleep longer for earlier items (so chunks finish out of order), return ``(item, worker pid)``."""
     time.sleep(0.2 * (5 - items[0]))
