@@ -201,3 +201,18 @@ def test_both_nodes_of_the_cluster_run_tasks(ray_cluster):
         "    print(workers, len(ray.nodes()), len(set(distributed.map_chunks(node, range(4), workers=workers, chunk=1))))\n"
     )
     assert _run(["-c", script, ray_cluster.address]).split()[-3:] == ["2", "2", "2"]
+
+
+def test_a_tiny_rllib_training_runs_through_the_address_of_the_cluster(ray_cluster, tmp_path):
+    """pursuit-train rllib joins the two-node cluster (one env runner, so sampling leaves the driver) and writes a
+    checkpoint that pursuit-eval then plays."""
+    out = tmp_path / "selfplay"
+    tiny = ["--train-batch-size", "64", "--minibatch-size", "32", "--epochs", "1", "--max-steps", "20", "--hidden", "8,8"]
+    train = ["-m", "train.cli", "rllib", "--mode", "selfplay", "--iterations", "1", "--num-env-runners", "1"]
+    _run([*train, *tiny, "--eval-episodes", "0", "--out", str(out), "--address", ray_cluster.address])
+    report = json.loads((out / "report.json").read_text())
+    assert len(report["iterations"]) == 1 and report["iterations"][0]["env_steps"] >= 64
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["iter_000001"]
+    common = ["--evader", str(out), "--episodes", "1", "--max-steps", "10", "--plot", "", "--no-progress"]
+    evaluate.cli([*common, "--json", str(tmp_path / "e.json")])
+    assert json.loads((tmp_path / "e.json").read_text())["config"]["episodes"] == 1
