@@ -1,7 +1,5 @@
-"""RLlib PPO training speed against the reference, by number of env runners (env steps per second).
-
-    python benchmarks/rllib_scaling.py [--runners 0 1 2] [--iterations 3] [--train-batch-size 2000] [--smoke]
-                                       [--results-dir DIR]
+"""RLlib PPO training speed against the reference, by number of env runners (env steps per second): the ``rllib``
+section of ``benchmarks/scaling.py`` (a module, not a script of its own).
 
 The evader learns on ``EvaderEnv`` with the reference flying the pursuers inside the env (``pursuit-train rllib
 --mode evader``), PPO on RLlib's new API stack with the CLI's defaults (10 epochs of 128-step minibatches, 64x64
@@ -15,18 +13,12 @@ the table (markdown) for other scripts to include.
 
 from __future__ import annotations
 
-import argparse
 import os
-import sys
 import time
 from collections.abc import Sequence
-from pathlib import Path
 
 from pursuit_env import checks
 from train import rllib_train
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # report.py beside this file, also when it is loaded by path
-import report
 
 
 def measure(num_env_runners: int, iterations: int, train_batch_size: int, max_steps: int, opponent: str) -> float:
@@ -53,8 +45,9 @@ def measure_scaling(
     train_batch_size: int = 2000,
     max_steps: int = 400,
     opponent: str = "reference",
-) -> str:
-    """The markdown table: a row per number of env runners (env steps/s, per runner, speed-up over the first row)."""
+) -> tuple[str, dict[int, float]]:
+    """The markdown table (a row per number of env runners: env steps/s, per runner, speed-up over the first row,
+    and the estimate for a cluster) and the rates by runner count."""
     checks.integer("iterations", iterations, 1)
     checks.integer("train_batch_size", train_batch_size, 2)
     checks.integer("max_steps", max_steps, 1)
@@ -78,29 +71,15 @@ def measure_scaling(
     for n, rate in rates.items():
         per_runner = f"{rate / n:.0f}" if n else "n/a (the driver samples)"
         lines.append(f"| {n} | {rate:.0f} | {per_runner} | {rate / first:.2f}x |")
-    return "\n".join(lines)
-
-
-def run(runners: list[int], iterations: int, train_batch_size: int, max_steps: int, opponent: str) -> str:
-    table = measure_scaling(tuple(runners), iterations, train_batch_size, max_steps, opponent)
-    print(table)
-    return table
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--runners", type=int, nargs="+", default=[0, 1, 2], help="env runner counts, one row each")
-    parser.add_argument("--iterations", type=int, default=3, help="timed iterations per row")
-    parser.add_argument("--train-batch-size", type=int, default=2000, help="env steps per iteration")
-    parser.add_argument("--max-steps", type=int, default=400, help="episode length")
-    parser.add_argument("--opponent", default="reference", help="the pursuer policy inside the env")
-    return parser
-
-
-def main(argv: list[str] | None = None) -> str:
-    smoke = {"runners": [0, 1], "iterations": 1, "train_batch_size": 128, "max_steps": 30}
-    return report.main(__file__, build_parser(), run, argv, smoke=smoke)
-
-
-if __name__ == "__main__":
-    main()
+    remote = [n for n in rates if n > 0]
+    if remote:
+        most = max(remote)
+        per = rates[most] / most
+        lines += [
+            "",
+            f"Per-runner rate (with {most} runner{'s' if most > 1 else ''}): {per:.0f} env steps/s. Estimate, not a "
+            f"measurement: with N cores sampling (one runner each) a cluster would sample about N x {per:.0f} env "
+            f"steps/s (e.g. {64 * per:,.0f} on 64 cores) while sampling dominates the iteration; the learner's update "
+            "in the driver does not shrink with N.",
+        ]
+    return "\n".join(lines), rates

@@ -1,12 +1,15 @@
-"""Scaling out on Ray: episodes per second of distributed evaluation, serial and with 1 and 2 Ray workers.
+"""Scaling out on Ray: distributed evaluation (episodes/s serial and with 1 and 2 Ray workers) and RLlib PPO
+training against the reference (env steps/s with 0, 1 and 2 env runners).
 
     python benchmarks/scaling.py [--episodes 40] [--max-steps 100] [--workers 1 2] [--pursuers reference]
-                                 [--evader waypoints] [--scenario paper] [--sections NAME ...] [--smoke] [--results-dir DIR]
+                                 [--evader waypoints] [--scenario paper] [--runners 0 1 2] [--iterations 3]
+                                 [--train-batch-size 2000] [--rllib-max-steps 400] [--sections NAME ...] [--smoke]
+                                 [--results-dir DIR]
 
 Writes ``benchmarks/results/scaling.md`` (see ``report.py``): one markdown section per entry of ``SECTIONS``.  A
 section is a function of keyword options (it gets those of the command line that it names) returning
 ``(markdown, numbers)``; a new one (e.g. RLlib PPO env-steps/s with 0, 1 and 2 env runners) is a function in its
-own module, registered in ``SECTIONS`` with its options added in ``main``.
+own module, registered in ``SECTIONS`` with its options added in ``main``.  ``rllib``: ``rllib_scaling.py``.
 
 ``evaluation``: ``train.evaluate.evaluate`` on the same seeded episodes serially (this process) and as Ray tasks
 with each ``--workers`` count, in one Ray started here with as many CPUs as the largest count.  Set-up is left out
@@ -123,8 +126,18 @@ def _warm_up_workers(args: dict[str, Any], count: int, tries: int = 10) -> None:
     raise RuntimeError(f"only {len(seen)} of {count} Ray workers started in {tries} rounds")
 
 
+def rllib(
+    runners: tuple[int, ...] = (0, 1, 2), iterations: int = 3, train_batch_size: int = 2000, rllib_max_steps: int = 400
+) -> tuple[str, dict[str, Any]]:
+    """RLlib PPO env steps/s against the reference, by number of env runners (``rllib_scaling.py``)."""
+    import rllib_scaling
+
+    text, rates = rllib_scaling.measure_scaling(tuple(runners), iterations, train_batch_size, rllib_max_steps)
+    return text, {"env_steps_per_s": {str(n): rate for n, rate in rates.items()}}
+
+
 #: The sections of scaling.md, in order: name -> function of keyword options returning (markdown, numbers).
-SECTIONS: dict[str, Callable[..., tuple[str, dict[str, Any]]]] = {"evaluation": evaluation}
+SECTIONS: dict[str, Callable[..., tuple[str, dict[str, Any]]]] = {"evaluation": evaluation, "rllib": rllib}
 
 
 def run(sections: tuple[str, ...] | list[str] = tuple(SECTIONS), **options: Any) -> dict[str, dict[str, Any]]:
@@ -151,7 +164,12 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--pursuers", default="reference", help="evaluation: pursuer policy")
     parser.add_argument("--evader", default="waypoints", help="evaluation: scripted evader")
     parser.add_argument("--scenario", default="paper", help="evaluation: scenario")
-    smoke = {"episodes": 2, "max_steps": 5, "workers": [1, 2]}
+    parser.add_argument("--runners", type=int, nargs="+", default=[0, 1, 2], help="rllib: env runner counts, a row each")
+    parser.add_argument("--iterations", type=int, default=3, help="rllib: timed PPO iterations per row")
+    parser.add_argument("--train-batch-size", type=int, default=2000, help="rllib: env steps per iteration")
+    parser.add_argument("--rllib-max-steps", type=int, default=400, help="rllib: episode length")
+    smoke = {"episodes": 2, "max_steps": 5, "workers": [1, 2], "runners": [0, 1], "iterations": 1}
+    smoke |= {"train_batch_size": 128, "rllib_max_steps": 30}
     return report.main(__file__, parser, run, argv, smoke=smoke)
 
 

@@ -18,7 +18,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 BENCHMARKS = ROOT / "benchmarks"
-SCRIPTS = sorted(path for path in BENCHMARKS.glob("*.py") if path.name != "report.py")
+# the scripts (a module a script imports, such as report.py, has no __main__ block)
+SCRIPTS = sorted(path for path in BENCHMARKS.glob("*.py") if 'if __name__ == "__main__":' in path.read_text())
 STAMP = {
     "date (UTC)": r"\d{4}-\d\d-\d\d \d\d:\d\d",
     "commit": r"[0-9a-f]{7,40}(\+dirty)?|unknown",
