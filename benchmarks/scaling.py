@@ -168,8 +168,9 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--iterations", type=int, default=3, help="rllib: timed PPO iterations per row")
     parser.add_argument("--train-batch-size", type=int, default=2000, help="rllib: env steps per iteration")
     parser.add_argument("--rllib-max-steps", type=int, default=400, help="rllib: episode length")
-    smoke = {"episodes": 2, "max_steps": 5, "workers": [1, 2], "runners": [0, 1], "iterations": 1}
-    smoke |= {"train_batch_size": 128, "rllib_max_steps": 30}
+    # the smoke size runs each path once (2 workers and remote env runners: tests/test_distributed.py)
+    smoke = {"episodes": 2, "max_steps": 5, "workers": [1], "runners": [0], "iterations": 1}
+    smoke |= {"train_batch_size": 64, "rllib_max_steps": 20}
     return report.main(__file__, parser, run, argv, smoke=smoke)
 
 
