@@ -24,7 +24,7 @@ def test_torchrl_wrapper_with_groups_passes_check_env_specs():
     rollout = env.rollout(30)
     assert rollout["pursuers", "observation"].shape == (30, 3, 40)
     assert rollout["evader", "observation"].shape == (30, 1, 38)
-    assert rollout["next", "evader", "reward"].sum() == -rollout["next", "pursuers", "reward"][:, :1].sum()
+    assert (rollout["next", "evader", "reward"] == -rollout["next", "pursuers", "reward"][:, :1]).all()  # zero-sum
     env.close()
 
 
