@@ -9,6 +9,7 @@ bit-identical to those of the same controller built from the env.
 from __future__ import annotations
 
 import gc
+import weakref
 
 import numpy as np
 import pytest
@@ -20,6 +21,7 @@ from pursuit_env.simulator import Simulation
 from pursuit_env.team import TeamSpec
 
 NAMES = sorted(baselines.PURSUER_POLICIES)
+PROXIES = (weakref.ProxyType, weakref.CallableProxyType)
 CASES = [(name, "paper") for name in NAMES] + [("reference_goal", "paper_escape")]  # the goal rule with goals
 
 
@@ -28,6 +30,8 @@ def _reachable(root: object, kinds: tuple[type, ...]) -> list[str]:
     seen, stack, found = set(), [root], []
     while stack:
         obj = stack.pop()
+        if type(obj) in PROXIES:  # a weak proxy holds nothing; a dead one raises on isinstance
+            continue
         if id(obj) in seen or isinstance(obj, (type, type(gc))):
             continue
         seen.add(id(obj))
