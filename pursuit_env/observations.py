@@ -30,7 +30,7 @@ class Bounds:
     altitudes padded by ``D``); a relative position in ``±3 D`` (any two points of the padded arena); a velocity
     component in ``±speed``, the speed a pursuer reaches from rest accelerating at its largest command (with the
     uncertainty set's largest gain) across the distance ``D``: ``sqrt(2 D g max(max_tilt, max_thrust_deviation)
-    (1 + uncertainty_b))``, about 6.1 m/s on ``paper``; times in ``[0, max_steps dt]``.  A pursuer that leaves the
+    (1 + uncertainty_b))``, about 6.4 m/s on ``paper``; times in ``[0, max_steps dt]``.  A pursuer that leaves the
     padded arena or flies faster is clipped in what everyone observes (``ground_truth()`` is never clipped).
     """
 
