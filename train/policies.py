@@ -10,10 +10,9 @@ import numpy as np
 
 import baselines
 from pursuit_env.evaders import EVADER_POLICIES, make_evader_policy
-from pursuit_env.team import TeamSpec
 
 from .rllib_policy import RLlibEvader, RLlibPursuers, check_checkpoint, is_rllib_path
-from .waypoints import ACTION_MODES, WaypointActions
+from .waypoints import ACTION_MODES, LearnedPursuers
 
 SB3_ALGORITHMS = ("PPO", "SAC", "TD3", "A2C")
 
@@ -71,7 +70,7 @@ class ModelEvader:
         return np.asarray(action, dtype=np.float32)
 
 
-class ModelPursuers:
+class ModelPursuers(LearnedPursuers):
     """Pursuers from a saved SB3 model trained with parameter sharing: one network, each pursuer's observation.
 
     :param model: the loaded model.
@@ -85,26 +84,11 @@ class ModelPursuers:
     def __init__(self, model: Any, spec: Any, action_mode: str = "direct") -> None:
         if action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {list(ACTION_MODES)}, got {action_mode!r}")
+        super().__init__(spec, action_mode)
         self.model = model
-        self.spec = TeamSpec.of(spec)
-        self.names = list(self.spec.names)
-        self.waypoints = WaypointActions(self.spec) if action_mode == "waypoint" else None
-        self.diagnostics: dict[str, Any] = {}
 
-    @property
-    def fallback_count(self) -> int:
-        return self.waypoints.fallback_count if self.waypoints is not None else 0
-
-    def reset(self) -> None:
-        if self.waypoints is not None:
-            self.waypoints.reset()
-
-    def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        batch = np.stack([observations[a] for a in self.names]).astype(np.float32)
-        actions, _ = self.model.predict(batch, deterministic=True)
-        if self.waypoints is not None:
-            actions = self.waypoints(batch, actions)
-        return {a: np.asarray(actions[i], dtype=np.float32) for i, a in enumerate(self.names)}
+    def _act(self, batch: np.ndarray) -> np.ndarray:
+        return self.model.predict(batch, deterministic=True)[0]
 
 
 def model_config(path: str | Path) -> dict[str, Any]:

@@ -24,9 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from pursuit_env.team import TeamSpec
 
-from .waypoints import ACTION_MODES, WaypointActions
+from .waypoints import ACTION_MODES, LearnedPursuers
 
 CHECKPOINT_FILE = "rllib_checkpoint.json"
 SIDECAR = "pursuit_train.json"
@@ -164,7 +163,7 @@ class RLlibEvader:
         return self.actor(observation)[0]
 
 
-class RLlibPursuers:
+class RLlibPursuers(LearnedPursuers):
     """Pursuers from an RLlib checkpoint: the shared ``pursuer`` module of a self-play run applied to every
     pursuer, or the joint module of a ``pursuers`` run (its recorded action mode; waypoint fallbacks are counted).
 
@@ -177,32 +176,16 @@ class RLlibPursuers:
     def __init__(self, path: str | Path, spec: Any) -> None:
         config = check_checkpoint("pursuers", path)
         self.path = resolve_checkpoint(path)
-        self.spec = TeamSpec.of(spec)
-        self.names = list(self.spec.names)
         self.shared = config["mode"] == "selfplay"
         action_mode = config.get("action_mode", "direct")
         if action_mode not in ACTION_MODES:
             raise ValueError(f"{str(path)!r}: recorded action_mode must be one of {list(ACTION_MODES)}, got {action_mode!r}")
+        super().__init__(spec, action_mode)
         self.actor = ModuleActor(load_module(self.path, PURSUER_MODULE if self.shared else SINGLE_MODULE))
         size = self.spec.layout.size
         _check_size(self.actor, size if self.shared else size * len(self.names), "pursuer", path)
-        self.waypoints = WaypointActions(self.spec) if action_mode == "waypoint" else None
-        self.diagnostics: dict[str, Any] = {}
 
-    @property
-    def fallback_count(self) -> int:
-        return self.waypoints.fallback_count if self.waypoints is not None else 0
-
-    def reset(self) -> None:
-        if self.waypoints is not None:
-            self.waypoints.reset()
-
-    def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        batch = np.stack([observations[a] for a in self.names]).astype(np.float32)
+    def _act(self, batch: np.ndarray) -> np.ndarray:
         if self.shared:
-            actions = self.actor(batch)
-        else:
-            actions = self.actor(batch.reshape(1, -1))[0].reshape(len(self.names), -1)
-        if self.waypoints is not None:
-            actions = self.waypoints(batch, actions)
-        return {a: np.asarray(actions[i], dtype=np.float32) for i, a in enumerate(self.names)}
+            return self.actor(batch)
+        return self.actor(batch.reshape(1, -1))[0].reshape(len(self.names), -1)

@@ -57,3 +57,33 @@ def pursuer_action_size(action_mode: str) -> int:
     if action_mode not in ACTION_MODES:
         raise ValueError(f"action_mode must be one of {list(ACTION_MODES)}, got {action_mode!r}")
     return 3 if action_mode == "direct" else 2
+
+
+class LearnedPursuers:
+    """What the learned pursuer policies share (SB3 models, RLlib checkpoints): the team's names, the waypoint
+    inner loop of a ``"waypoint"`` policy (its fallbacks counted), and the step ``obs -> actions``; a subclass gives
+    ``_act(batch)``, the network's actions for the (n, P) observations of the pursuers in agent order."""
+
+    def __init__(self, spec: Any, action_mode: str) -> None:
+        self.spec = TeamSpec.of(spec)
+        self.names = list(self.spec.names)
+        self.waypoints = WaypointActions(self.spec) if action_mode == "waypoint" else None
+        self.diagnostics: dict[str, Any] = {}
+
+    def _act(self, batch: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    @property
+    def fallback_count(self) -> int:
+        return self.waypoints.fallback_count if self.waypoints is not None else 0
+
+    def reset(self) -> None:
+        if self.waypoints is not None:
+            self.waypoints.reset()
+
+    def __call__(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        batch = np.stack([observations[a] for a in self.names]).astype(np.float32)
+        actions = self._act(batch)
+        if self.waypoints is not None:
+            actions = self.waypoints(batch, actions)
+        return {a: np.asarray(actions[i], dtype=np.float32) for i, a in enumerate(self.names)}
