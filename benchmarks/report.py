@@ -7,9 +7,9 @@ which
 * calls ``run(**vars(args))`` (the script's logic, importable and callable without a command line) while a copy of
   stdout is kept;
 * writes ``DIR/NAME.md`` (``NAME`` is the script's file name): a stamp (date in UTC, git commit, cores, Python and
-  numpy versions, platform, the command line, wall time) followed by everything the run printed, replacing the
-  previous file.  The file is written only when the run returns, so a failed or interrupted run leaves the last
-  results in place.
+  numpy versions, platform, a check of the cores' speed, the command line, wall time) followed by everything the run
+  printed, replacing the previous file.  The file is written only when the run returns, so a failed or interrupted
+  run leaves the last results in place.
 
 ``--smoke`` sets the sizes given as ``smoke`` (explicit options still override them): a few seconds of work, to check
 that the script runs, not to measure anything.  Where the file goes: ``--results-dir DIR`` when given; otherwise
@@ -107,12 +107,13 @@ class Stamp:
     versions: str  # Python and numpy
     machine: str  # platform.platform()
     command: str  # the command line that made the file
+    cpu: str = ""  # cpu_check(): how fast the cores run, alone and all at once
 
     @classmethod
     def now(cls, where: Path, command: str, results_dir: Path | None = None) -> Stamp:
         """The stamp of a run starting now from the checkout that holds ``where``."""
         date = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M")
-        return cls(date, git_commit(where, results_dir), cores(), versions(), platform.platform(), command)
+        return cls(date, git_commit(where, results_dir), cores(), versions(), platform.platform(), command, cpu_check())
 
     def lines(self, wall_seconds: float) -> list[str]:
         """The stamp and the run's wall time as a markdown list."""
@@ -122,6 +123,7 @@ class Stamp:
             f"- cores: {self.cores}",
             f"- versions: {self.versions}",
             f"- platform: {self.machine}",
+            f"- cpu check: {self.cpu}",
             f"- command: `{self.command}`",
             f"- wall time: {wall_seconds:.0f} s",
         ]
@@ -168,6 +170,31 @@ def cores() -> str:
     if hasattr(os, "sched_getaffinity"):
         text += f", {len(os.sched_getaffinity(0))} usable (os.sched_getaffinity)"
     return text
+
+
+#: the fixed work of :func:`cpu_check`: a pure-Python loop (no library, so it measures the cores, not a build)
+_LOOP = """import time
+t = time.perf_counter()
+s = 0
+for i in range(1_000_000):
+    s += i * i
+print(time.perf_counter() - t)"""
+
+
+def cpu_check() -> str:
+    """The seconds a fixed loop takes in one process, and the throughput of one such process per usable core run at
+    once, in units of the lone one: what "N cores" delivered when the file was written (a virtual machine's cores
+    may share physical ones, or a background job may hold some), so that figures from two machines can be compared."""
+    n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    alone = _loop_seconds(1)[0]
+    together = sum(alone / seconds for seconds in _loop_seconds(n))
+    return f"{alone:.2f} s for a fixed loop in one process; {n} at once: {together:.1f}x one process's throughput"
+
+
+def _loop_seconds(processes: int) -> list[float]:
+    """The loop's seconds in each of ``processes`` interpreters started together."""
+    runs = [subprocess.Popen([sys.executable, "-c", _LOOP], stdout=subprocess.PIPE, text=True) for _ in range(processes)]
+    return [float(run.communicate(timeout=120)[0]) for run in runs]
 
 
 def versions() -> str:

@@ -26,6 +26,7 @@ STAMP = {
     "cores": r"\d+ \(os\.cpu_count\(\)\)(, \d+ usable \(os\.sched_getaffinity\))?",
     "versions": r"Python \d+\.\d+\.\d+\S*, numpy \d+\.\d+\S*",
     "platform": r".+",
+    "cpu check": r"\d+\.\d\d s for a fixed loop in one process; \d+ at once: \d+\.\dx one process's throughput",
     "command": r"`.+`",
     "wall time": r"\d+ s",
 }
