@@ -194,6 +194,42 @@ def pursuer_dynamics(A, B, x, actions, input_scale, x_next):  # pragma: no cover
 
 
 @_compiled()
+def quadrotor_dynamics(x, attitude, wind, actions, input_scale, params, x_next, attitude_next):  # pragma: no cover
+    """One step of the nonlinear quadrotor (``pursuit_env.quadrotor`` states the model) per world and pursuer.
+
+    Shapes: x (W, n, 6), attitude (W, n, 2) ``[roll, pitch]``, wind (W, n, 3) the air's velocity over the step,
+    actions (W, n, 3), x_next (W, n, 6), attitude_next (W, n, 2); ``params`` = ``[T_s, g, U*, decay, weight, drag,
+    U_max]`` with ``decay = exp(-T_s / tau)`` and ``weight = tau / T_s (1 - decay)`` (both 0 without lag).
+
+    With ``u = clip(action, -1, 1) * input_scale = [dU, roll_d, pitch_d]``: the attitude over the step is the lag's
+    mean ``a_d + (a - a_d) weight`` and at its end ``a_d + (a - a_d) decay``; the thrust ``U = clip(U* + dU, 0,
+    U_max)``, ``f = g (U / U*)``; the acceleration ``[-f cos(roll) sin(pitch), f sin(roll), g - f cos(roll)
+    cos(pitch)] - drag (v - wind)`` at the mean attitude; then ``p + T_s v`` and ``v + T_s a``, as eq. (6)
+    discretises."""
+    dt, g, hover, decay, weight, drag, top = params[0], params[1], params[2], params[3], params[4], params[5], params[6]
+    W, n, _ = x.shape
+    for w in range(W):
+        for i in range(n):
+            thrust = min(max(actions[w, i, 0], -1.0), 1.0) * input_scale[0]
+            roll_d = min(max(actions[w, i, 1], -1.0), 1.0) * input_scale[1]
+            pitch_d = min(max(actions[w, i, 2], -1.0), 1.0) * input_scale[2]
+            roll = roll_d + (attitude[w, i, 0] - roll_d) * weight
+            pitch = pitch_d + (attitude[w, i, 1] - pitch_d) * weight
+            attitude_next[w, i, 0] = roll_d + (attitude[w, i, 0] - roll_d) * decay
+            attitude_next[w, i, 1] = pitch_d + (attitude[w, i, 1] - pitch_d) * decay
+            f = g * (min(max(hover + thrust, 0.0), top) / hover)
+            cos_roll = math.cos(roll)
+            ax = -f * (cos_roll * math.sin(pitch)) - drag * (x[w, i, 3] - wind[w, i, 0])
+            ay = f * math.sin(roll) - drag * (x[w, i, 4] - wind[w, i, 1])
+            az = g - f * (cos_roll * math.cos(pitch)) - drag * (x[w, i, 5] - wind[w, i, 2])
+            for c in range(3):
+                x_next[w, i, c] = x[w, i, c] + dt * x[w, i, 3 + c]
+            x_next[w, i, 3] = x[w, i, 3] + dt * ax
+            x_next[w, i, 4] = x[w, i, 4] + dt * ay
+            x_next[w, i, 5] = x[w, i, 5] + dt * az
+
+
+@_compiled()
 def move_evader(position, actions, step_length, arena, moved):  # pragma: no cover - compiled
     """The evader's move per world: the action's norm clipped to 1, times ``step_length``, then clamped to the
     arena ``[xmin, ymin, xmax, ymax]``.  ``a / max(sqrt(a_x a_x + a_y a_y), 1)`` per coordinate."""

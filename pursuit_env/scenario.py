@@ -27,6 +27,7 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 UNCERTAINTY_MODES = ("nominal", "episode", "time_varying", "worst")
+DYNAMICS = ("linear", "nonlinear")
 VISIBILITY_MODES = ("zones", "line_of_sight")
 
 Point = tuple[float, float]
@@ -89,8 +90,39 @@ class Scenario:
     uncertainty_a             0.05                  relative bound on A's T_s entries (eq. (8))   ours: eq. (8) gives the form,
                                                                                                   not the size
     uncertainty_b             0.10                  relative bound on B's non-zero entries        ours, as uncertainty_a
+    uncertainty_delta         None                  the box's bounds Delta of eq. (8) entry by    ours; python -m
+                                                    entry, 6 x 9 (rows of [A | B]), >= 0;         baselines.identify writes
+                                                    replaces uncertainty_a / uncertainty_b        one for a plant
     disturbance               0.0                   bound (m/s) of a uniform additive velocity    ours
                                                     disturbance per step
+    dynamics                  "linear"              the true plant: linear (eq. (6) with its      ours; linear is the paper's
+                                                    model drawn from eq. (8)) or nonlinear (the   model
+                                                    quadrotor of pursuit_env.quadrotor: full
+                                                    rotation, attitude lag, thrust limits,
+                                                    drag, wind); the fields below act only on
+                                                    the nonlinear plant
+    attitude_lag              0.2                   time constant (s) of the inner attitude loop  the first-order roll/pitch
+                                                    (roll and pitch follow their commands         model of a small quadrotor
+                                                    with a first-order lag; 0: at once)           (AscTec Hummingbird: roll
+                                                                                                  0.20 s, pitch 0.23 s) in
+                                                                                                  "Model Predictive Control
+                                                                                                  for Trajectory Tracking of
+                                                                                                  Unmanned Aerial Vehicles
+                                                                                                  Using Robot Operating
+                                                                                                  System"
+    drag                      0.2                   linear drag (1/s): acceleration -drag x the   "System Identification of
+                                                    velocity relative to the air                  the Crazyflie 2.0 Nano
+                                                                                                  Quadrocopter": its rotor
+                                                                                                  drag at hover rotor speed
+                                                                                                  per unit mass, about 0.2
+    thrust_to_weight          2.0                   the rotors' largest total thrust in units of  ours: a typical small
+                                                    U* (the smallest is 0: rotors do not push     quadrotor's
+                                                    down)
+    wind_mean                 (0.0, 0.0, 0.0)       mean wind velocity [x, y, z] (m/s)            ours: no wind (the paper
+                                                                                                  flew indoors)
+    wind_gust                 0.0                   std (m/s) of each wind component's            ours: no gusts
+                                                    Ornstein-Uhlenbeck gust, per pursuer
+    wind_gust_time            2.0                   correlation time (s) of the gusts             ours
     capture_reward            10.0                  team reward on capture (the evader gets the   ours (the paper has no
                                                     negative)                                     rewards)
     escape_reward             10.0                  minus this team reward on escape (the evader  ours: as capture_reward, so
@@ -141,7 +173,15 @@ class Scenario:
     uncertainty: str = "episode"
     uncertainty_a: float = 0.05
     uncertainty_b: float = 0.10
+    uncertainty_delta: tuple[tuple[float, ...], ...] | None = None
     disturbance: float = 0.0
+    dynamics: str = "linear"
+    attitude_lag: float = 0.2
+    drag: float = 0.2
+    thrust_to_weight: float = 2.0
+    wind_mean: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    wind_gust: float = 0.0
+    wind_gust_time: float = 2.0
     capture_reward: float = 10.0
     escape_reward: float = 10.0
     distance_weight: float = 1.0
@@ -191,9 +231,12 @@ class Scenario:
             "escape_reward",
             "distance_weight",
             "zone_penalty",
+            "attitude_lag",
+            "drag",
+            "wind_gust",
         ):
             set_(self, name, _float(name, getattr(self, name), low=0.0))
-        for name in ("evader_speed", "dt", "capture_radius", "g", "hover_thrust"):
+        for name in ("evader_speed", "dt", "capture_radius", "g", "hover_thrust", "wind_gust_time"):
             set_(self, name, _float(name, getattr(self, name), low=0.0, low_open=True))
         set_(self, "max_steps", checks.integer("max_steps", self.max_steps, low=1))
         set_(self, "n_rays", checks.integer("n_rays", self.n_rays, low=0))
@@ -204,6 +247,7 @@ class Scenario:
         if self.ray_range is not None:
             set_(self, "ray_range", _float("ray_range", self.ray_range, low=0.0, low_open=True))
         checks.choice("uncertainty", self.uncertainty, UNCERTAINTY_MODES)
+        self._check_plant()
         checks.choice("visibility", self.visibility, VISIBILITY_MODES)
         checks.flag("terminate_on_violation", self.terminate_on_violation)
         if not isinstance(self.name, str) or not self.name:
@@ -229,6 +273,27 @@ class Scenario:
         for i, goal in enumerate(self.evader_goals):
             self._check_goal_shape(f"evader_goals[{i}]", goal, self._goal_regions[i], arena)
             self._check_goal_clear(f"evader_goals[{i}]", goal, self._goal_regions[i])
+
+    def _check_plant(self) -> None:
+        """The true plant's fields (``dynamics`` and the nonlinear plant's), and the box ``uncertainty_delta``."""
+        set_ = object.__setattr__
+        checks.choice("dynamics", self.dynamics, DYNAMICS)
+        set_(self, "thrust_to_weight", _float("thrust_to_weight", self.thrust_to_weight, low=1.0, low_open=True))
+        wind = checks.sequence("wind_mean", self.wind_mean)
+        if len(wind) != 3:
+            raise ValueError(f"wind_mean must be [x, y, z] (m/s), got {self.wind_mean!r}")
+        set_(self, "wind_mean", tuple(_float(f"wind_mean[{i}]", w) for i, w in enumerate(wind)))
+        if self.dynamics == "linear" and (self.wind_gust > 0 or any(self.wind_mean)):
+            raise ValueError("wind_mean and wind_gust act on the nonlinear plant only: set dynamics='nonlinear'")
+        if self.uncertainty_delta is not None:
+            delta = checks.matrix("uncertainty_delta", self.uncertainty_delta, (6, 9))
+            if np.any(delta < 0):
+                i, j = np.argwhere(delta < 0)[0]
+                raise ValueError(f"uncertainty_delta entries must be >= 0, got {delta[i, j]} at [{i}][{j}]")
+            defaults = {f.name: f.default for f in dataclasses.fields(Scenario)}
+            if (self.uncertainty_a, self.uncertainty_b) != (defaults["uncertainty_a"], defaults["uncertainty_b"]):
+                raise ValueError("uncertainty_delta replaces uncertainty_a and uncertainty_b: leave those at their defaults")
+            set_(self, "uncertainty_delta", tuple(tuple(float(v) for v in row) for row in delta))
 
     def _check_limits_and_altitudes(self) -> None:
         if self.max_thrust_deviation >= self.hover_thrust:

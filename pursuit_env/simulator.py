@@ -3,7 +3,10 @@
 This is the only place where physics, sensing, rewards and observations are computed; the PettingZoo env is a
 batch-of-one view over it, and vectorized views use it with many worlds.  Each world owns a
 ``numpy.random.Generator``, drawn from in a fixed order, so a world's episode depends only on its seed and its
-actions, never on how many worlds are stepped beside it.
+actions, never on how many worlds are stepped beside it.  A world's generator draws, at reset: the spawns, the
+true models (linear plant, unless ``nominal``) or the gusts (nonlinear plant, with ``wind_gust``), then the scripted
+evader's seed; at each step: the models (``time_varying``, linear plant) or the gusts, the disturbance, the
+observation noise.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from .actions import check_action
 from .checks import integer
 from .geometry import GoalMap, ZoneMap, ray_directions
 from .observations import evader_layout, pursuer_layout, state_layout
+from .quadrotor import QuadrotorPlant
 from .scenario import Scenario
 from .team import EVADER, input_limits, model_set
 
@@ -51,7 +55,9 @@ class Simulation:
     - ``evader_visible`` (W,): seen by the pursuers this step.
     - ``last_seen`` (W, 2) and ``last_seen_step`` (W,): the last observed evader position (the entry point while
       it hides) and when.
-    - ``zeta`` (W, n, n_delta): each pursuer's true model as coefficients of eq. (9); ``A``, ``B`` the matrices.
+    - ``zeta`` (W, n, n_delta): each pursuer's true model as coefficients of eq. (9); ``A``, ``B`` the matrices
+      (the linear plant's; zero, unused, with ``dynamics="nonlinear"``).
+    - ``plant``: the nonlinear plant (``pursuit_env.quadrotor.QuadrotorPlant``: attitudes and gusts), or None.
 
     :param scenario: the world.
     :param n_worlds: number of worlds stepped together (>= 1).
@@ -98,6 +104,7 @@ class Simulation:
         self.last_seen_step = np.zeros(W, dtype=np.int64)
         self.zeta = np.zeros((W, n, self.uncertainty.n_delta))
         self.A, self.B = self.uncertainty.matrices(self.zeta)
+        self.plant = QuadrotorPlant(s, W) if s.dynamics == "nonlinear" else None
         self._observation_cache: tuple[np.ndarray, np.ndarray] | None = None
         self._inside: np.ndarray | None = None  # (W, n + 1): pursuers and evader inside a zone, as of the last step
 
@@ -134,7 +141,10 @@ class Simulation:
         evader = self.evader_position[w : w + 1]
         self.evader_visible[w] = self._visible(self.pursuer_state[w : w + 1], evader, self.zones.inside(evader))[0]
         mode = s.uncertainty
-        if mode == "nominal":
+        if self.plant is not None:
+            self.zeta[w] = 0.0
+            self.plant.reset_world(w, rng)
+        elif mode == "nominal":
             self.zeta[w] = 0.0
         else:
             self.zeta[w] = self.uncertainty.sample_zeta(rng, (self.n_pursuers,), vertex=(mode == "worst"))
@@ -187,15 +197,18 @@ class Simulation:
         s = self.scenario
         if evader_actions is None:
             evader_actions = self.scripted_evader_actions()
-        if s.uncertainty == "time_varying":
+        if s.uncertainty == "time_varying" and self.plant is None:
             for w in range(self.n_worlds):
                 self.zeta[w] = self.uncertainty.sample_zeta(self.rngs[w], (self.n_pursuers,))
             self.A, self.B = self.uncertainty.matrices(self.zeta)
         actions = np.ascontiguousarray(pursuer_actions, dtype=float)
         if actions.shape != (self.n_worlds, self.n_pursuers, 3):
             raise ValueError(f"pursuer_actions must have shape {(self.n_worlds, self.n_pursuers, 3)}, got {actions.shape}")
-        x_next = np.empty_like(self.pursuer_state)
-        kernels.pursuer_dynamics(self.A, self.B, self.pursuer_state, actions, self.input_scale, x_next)
+        if self.plant is not None:
+            x_next = self.plant.step(self.pursuer_state, actions, self.input_scale, self.rngs)
+        else:
+            x_next = np.empty_like(self.pursuer_state)
+            kernels.pursuer_dynamics(self.A, self.B, self.pursuer_state, actions, self.input_scale, x_next)
         if s.disturbance > 0:
             for w in range(self.n_worlds):
                 x_next[w, :, 3:] += self.rngs[w].uniform(-s.disturbance, s.disturbance, size=(self.n_pursuers, 3))
@@ -359,9 +372,14 @@ class Simulation:
         return self.state_layout.clip(state)
 
     def ground_truth(self, w: int = 0) -> dict:
-        """World ``w``'s true state, for plots and metrics (never for pursuer policies)."""
+        """World ``w``'s true state, for plots and metrics (never for pursuer policies).  ``pursuer_models`` are the
+        linear plant's true ``(A, B)`` (None on the nonlinear plant, whose ``attitudes`` (n, 2) and ``wind`` (n, 3)
+        are given instead)."""
         s = self.scenario
         hidden = bool(self.zones.inside(self.evader_position[w]))
+        plant = {}
+        if self.plant is not None:
+            plant = {"attitudes": self.plant.attitude[w].copy(), "wind": self.plant.wind(w)}
         return {
             "pursuer_states": self.pursuer_state[w].copy(),
             "evader_position": self.evader_position[w].copy(),
@@ -372,5 +390,6 @@ class Simulation:
             "entry_point": self.last_seen[w].copy() if not self.evader_visible[w] else None,
             "time_since_seen": float((self.step_count[w] - self.last_seen_step[w]) * s.dt),
             "zone_index": int(self.zones.zone_index(self.evader_position[w])),
-            "pursuer_models": self.uncertainty.matrices(self.zeta[w]),
+            "pursuer_models": self.uncertainty.matrices(self.zeta[w]) if self.plant is None else None,
+            **plant,
         }

@@ -42,8 +42,11 @@ def input_limits(scenario: Scenario) -> np.ndarray:
 
 def model_set(scenario: Scenario) -> UncertaintySet:
     """The nominal model of eq. (6) for the scenario's ``dt``, ``g`` and hover thrust, with the interval set of
-    eq. (8) given by the scenario's relative bounds ``uncertainty_a`` / ``uncertainty_b``."""
+    eq. (8) given by the scenario's bounds: ``uncertainty_delta`` entry by entry when it is set, else the relative
+    bounds ``uncertainty_a`` / ``uncertainty_b``."""
     A, B = quadrotor_model(scenario.dt, scenario.g, scenario.hover_thrust)
+    if scenario.uncertainty_delta is not None:
+        return UncertaintySet(A, B, np.array(scenario.uncertainty_delta))
     return UncertaintySet.relative(A, B, scenario.uncertainty_a, scenario.uncertainty_b)
 
 
