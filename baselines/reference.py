@@ -69,6 +69,10 @@ class ReferencePursuers:
 
     Other parameters:
 
+    :param zone_margin: metres (>= 0) by which the controller grows every no-fly zone before it plans, covers and
+        waits (``TeamSpec.dilated``; 0, default: the zones as they are).  A margin against what the model of the box
+        leaves out (``docs/design.md``, "Beyond the linear model"; ``python -m baselines.identify`` sizes one).
+
     :param r_min: planner's lower semi-axis bound (m).
     :param r_max: planner's upper semi-axis bound (m).
     :param eps: planner's SDP margin.
@@ -108,8 +112,10 @@ class ReferencePursuers:
         rmpc_options: dict[str, Any] | None = None,
         tracker: Any = None,
         n_worlds: int = 1,
+        zone_margin: float = 0.0,
     ) -> None:
-        self.spec = spec = TeamSpec.of(spec)
+        self.spec = spec = TeamSpec.of(spec).dilated(zone_margin)
+        self.zone_margin = float(zone_margin)
         self.scenario = s = spec.scenario
         self.names = list(spec.names)
         self.zones = list(spec.zones)

@@ -6,10 +6,10 @@ which
 * adds ``--results-dir DIR`` and ``--smoke`` to the script's parser and parses the command line;
 * calls ``run(**vars(args))`` (the script's logic, importable and callable without a command line) while a copy of
   stdout is kept;
-* writes ``DIR/NAME.md`` (``NAME`` is the script's file name): a stamp (date in UTC, git commit, cores, Python and
-  numpy versions, platform, a check of the cores' speed, the command line, wall time) followed by everything the run
-  printed, replacing the previous file.  The file is written only when the run returns, so a failed or interrupted
-  run leaves the last results in place.
+* writes ``DIR/NAME.md`` (``NAME`` is the script's file name, or what its ``stem`` makes of the options): a stamp
+  (date in UTC, git commit, cores, Python and numpy versions, platform, a check of the cores' speed, the command
+  line, wall time) followed by everything the run printed, replacing the previous file.  The file is written only
+  when the run returns, so a failed or interrupted run leaves the last results in place.
 
 ``--smoke`` sets the sizes given as ``smoke`` (explicit options still override them): a few seconds of work, to check
 that the script runs, not to measure anything.  Where the file goes: ``--results-dir DIR`` when given; otherwise
@@ -54,6 +54,7 @@ def main(
     argv: list[str] | None,
     *,
     smoke: Mapping[str, Any],
+    stem: Callable[[dict[str, Any]], str] | None = None,
 ) -> T:
     """Parse ``argv`` (``None``: ``sys.argv[1:]``) with ``parser``, call ``run(**vars(args))``, write the results file.
 
@@ -63,6 +64,8 @@ def main(
     :param run: the script's logic, called with the parsed options as keyword arguments.
     :param argv: the options; ``None`` reads the process's command line.
     :param smoke: option values (by ``dest``) that make a run of a few seconds, applied by ``--smoke``.
+    :param stem: the results file's name (without ``.md``) from the parsed options (default: the script's name), for
+        a script whose options choose between campaigns.
     :return: what ``run`` returned.
     """
     path = Path(script).resolve()
@@ -81,6 +84,7 @@ def main(
         parser.set_defaults(**smoke)
     args = vars(parser.parse_args(given))
     results_dir, is_smoke = args.pop("results_dir"), args.pop("smoke")
+    name = path.stem if stem is None else stem(args)
     if results_dir is None and argv is None and not is_smoke:
         results_dir = RESULTS_DIR
     command = shlex.join([Path(sys.executable).name, sys.argv[0] if argv is None else _relative(path), *given])
@@ -90,7 +94,7 @@ def main(
     with contextlib.redirect_stdout(_Tee(sys.stdout, buffer)):
         result = run(**args)
     if results_dir is not None:
-        written = write(Path(results_dir) / f"{path.stem}.md", path, stamp, time.perf_counter() - start, buffer.getvalue())
+        written = write(Path(results_dir) / f"{name}.md", path, stamp, time.perf_counter() - start, buffer.getvalue(), name)
         print(f"\nwrote {written}")
     elif argv is None:
         print("\n(no results file: a --smoke run writes one only with --results-dir)")
@@ -129,12 +133,13 @@ class Stamp:
         ]
 
 
-def write(target: Path, script: Path, stamp: Stamp, wall_seconds: float, body: str) -> Path:
-    """Write ``target``: a title, ``stamp`` and ``body`` (what the run printed); replaces the file in one step."""
+def write(target: Path, script: Path, stamp: Stamp, wall_seconds: float, body: str, title: str | None = None) -> Path:
+    """Write ``target``: a title (default: the script's name), ``stamp`` and ``body`` (what the run printed); replaces
+    the file in one step."""
     target.parent.mkdir(parents=True, exist_ok=True)
     text = "\n".join(
         [
-            f"# {script.stem}",
+            f"# {title or script.stem}",
             "",
             f"Written by `{_relative(script)}`; running it again rewrites this file.",
             "",

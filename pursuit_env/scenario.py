@@ -41,7 +41,8 @@ class Scenario:
     """One pursuit-evasion world.  All lengths in metres, times in seconds, angles in radians.
 
     The source column says where each default comes from: the paper's text (``paper``, with the section), its
-    figures (``paper Fig.``), physics, or our choice (``ours``, with the reason).  The paper gives no arena size, no
+    figures (``paper Fig.``), physics, the literature (``literature``, with the title), or our choice (``ours``, with
+    the reason).  The paper gives no arena size, no
     altitudes, no speeds, no sample time and no sizes for the interval box of eq. (8): those defaults are ours.
 
     ========================  ====================  ============================================  =============================
@@ -101,20 +102,22 @@ class Scenario:
                                                     rotation, attitude lag, thrust limits,
                                                     drag, wind); the fields below act only on
                                                     the nonlinear plant
-    attitude_lag              0.2                   time constant (s) of the inner attitude loop  the first-order roll/pitch
-                                                    (roll and pitch follow their commands         model of a small quadrotor
-                                                    with a first-order lag; 0: at once)           (AscTec Hummingbird: roll
-                                                                                                  0.20 s, pitch 0.23 s) in
-                                                                                                  "Model Predictive Control
-                                                                                                  for Trajectory Tracking of
+    attitude_lag              0.2                   time constant (s) of the inner attitude loop  literature: the first-order
+                                                    (roll and pitch follow their commands         roll/pitch model of a small
+                                                    with a first-order lag; 0: at once)           quadrotor (AscTec
+                                                                                                  Hummingbird: roll 0.20 s,
+                                                                                                  pitch 0.23 s) in "Model
+                                                                                                  Predictive Control for
+                                                                                                  Trajectory Tracking of
                                                                                                   Unmanned Aerial Vehicles
                                                                                                   Using Robot Operating
                                                                                                   System"
-    drag                      0.2                   linear drag (1/s): acceleration -drag x the   "System Identification of
-                                                    velocity relative to the air                  the Crazyflie 2.0 Nano
-                                                                                                  Quadrocopter": its rotor
+    drag                      0.2                   linear drag (1/s): acceleration -drag x the   literature: "System
+                                                    velocity relative to the air                  Identification of the
+                                                                                                  Crazyflie 2.0 Nano
+                                                                                                  Quadrocopter", its rotor
                                                                                                   drag at hover rotor speed
-                                                                                                  per unit mass, about 0.2
+                                                                                                  per unit mass (about 0.2)
     thrust_to_weight          2.0                   the rotors' largest total thrust in units of  ours: a typical small
                                                     U* (the smallest is 0: rotors do not push     quadrotor's
                                                     down)

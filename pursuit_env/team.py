@@ -13,12 +13,16 @@ has a ``team_spec`` (the PettingZoo env and the Gymnasium views), so ``Controlle
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from shapely.geometry import Polygon
+import shapely
+from shapely.geometry import Polygon, box
+
+from .checks import number
 
 from .dynamics import UncertaintySet, quadrotor_model
 from .observations import Layout, pursuer_layout
@@ -87,6 +91,28 @@ class TeamSpec:
             return spec
         what = type(source).__name__
         raise ValueError(f"a pursuer controller is built from a TeamSpec, a Scenario, a scenario name or an env, got {what}")
+
+    def dilated(self, margin: float) -> TeamSpec:
+        """This spec with every zone grown by ``margin`` (m, >= 0): what a controller that keeps ``margin`` more
+        from the zones plans with (``ReferencePursuers(zone_margin=...)``).  Each zone is grown by mitred offsets
+        (a superset of the Minkowski sum with the disc of radius ``margin``) and clipped to the arena; zones that
+        then meet are merged, holes filled.  The copy keeps no fixed spawns (they belong to the world, not to the
+        plan).  A goal that meets a grown zone raises ``ValueError``."""
+        margin = number("zone_margin", margin, low=0.0)
+        if margin == 0:
+            return self
+        s = self.scenario
+        grown = shapely.unary_union([z.buffer(margin, join_style="mitre", mitre_limit=2.0) for z in s.polygons])
+        grown = shapely.intersection(grown, box(*s.arena))
+        parts = [g for g in getattr(grown, "geoms", [grown]) if g.geom_type == "Polygon" and g.area > 0]
+        owners = [next(k for k, g in enumerate(parts) if g.intersects(z.representative_point())) for z in s.polygons]
+        parts = [parts[k] for k in dict.fromkeys(owners)]  # in the order of the zones they grew from
+        zones = [list(Polygon(g.exterior).simplify(0.0).exterior.coords)[:-1] for g in parts]
+        try:
+            scenario = dataclasses.replace(s, zones=zones, pursuer_spawns=None, evader_spawn=None)
+        except ValueError as exc:
+            raise ValueError(f"zone_margin={margin}: the grown zones do not make a valid map ({exc})") from exc
+        return dataclasses.replace(self, scenario=scenario)
 
     # ------------------------------------------------------------------ derived facts
     @property

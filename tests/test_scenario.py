@@ -155,7 +155,7 @@ def test_bad_actions_and_call_order():
 
 
 def test_every_default_says_where_it_comes_from():
-    """The Scenario docstring's table has a row per field whose source is the paper, physics or ours."""
+    """The Scenario docstring's table has a row per field whose source is the paper, physics, the literature or ours."""
     doc = Scenario.__doc__.splitlines()
     rule = next(i for i, line in enumerate(doc) if line.strip().startswith("===="))
     starts = [m.start() for m in re.finditer(r"=+", doc[rule])]
@@ -168,4 +168,4 @@ def test_every_default_says_where_it_comes_from():
             sources[field] = line[starts[3] :].strip()
     assert list(sources) == field_names()
     for field, source in sources.items():
-        assert source.split(":")[0].split(" ")[0].rstrip(",;") in ("paper", "ours", "physics"), (field, source)
+        assert source.split(":")[0].split(" ")[0].rstrip(",;") in ("paper", "ours", "physics", "literature"), (field, source)

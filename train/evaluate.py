@@ -3,11 +3,14 @@
     pursuit-eval                                   # the reference on `paper` against `waypoints`, a table
     pursuit-eval --pursuers greedy --evader hide --episodes 20 --uncertainty worst --json out.json --plot fig4.png
     pursuit-eval --episodes 200 --ray [--address HOST:PORT] [--ray-workers N]   # episodes as Ray tasks
+    pursuit-eval --dynamics nonlinear --wind-mean 1 0.5 0 --wind-gust 0.5 --settings identified.toml
 
 Episode ``k`` uses seed ``--seed + k``, so two policies evaluated with the same arguments meet the same worlds
 (same spawns, same true models, same scripted evader), whether they run here or, with ``--ray``, as Ray tasks on
 this machine or a cluster (``train.distributed``; the report is the same to the bit, outside the ``controller_ms_*``
-wall times).  Metric definitions are in ``train.metrics``.
+wall times).  Metric definitions are in ``train.metrics``.  The plant options (``--dynamics``, ``--wind-mean``, ...)
+set the true plant; ``--settings FILE`` (``baselines.settings``, as ``python -m baselines.identify`` writes them) sets
+its plant and box in the scenario and its controller keywords on the reference and its variants.
 """
 
 from __future__ import annotations
@@ -23,7 +26,9 @@ from typing import Any
 
 import numpy as np
 
+import baselines
 import pursuit_env
+from baselines.settings import Settings, add_plant_arguments, plant_overrides
 from pursuit_env.checks import integer
 from pursuit_env.scenario import UNCERTAINTY_MODES
 
@@ -89,18 +94,27 @@ def evaluate(
     progress: bool = False,
     video: str | Path | None = None,
     distributed: RayOptions | None = None,
+    plant: dict[str, Any] | None = None,
+    settings: str | Path | None = None,
 ) -> tuple[dict[str, Any], list[EpisodeTrace]]:
     """Evaluate and return ``({"aggregate": ..., "episodes": [...], "config": ..., "featured": k}, traces)``.
 
     ``featured`` is the episode the plot and the video show: the first in which the evader hid (the paper's Fig. 4
     shows a hiding phase), else episode 0.  With ``video`` frames are rendered until that episode is known.
     With ``distributed`` the episodes run as Ray tasks (``train.distributed``), with the same report (outside the
-    ``controller_ms_*`` timings) and traces; the video's episode is then run again here to render it."""
+    ``controller_ms_*`` timings) and traces; the video's episode is then run again here to render it.
+    ``plant``: scenario fields of the true plant (``baselines.settings.PLANT_FIELDS``); ``settings``: an identified
+    settings file (its plant must agree with ``plant``)."""
     integer("episodes", episodes, low=1)
+    overrides, controller = _settings(settings, plant or {}, pursuers)
+    if uncertainty is not None:
+        overrides["uncertainty"] = uncertainty
+    if max_steps is not None:
+        overrides["max_steps"] = max_steps
     render_mode = "rgb_array" if video is not None else None
-    env = _make_env(evader, scenario, uncertainty, max_steps, render_mode)
+    env = _make_env(evader, scenario, overrides, render_mode)
     if distributed is None:
-        policy = make_pursuers(pursuers, env.unwrapped.team_spec)
+        policy = make_pursuers(pursuers, env.unwrapped.team_spec, **controller)
         if video is not None and hasattr(policy, "draw"):
             env.unwrapped.set_overlay(policy.draw)
         iterator = range(episodes)
@@ -111,12 +125,12 @@ def evaluate(
         results, traces, controller_ms, featured, frames = _run_episodes(env, policy, seed, iterator, video is not None)
     else:
         check_spec("pursuers", pursuers)
-        job = functools.partial(_episode_chunk, pursuers, evader, scenario, uncertainty, max_steps, seed)
+        job = functools.partial(_episode_chunk, pursuers, evader, scenario, overrides, controller, seed)
         done = distributed.map(job, range(episodes), progress=f"{pursuers} vs {evader}" if progress else None)
         results, traces, controller_ms = (list(column) for column in zip(*done, strict=True))
         featured = next((k for k, summary in enumerate(results) if summary["hidden_steps"]), 0)
         if video is not None:
-            policy = make_pursuers(pursuers, env.unwrapped.team_spec)
+            policy = make_pursuers(pursuers, env.unwrapped.team_spec, **controller)
             if hasattr(policy, "draw"):
                 env.unwrapped.set_overlay(policy.draw)
             frames = []
@@ -134,6 +148,8 @@ def evaluate(
             "seed": seed,
             "episodes": episodes,
             "uncertainty": env.unwrapped.scenario.uncertainty,
+            "dynamics": env.unwrapped.scenario.dynamics,
+            "settings": None if settings is None else str(settings),
             "max_steps": env.unwrapped.scenario.max_steps,
             "goals": len(env.unwrapped.scenario.evader_goals),
         },
@@ -144,26 +160,37 @@ def evaluate(
     return report, traces
 
 
-def _make_env(evader: Any, scenario: Any, uncertainty: str | None, max_steps: int | None, render_mode: str | None) -> Any:
-    """The evaluation's ParallelEnv: ``scenario`` with its overrides and a fresh ``evader``."""
-    overrides: dict[str, Any] = {}
-    if uncertainty is not None:
-        overrides["uncertainty"] = uncertainty
-    if max_steps is not None:
-        overrides["max_steps"] = max_steps
+def _make_env(evader: Any, scenario: Any, overrides: dict[str, Any], render_mode: str | None) -> Any:
+    """The evaluation's ParallelEnv: ``scenario`` with its ``overrides`` (scenario fields) and a fresh ``evader``."""
     return pursuit_env.parallel_env(scenario, render_mode=render_mode, evader_policy=make_evader(evader), **overrides)
 
 
 def _episode_chunk(
-    pursuers: Any, evader: Any, scenario: Any, uncertainty: str | None, max_steps: int | None, seed: int, indices: list
+    pursuers: Any, evader: Any, scenario: Any, overrides: dict[str, Any], controller: dict[str, Any], seed: int, indices: list
 ) -> list[tuple[dict[str, Any], EpisodeTrace, np.ndarray]]:
-    """Episodes ``seed + k`` for ``k`` in ``indices`` on one env and controller: ``(summary, trace, controller ms)``
-    each (what a Ray task of ``evaluate(distributed=...)`` runs)."""
-    env = _make_env(evader, scenario, uncertainty, max_steps, None)
-    policy = make_pursuers(pursuers, env.unwrapped.team_spec)
+    """Episodes ``seed + k`` for ``k`` in ``indices`` on one env and controller (built with the keywords
+    ``controller``): ``(summary, trace, controller ms)`` each (what a Ray task of ``evaluate(distributed=...)`` runs)."""
+    env = _make_env(evader, scenario, overrides, None)
+    policy = make_pursuers(pursuers, env.unwrapped.team_spec, **controller)
     results, traces, controller_ms, _, _ = _run_episodes(env, policy, seed, indices, False)
     env.close()
     return list(zip(results, traces, controller_ms, strict=True))
+
+
+def _settings(path: str | Path | None, plant: dict[str, Any], pursuers: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``(scenario overrides, controller keywords)`` from the plant options and an identified settings file."""
+    unknown = sorted(set(plant) - set(plant_overrides(plant)))
+    if unknown:
+        raise ValueError(f"plant may set only the plant's fields, got {unknown}")
+    if path is None:
+        return dict(plant), {}
+    found = Settings.load(path)
+    clash = {k: v for k, v in plant.items() if k in found.plant and found.plant[k] != v}
+    if clash:
+        raise ValueError(f"--settings {path} was identified on another plant: {found.plant}, not {clash}")
+    if found.controller and pursuers not in baselines.BATCHED_POLICIES:
+        raise ValueError(f"--settings: [controller] keywords apply to the reference and its variants, not {pursuers!r}")
+    return {**found.scenario, **plant}, dict(found.controller)
 
 
 ESCAPE_METRICS = ("escape_rate", "mean_time_to_escape")
@@ -176,7 +203,7 @@ def format_table(report: dict[str, Any]) -> str:
     lines = [
         f"pursuers: {describe_pursuers(c['pursuers'])}",
         f"{c['pursuers']} vs {c['evader']} on {c['scenario']} ({c['episodes']} episodes, seeds {c['seed']}.."
-        f"{c['seed'] + c['episodes'] - 1}, uncertainty {c['uncertainty']}, max {c['max_steps']} steps)",
+        f"{c['seed'] + c['episodes'] - 1}, {_plant_text(c)}, max {c['max_steps']} steps)",
         "",
         "| metric | value |",
         "|---|---|",
@@ -187,6 +214,12 @@ def format_table(report: dict[str, Any]) -> str:
             shown = "n/a (no goals)"
         lines.append(f"| {key} | {shown} |")
     return "\n".join(lines)
+
+
+def _plant_text(config: dict[str, Any]) -> str:
+    """``uncertainty worst`` (the linear plant's draw) or ``nonlinear plant`` (and the settings file, if any)."""
+    text = f"uncertainty {config['uncertainty']}" if config.get("dynamics", "linear") == "linear" else "nonlinear plant"
+    return text + (f", settings {config['settings']}" if config.get("settings") else "")
 
 
 def write_csv(report: dict[str, Any], path: str | Path) -> None:
@@ -226,6 +259,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--video", type=Path, default=None, help="GIF/MP4 of the first episode in which the evader hid")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     add_ray_arguments(parser)
+    parser.add_argument("--settings", type=Path, default=None, help="identified settings (python -m baselines.identify)")
+    add_plant_arguments(parser)
     return parser
 
 
@@ -247,6 +282,8 @@ def cli(argv: list[str] | None = None) -> dict[str, Any]:
             progress=not args.no_progress,
             video=args.video,
             distributed=distributed,
+            plant=plant_overrides(args),
+            settings=args.settings,
         )
     except (ValueError, RayUnavailable) as exc:
         parser.error(str(exc))

@@ -143,16 +143,18 @@ def make_evader(spec: str | Path | Any) -> Any:
     raise ValueError(f"evader must be a scripted evader name, a saved model (.zip) or a callable, got {type(spec).__name__}")
 
 
-def make_pursuers(spec: str | Path | Any, team: Any) -> Any:
+def make_pursuers(spec: str | Path | Any, team: Any, **kwargs: Any) -> Any:
     """A pursuer controller for ``team`` (a ``TeamSpec`` or what ``TeamSpec.of`` takes) from a name in
-    ``baselines.PURSUER_POLICIES``, a saved SB3 model path or an RLlib checkpoint directory; a callable is returned
-    as is."""
+    ``baselines.PURSUER_POLICIES`` (built with the keywords ``kwargs``), a saved SB3 model path or an RLlib checkpoint
+    directory; a callable is returned as is."""
+    if kwargs and (not isinstance(spec, str) or _is_model_path(spec) or _is_rllib(spec, baselines.PURSUER_POLICIES)):
+        raise ValueError(f"controller keywords {sorted(kwargs)} apply to a policy built by name, not to {spec!r}")
     if _is_model_path(spec):
         return ModelPursuers(load_model(spec), team, model_config(spec).get("action_mode", "direct"))
     if _is_rllib(spec, baselines.PURSUER_POLICIES):
         return RLlibPursuers(spec, team)
     if isinstance(spec, str):
-        return baselines.make_pursuer_policy(spec, team)
+        return baselines.make_pursuer_policy(spec, team, **kwargs)
     if callable(spec):
         return spec
     raise ValueError(f"pursuers must be a policy name or a saved model path, got {type(spec).__name__}")
