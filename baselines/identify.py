@@ -2,7 +2,8 @@
 disturbance bound that cover the residuals, and the zone margin that bound asks for.
 
     python -m baselines.identify --scenario paper --dynamics nonlinear --wind-mean 1 0.5 0 --wind-gust 0.5 \\
-        [--episodes 60] [--max-steps 200] [--excitation 0.1] [--level 1.0] [--seed 0] [--out identified.toml]
+        [--episodes 60] [--max-steps 200] [--excitation 0.1] [--level 1.0] [--max-relative 0.3] [--seed 0] \\
+        [--out identified.toml]
 
 1. Record (:func:`record`): the reference (``ReferencePursuers`` with the scenario's box) flies episodes against the
    ``hide`` and ``flee`` evaders on the chosen plant, each action perturbed by an independent uniform excitation of
@@ -18,11 +19,13 @@ disturbance bound that cover the residuals, and the zone margin that bound asks 
    produces (the box is the set of eq. (8), time variation included), so ``w`` is what no model of the box explains:
    the additive disturbance bound.  Uncertain entries are allowed in the velocity and input columns only (the plant
    is translation invariant, so a position column's bound would depend on where the target is, not on the
-   plant).  ``level``: the fraction of each row's transitions kept, the smallest residuals (1.0: all).
-4. Margin (:func:`zone_margin`): how far a disturbance bounded by ``w`` can push the horizontal position of the
-   nominal closed loop (eq. (6) with the controller's LQR gain) at the worst, summed over the horizon in which the
-   loop forgets it (the l1 norm of its impulse response); ``docs/design.md`` ("Beyond the linear model") says why
-   the controller grows the zones by it.
+   plant), each at most ``max_relative`` of its nominal entry (a box whose input gains could reach zero certifies
+   nothing).  ``level``: the fraction of each row's transitions kept, the smallest residuals (1.0: all).
+4. Margin (:func:`recorded_margin`): the largest horizontal push that the recorded disturbances beyond the box, in
+   their recorded order, give the nominal closed loop (eq. (6) with the controller's LQR gain); the controller grows
+   the zones by it.  For the record also the worst case within ``w`` at every step (:func:`zone_margin`, the l1
+   norm of the loop's impulse response times ``w``); ``docs/design.md`` ("Beyond the linear model") says why the
+   first is the margin.
 
 The result is written as settings (``baselines.settings``): the plant's fields and ``uncertainty_delta`` under
 ``[scenario]``, ``zone_margin`` under ``[controller]``, the fit under ``[identification]``.  Everything is seeded:
@@ -133,7 +136,7 @@ def fit(data: Transitions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def cover(
-    data: Transitions, nominal: np.ndarray, level: float = 1.0, max_relative: float = 0.5
+    data: Transitions, nominal: np.ndarray, level: float = 1.0, max_relative: float = 0.3
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(Delta, w)``: the box around ``nominal`` (6, 9) and the additive bound (6,) that hold, row by row, the
     smallest ``level`` fraction of the residuals ``|x+ - nominal z|`` (module docstring, step 3), with every

@@ -149,3 +149,14 @@ def test_the_safety_campaign_runs_the_default_and_the_identified_box_on_the_nonl
     assert safety._stem({"settings": [settings_file]}) == "safety_nonlinear" and safety._stem({}) == "safety"
     with pytest.raises(ValueError, match="identified on another plant"):
         safety.run(1, 5, 1, settings=[settings_file], dynamics="linear")
+
+
+def test_the_command_line_writes_settings_that_load_and_rejects_bad_arguments(tmp_path, capsys):
+    out = tmp_path / "linear.toml"
+    written = identify.main(["--scenario", "paper", "--episodes", "1", "--max-steps", "20", "--out", str(out)])
+    assert Settings.load(out) == written and written.scenario["dynamics"] == "linear"
+    assert "zone margin:" in capsys.readouterr().out and written.controller["zone_margin"] >= 0
+    for argv, message in ((["--level", "0"], "level"), (["--episodes", "0"], "episodes"), (["--scenario", "nowhere"], "")):
+        with pytest.raises(SystemExit):
+            identify.main([*argv, "--out", str(tmp_path / "x.toml")])
+        assert message in capsys.readouterr().err
