@@ -193,3 +193,18 @@ def test_a_general_box_is_the_models_interval_set():
     A, B = env.unwrapped.ground_truth()["pursuer_models"]
     assert all(box.contains(A[i], B[i]) for i in range(3))
     assert env.unwrapped.team_spec.uncertainty.delta.tolist() == delta.tolist()
+
+
+def test_a_pickled_env_goes_on_as_the_original_attitude_and_gusts_included():
+    import pickle
+
+    env = pursuit_env.parallel_env("paper", evader_policy="random", **WINDY)
+    rng = np.random.default_rng(2)
+    env.reset(seed=2)
+    for _ in range(10):
+        env.step({a: rng.uniform(-1, 1, 3).astype(np.float32) for a in env.agents})
+    copy = pickle.loads(pickle.dumps(env))
+    for _ in range(10):
+        actions = {a: rng.uniform(-1, 1, 3).astype(np.float32) for a in env.agents}
+        first, second = env.step(actions)[0], copy.step(actions)[0]
+        assert all(first[a].tobytes() == second[a].tobytes() for a in first)
