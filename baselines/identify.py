@@ -25,7 +25,12 @@ disturbance bound that cover the residuals, and the zone margin that bound asks 
    their recorded order, give the nominal closed loop (eq. (6) with the controller's LQR gain); the controller grows
    the zones by it.  For the record also the worst case within ``w`` at every step (:func:`zone_margin`, the l1
    norm of the loop's impulse response times ``w``); ``docs/design.md`` ("Beyond the linear model") says why the
-   first is the margin.
+   first is the starting margin.
+5. Calibrate (:func:`calibrate`): the reference with the identified box and the margin flies ``episodes`` fresh
+   episodes (no excitation, seeds after the recorded ones) on the same maps; while a pursuer gets inside the zones
+   as the controller grew them, by ``d`` at the deepest, the margin grows by ``d`` and the flights are repeated
+   (at most ``rounds`` times).  The disturbances' effect through the real closed loop, fallbacks and all, is what
+   no linear counterfactual predicts; this measures it.
 
 The result is written as settings (``baselines.settings``): the plant's fields and ``uncertainty_delta`` under
 ``[scenario]``, ``zone_margin`` under ``[controller]``, the fit under ``[identification]``.  Everything is seeded:
@@ -48,6 +53,7 @@ from scipy.optimize import linprog
 import pursuit_env
 from pursuit_env.checks import integer, number
 from pursuit_env.dynamics import UncertaintySet
+from pursuit_env.geometry import ZoneMap
 from pursuit_env.scenario import Scenario
 from pursuit_env.scenarios import load_scenario
 from pursuit_env.team import TeamSpec, input_limits
@@ -86,8 +92,10 @@ class Identified:
     nominal: np.ndarray  # the controller's [A-bar B-bar] (eq. (6)), the box's centre
     delta: np.ndarray  # the box's Delta
     bound: np.ndarray  # additive disturbance bound per state row
-    margin: float  # zone margin (m): the recorded excess residuals' largest push on the nominal closed loop
+    margin: float  # zone margin (m), calibrated (step 5)
+    recorded_margin: float  # the recorded excess residuals' largest push on the nominal closed loop (step 4)
     worst_case_margin: float  # the same for the worst disturbance within the bound at every step
+    calibration: tuple[tuple[float, float], ...]  # per round: (margin flown, deepest intrusion into the grown zones)
     coverage: np.ndarray  # per row, the fraction of all transitions inside box + bound
     residual_rms: np.ndarray  # per row, rms of the least-squares residuals
     transitions: int
@@ -213,9 +221,48 @@ def zone_margin(uncertainty: UncertaintySet, bound: np.ndarray, tolerance: float
     return float(np.hypot(*total))
 
 
+def intrusion(
+    scenarios: Sequence[Scenario], delta: np.ndarray, margin: float, episodes: int, max_steps: int, seed: int
+) -> float:
+    """How far (m) pursuers of the reference with the box ``delta`` and ``zone_margin=margin`` got inside the zones
+    grown by ``margin`` at the deepest, over ``episodes`` episodes (seed ``seed + k``, as :func:`record` chooses maps
+    and evaders; no excitation); 0 when they kept out (``margin`` minus the smallest distance to the true zones)."""
+    closest = np.inf
+    for k in range(episodes):
+        scenario = scenarios[k % len(scenarios)].replace(uncertainty_delta=delta.tolist())
+        env = pursuit_env.parallel_env(scenario, evader_policy=EVADERS[k % 2], max_steps=max_steps)
+        controller = ReferencePursuers(env, zone_margin=margin)
+        zones = ZoneMap(scenario.polygons, scenario.sensor_range)
+        observations, _ = env.reset(seed=seed + k)
+        controller.reset()
+        while env.agents:
+            observations, *_ = env.step(controller(observations))
+            positions = env.unwrapped.ground_truth()["pursuer_states"][:, :2]
+            closest = min(closest, float(zones.nearest_boundary(positions)[1].min()))
+        env.close()
+    return max(0.0, margin - closest)
+
+
+def calibrate(
+    scenarios: Sequence[Scenario], delta: np.ndarray, margin: float, episodes: int, max_steps: int, seed: int,
+    rounds: int = 3,
+) -> tuple[float, list[tuple[float, float]]]:  # fmt: skip
+    """``(margin, rounds flown)``: grow ``margin`` by the deepest :func:`intrusion` until a round keeps out of the
+    grown zones, at most ``rounds`` rounds (the margin after the last one is then one round short of checked)."""
+    integer("rounds", rounds, low=1)
+    history = []
+    for _ in range(rounds):
+        depth = intrusion(scenarios, delta, margin, episodes, max_steps, seed)
+        history.append((margin, depth))
+        if depth == 0:
+            break
+        margin += depth
+    return margin, history
+
+
 def identify(
     scenarios: Sequence[Scenario], episodes: int = 60, max_steps: int = 200, excitation: float = 0.1,
-    level: float = 1.0, max_relative: float = 0.3, seed: int = 0,
+    level: float = 1.0, max_relative: float = 0.3, seed: int = 0, rounds: int = 3,
 ) -> Identified:  # fmt: skip
     """Record, fit, cover and size the margin (module docstring) for the plant of ``scenarios`` (all alike in their
     plant and box fields)."""
@@ -227,8 +274,12 @@ def identify(
     uncertainty = TeamSpec.from_scenario(scenarios[0]).uncertainty
     nominal = uncertainty.nominal
     delta, bound = cover(data, nominal, level, max_relative)
+    start = recorded_margin(data, uncertainty, delta)
+    margin, history = start, []
+    if integer("rounds", rounds, low=0):
+        margin, history = calibrate(scenarios, delta, start, episodes, max_steps, seed + episodes, rounds)
     return Identified(
-        fitted, offset, nominal, delta, bound, recorded_margin(data, uncertainty, delta), zone_margin(uncertainty, bound),
+        fitted, offset, nominal, delta, bound, margin, start, zone_margin(uncertainty, bound), tuple(history),
         coverage(data, nominal, delta, bound), np.sqrt(np.mean(residuals**2, axis=0)), len(data),
     )  # fmt: skip
 
@@ -244,7 +295,9 @@ def settings(result: Identified, scenario: Scenario, how: dict[str, Any]) -> Set
         "fitted_offset": result.offset.tolist(),
         "residual_rms": result.residual_rms.tolist(),
         "disturbance_bound": result.bound.tolist(),
+        "recorded_margin": result.recorded_margin,
         "worst_case_margin": result.worst_case_margin,
+        "calibration": [list(r) for r in result.calibration],
         "coverage": result.coverage.tolist(),
     }
     return Settings({**plant, "uncertainty_delta": result.delta.tolist()}, {"zone_margin": result.margin}, record_)
@@ -270,9 +323,14 @@ def summary(result: Identified) -> str:
         )
     lines += [
         "",
-        f"zone margin: {result.margin:.4f} m (recorded disturbances; for the worst within the bound at every "
-        f"step: {result.worst_case_margin:.4f} m)",
+        f"zone margin: recorded disturbances {result.recorded_margin:.4f} m (the worst within the bound at every step: "
+        f"{result.worst_case_margin:.4f} m)",
     ]
+    for margin, depth in result.calibration:
+        lines.append(
+            f"calibration: with zone_margin {margin:.4f} m the deepest intrusion into the grown zones was {depth:.4f} m"
+        )
+    lines.append(f"zone margin: {result.margin:.4f} m")
     return "\n".join(lines)
 
 
@@ -286,19 +344,23 @@ def main(argv: list[str] | None = None) -> Settings:
     parser.add_argument("--excitation", type=float, default=0.1, help="uniform action excitation, in [0, 1]")
     parser.add_argument("--level", type=float, default=1.0, help="fraction of each row's residuals covered, in (0, 1]")
     parser.add_argument("--max-relative", type=float, default=0.3, help="largest Delta_ij / |nominal_ij|, in [0, 1)")
+    parser.add_argument("--rounds", type=int, default=3, help="calibration rounds of the margin (0: none)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("identified.toml"))
     add_plant_arguments(parser)
     args = parser.parse_args(argv)
     try:
         scenarios = [load_scenario(name, **plant_overrides(args)) for name in args.scenario]
-        result = identify(scenarios, args.episodes, args.max_steps, args.excitation, args.level, args.max_relative, args.seed)
+        result = identify(
+            scenarios, args.episodes, args.max_steps, args.excitation, args.level, args.max_relative, args.seed, args.rounds
+        )
     except ValueError as exc:
         parser.error(str(exc))
     command = "python -m baselines.identify " + shlex.join(sys.argv[1:] if argv is None else argv)
     how = {
         "command": command, "scenarios": args.scenario, "episodes": args.episodes, "max_steps": args.max_steps,
         "excitation": args.excitation, "level": args.level, "max_relative": args.max_relative, "seed": args.seed,
+        "rounds": args.rounds,
     }  # fmt: skip
     written = settings(result, scenarios[0], how)
     print(summary(result))

@@ -26,7 +26,8 @@ class PursuitEvasionEnv(ParallelEnv):
     ## Description
     The world of the paper *Cooperative Multi-Quadrotor Pursuit of an Evader in an Environment with No-Fly Zones*:
     ``n`` quadrotors, each flying at its own altitude with the linearized translational model
-    of eq. (6) and a *true* model drawn from the interval set of eq. (8), chase a ground robot of bounded speed.
+    of eq. (6) and a *true* model drawn from the interval set of eq. (8) (or, with ``dynamics="nonlinear"``, as
+    quadrotors outside that model: ``pursuit_env.quadrotor``), chase a ground robot of bounded speed.
     The pursuers must never enter a no-fly zone (a polygon, possibly non-convex); the evader drives through them
     and is hidden while inside.  The world is given by a ``Scenario`` (see ``pursuit_env.scenario``).
 

@@ -42,8 +42,8 @@ class Scenario:
 
     The source column says where each default comes from: the paper's text (``paper``, with the section), its
     figures (``paper Fig.``), physics, the literature (``literature``, with the title), or our choice (``ours``, with
-    the reason).  The paper gives no arena size, no
-    altitudes, no speeds, no sample time and no sizes for the interval box of eq. (8): those defaults are ours.
+    the reason).  The paper gives no arena size, no altitudes, no speeds, no sample time and no sizes for the interval
+    box of eq. (8): those defaults are ours.
 
     ========================  ====================  ============================================  =============================
     field                     default               meaning                                       source

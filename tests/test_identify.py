@@ -160,3 +160,29 @@ def test_the_command_line_writes_settings_that_load_and_rejects_bad_arguments(tm
         with pytest.raises(SystemExit):
             identify.main([*argv, "--out", str(tmp_path / "x.toml")])
         assert message in capsys.readouterr().err
+
+
+def test_calibration_grows_the_margin_by_the_deepest_intrusion_until_a_round_keeps_out(monkeypatch):
+    depths = iter([0.05, 0.02, 0.0])
+    flown = []
+
+    def fake(scenarios, delta, margin, episodes, max_steps, seed):
+        flown.append(margin)
+        return next(depths)
+
+    monkeypatch.setattr(identify, "intrusion", fake)
+    margin, history = identify.calibrate([], np.zeros((6, 9)), 0.1, 1, 1, 0, rounds=5)
+    assert margin == pytest.approx(0.17) and flown == pytest.approx([0.1, 0.15, 0.17])
+    assert [d for _, d in history] == [0.05, 0.02, 0.0]
+    depths = iter([0.05, 0.05])
+    margin, history = identify.calibrate([], np.zeros((6, 9)), 0.1, 1, 1, 0, rounds=2)
+    assert margin == pytest.approx(0.2) and len(history) == 2  # the last growth is not flown
+    with pytest.raises(ValueError, match="rounds"):
+        identify.calibrate([], np.zeros((6, 9)), 0.1, 1, 1, 0, rounds=0)
+
+
+def test_a_pursuer_inside_the_grown_zones_is_an_intrusion():
+    scenario = pursuit_env.load_scenario("paper", uncertainty="nominal")
+    assert identify.intrusion([scenario], np.zeros((6, 9)), 0.0, 1, 5, 0) == 0.0
+    huge = identify.intrusion([scenario], np.zeros((6, 9)), 0.25, 1, 5, 0)  # spawns keep only 0.3 m from the zones
+    assert 0.0 <= huge <= 0.25
