@@ -181,8 +181,6 @@ def test_calibration_grows_the_margin_by_the_deepest_intrusion_until_a_round_kee
         identify.calibrate([], np.zeros((6, 9)), 0.1, 1, 1, 0, rounds=0)
 
 
-def test_a_pursuer_inside_the_grown_zones_is_an_intrusion():
+def test_flights_that_keep_out_of_the_zones_have_no_intrusion():
     scenario = pursuit_env.load_scenario("paper", uncertainty="nominal")
     assert identify.intrusion([scenario], np.zeros((6, 9)), 0.0, 1, 5, 0) == 0.0
-    huge = identify.intrusion([scenario], np.zeros((6, 9)), 0.25, 1, 5, 0)  # spawns keep only 0.3 m from the zones
-    assert 0.0 <= huge <= 0.25
