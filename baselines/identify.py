@@ -30,7 +30,8 @@ disturbance bound that cover the residuals, and the zone margin that bound asks 
    episodes (no excitation, seeds after the recorded ones) on the same maps; while a pursuer gets inside the zones
    as the controller grew them, by ``d`` at the deepest, the margin grows by ``d`` and the flights are repeated
    (at most ``rounds`` times).  The disturbances' effect through the real closed loop, fallbacks and all, is what
-   no linear counterfactual predicts; this measures it.
+   no linear counterfactual predicts; this measures it.  The margin written is ``safety_factor`` (2) times the
+   calibrated one: a few dozen calibration flights do not show the rarest excursions.
 
 The result is written as settings (``baselines.settings``): the plant's fields and ``uncertainty_delta`` under
 ``[scenario]``, ``zone_margin`` under ``[controller]``, the fit under ``[identification]``.  Everything is seeded:
@@ -92,7 +93,8 @@ class Identified:
     nominal: np.ndarray  # the controller's [A-bar B-bar] (eq. (6)), the box's centre
     delta: np.ndarray  # the box's Delta
     bound: np.ndarray  # additive disturbance bound per state row
-    margin: float  # zone margin (m), calibrated (step 5)
+    margin: float  # zone margin (m): safety_factor times the calibrated one (step 5)
+    calibrated_margin: float  # the margin the calibration flights ended with
     recorded_margin: float  # the recorded excess residuals' largest push on the nominal closed loop (step 4)
     worst_case_margin: float  # the same for the worst disturbance within the bound at every step
     calibration: tuple[tuple[float, float], ...]  # per round: (margin flown, deepest intrusion into the grown zones)
@@ -262,10 +264,11 @@ def calibrate(
 
 def identify(
     scenarios: Sequence[Scenario], episodes: int = 60, max_steps: int = 200, excitation: float = 0.1,
-    level: float = 1.0, max_relative: float = 0.3, seed: int = 0, rounds: int = 3,
+    level: float = 1.0, max_relative: float = 0.3, seed: int = 0, rounds: int = 3, safety_factor: float = 2.0,
 ) -> Identified:  # fmt: skip
     """Record, fit, cover and size the margin (module docstring) for the plant of ``scenarios`` (all alike in their
     plant and box fields)."""
+    factor = number("safety_factor", safety_factor, low=1.0)
     plants = {tuple(getattr(s, f) for f in (*PLANT_FIELDS, "uncertainty_delta", "dt", "g", "hover_thrust")) for s in scenarios}
     if len(plants) != 1:
         raise ValueError("scenarios must share the plant, the box, dt, g and hover_thrust: one plant is identified")
@@ -279,7 +282,7 @@ def identify(
     if integer("rounds", rounds, low=0):
         margin, history = calibrate(scenarios, delta, start, episodes, max_steps, seed + episodes, rounds)
     return Identified(
-        fitted, offset, nominal, delta, bound, margin, start, zone_margin(uncertainty, bound), tuple(history),
+        fitted, offset, nominal, delta, bound, factor * margin, margin, start, zone_margin(uncertainty, bound), tuple(history),
         coverage(data, nominal, delta, bound), np.sqrt(np.mean(residuals**2, axis=0)), len(data),
     )  # fmt: skip
 
@@ -296,6 +299,7 @@ def settings(result: Identified, scenario: Scenario, how: dict[str, Any]) -> Set
         "residual_rms": result.residual_rms.tolist(),
         "disturbance_bound": result.bound.tolist(),
         "recorded_margin": result.recorded_margin,
+        "calibrated_margin": result.calibrated_margin,
         "worst_case_margin": result.worst_case_margin,
         "calibration": [list(r) for r in result.calibration],
         "coverage": result.coverage.tolist(),
@@ -330,7 +334,9 @@ def summary(result: Identified) -> str:
         lines.append(
             f"calibration: with zone_margin {margin:.4f} m the deepest intrusion into the grown zones was {depth:.4f} m"
         )
-    lines.append(f"zone margin: {result.margin:.4f} m")
+    lines.append(
+        f"zone margin: {result.margin:.4f} m (the calibrated {result.calibrated_margin:.4f} m times the safety factor)"
+    )
     return "\n".join(lines)
 
 
@@ -345,6 +351,7 @@ def main(argv: list[str] | None = None) -> Settings:
     parser.add_argument("--level", type=float, default=1.0, help="fraction of each row's residuals covered, in (0, 1]")
     parser.add_argument("--max-relative", type=float, default=0.3, help="largest Delta_ij / |nominal_ij|, in [0, 1)")
     parser.add_argument("--rounds", type=int, default=3, help="calibration rounds of the margin (0: none)")
+    parser.add_argument("--safety-factor", type=float, default=2.0, help="times the calibrated margin, >= 1")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("identified.toml"))
     add_plant_arguments(parser)
@@ -352,15 +359,16 @@ def main(argv: list[str] | None = None) -> Settings:
     try:
         scenarios = [load_scenario(name, **plant_overrides(args)) for name in args.scenario]
         result = identify(
-            scenarios, args.episodes, args.max_steps, args.excitation, args.level, args.max_relative, args.seed, args.rounds
-        )
+            scenarios, args.episodes, args.max_steps, args.excitation, args.level, args.max_relative, args.seed,
+            args.rounds, args.safety_factor,
+        )  # fmt: skip
     except ValueError as exc:
         parser.error(str(exc))
     command = "python -m baselines.identify " + shlex.join(sys.argv[1:] if argv is None else argv)
     how = {
         "command": command, "scenarios": args.scenario, "episodes": args.episodes, "max_steps": args.max_steps,
         "excitation": args.excitation, "level": args.level, "max_relative": args.max_relative, "seed": args.seed,
-        "rounds": args.rounds,
+        "rounds": args.rounds, "safety_factor": args.safety_factor,
     }  # fmt: skip
     written = settings(result, scenarios[0], how)
     print(summary(result))

@@ -156,7 +156,8 @@ def test_the_command_line_writes_settings_that_load_and_rejects_bad_arguments(tm
     written = identify.main(["--scenario", "paper", "--episodes", "1", "--max-steps", "20", "--out", str(out)])
     assert Settings.load(out) == written and written.scenario["dynamics"] == "linear"
     assert "zone margin:" in capsys.readouterr().out and written.controller["zone_margin"] >= 0
-    for argv, message in ((["--level", "0"], "level"), (["--episodes", "0"], "episodes"), (["--scenario", "nowhere"], "")):
+    bad = ((["--level", "0"], "level"), (["--episodes", "0"], "episodes"), (["--safety-factor", "0.5"], "safety_factor"))
+    for argv, message in (*bad, (["--scenario", "nowhere"], "")):
         with pytest.raises(SystemExit):
             identify.main([*argv, "--out", str(tmp_path / "x.toml")])
         assert message in capsys.readouterr().err
