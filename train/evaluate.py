@@ -106,11 +106,7 @@ def evaluate(
     ``plant``: scenario fields of the true plant (``baselines.settings.PLANT_FIELDS``); ``settings``: an identified
     settings file (its plant must agree with ``plant``)."""
     integer("episodes", episodes, low=1)
-    overrides, controller = _settings(settings, plant or {}, pursuers)
-    if uncertainty is not None:
-        overrides["uncertainty"] = uncertainty
-    if max_steps is not None:
-        overrides["max_steps"] = max_steps
+    overrides, controller = _settings(settings, plant, pursuers, uncertainty=uncertainty, max_steps=max_steps)
     render_mode = "rgb_array" if video is not None else None
     env = _make_env(evader, scenario, overrides, render_mode)
     if distributed is None:
@@ -177,20 +173,25 @@ def _episode_chunk(
     return list(zip(results, traces, controller_ms, strict=True))
 
 
-def _settings(path: str | Path | None, plant: dict[str, Any], pursuers: Any) -> tuple[dict[str, Any], dict[str, Any]]:
-    """``(scenario overrides, controller keywords)`` from the plant options and an identified settings file."""
+def _settings(
+    path: str | Path | None, plant: dict[str, Any] | None, pursuers: Any, **fields: Any
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``(scenario overrides, controller keywords)`` from the plant options, an identified settings file and the
+    other scenario ``fields`` given (those that are not None)."""
+    plant = plant or {}
     unknown = sorted(set(plant) - set(plant_overrides(plant)))
     if unknown:
         raise ValueError(f"plant may set only the plant's fields, got {unknown}")
+    given = {k: v for k, v in fields.items() if v is not None}
     if path is None:
-        return dict(plant), {}
+        return {**plant, **given}, {}
     found = Settings.load(path)
     clash = {k: v for k, v in plant.items() if k in found.plant and found.plant[k] != v}
     if clash:
         raise ValueError(f"--settings {path} was identified on another plant: {found.plant}, not {clash}")
     if found.controller and pursuers not in baselines.BATCHED_POLICIES:
         raise ValueError(f"--settings: [controller] keywords apply to the reference and its variants, not {pursuers!r}")
-    return {**found.scenario, **plant}, dict(found.controller)
+    return {**found.scenario, **plant, **given}, dict(found.controller)
 
 
 ESCAPE_METRICS = ("escape_rate", "mean_time_to_escape")
