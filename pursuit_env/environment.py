@@ -44,8 +44,8 @@ class PursuitEvasionEnv(ParallelEnv):
 
     ## Observation Space
     Flat float32 Boxes with finite bounds (entries beyond them are clipped: only a pursuer far outside the arena or
-    faster than about 6 m/s on ``paper`` is; see ``observations.Bounds``), whose fields are defined once, with
-    meanings and bounds, in ``pursuit_env.observations``:
+    faster than about 6 m/s on ``paper`` is, or on the nonlinear plant faster than its top speed; see
+    ``observations.Bounds``), whose fields are defined once, with meanings and bounds, in ``pursuit_env.observations``:
     ``print(env.observation_layout(agent).table())`` shows them for the env's scenario (34 values for a pursuer on
     ``paper``, 32 for the evader) and ``env.observation_layout(agent).split(obs)`` names the slices.  A pursuer sees
     its own state, the other pursuers, the last known evader position (the entry point while it hides), whether it

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from gymnasium import spaces
 
+from .quadrotor import speed_bound
 from .scenario import Scenario
 
 
@@ -30,8 +31,11 @@ class Bounds:
     altitudes padded by ``D``); a relative position in ``±3 D`` (any two points of the padded arena); a velocity
     component in ``±speed``, the speed a pursuer reaches from rest accelerating at its largest command (with the
     uncertainty set's largest gain) across the distance ``D``: ``sqrt(2 D g max(max_tilt, max_thrust_deviation)
-    (1 + uncertainty_b))``, about 6.4 m/s on ``paper``; times in ``[0, max_steps dt]``.  A pursuer that leaves the
-    padded arena or flies faster is clipped in what everyone observes (``ground_truth()`` is never clipped).
+    (1 + uncertainty_b))``, about 6.4 m/s on ``paper``; on the nonlinear plant (``dynamics="nonlinear"``), whose
+    thrust, drag and wind carry a pursuer beyond that figure, ``quadrotor.speed_bound``: its top speed against the
+    drag in the strongest air its wind model gives (about 23 m/s in the identified wind); times in ``[0, max_steps
+    dt]``.  A pursuer that leaves the padded arena or flies faster is clipped in what everyone observes
+    (``ground_truth()`` is never clipped).
     """
 
     position_low: tuple[float, float, float]
@@ -50,7 +54,7 @@ class Bounds:
             position_low=(xmin - D, ymin - D, float(altitudes.min()) - D),
             position_high=(xmax + D, ymax + D, float(altitudes.max()) + D),
             relative=3.0 * D,
-            speed=math.sqrt(2.0 * D * gain),
+            speed=speed_bound(s) if s.dynamics == "nonlinear" else math.sqrt(2.0 * D * gain),
             horizon=s.max_steps * s.dt,
         )
 

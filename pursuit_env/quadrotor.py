@@ -19,6 +19,16 @@ pitch_d]`` as eq. (6).  Yaw is held at zero (the paper sets the desired yaw to z
 * Discretisation: eq. (6)'s, ``p(k + 1) = p + T_s v``, ``v(k + 1) = v + T_s a``, with the acceleration at the
   step's mean attitude (the mean of the lag's exact path), the thrust and the wind of the step.
 
+Speed bound (``speed_bound``: the observations' velocity bound on this plant, see ``observations.Bounds``): the
+command part of each acceleration component is at most ``a = max(f_hi sin(max_tilt), f_hi - g, g - f_lo
+cos(max_tilt)^2)``, with ``f_hi`` and ``f_lo`` the largest and smallest thrust times ``g / U*``, and the drag pulls
+the velocity towards the air's.  So with ``0 < drag T_s <= 1`` (the scenario checks it) a velocity component that
+starts at rest stays within ``w + (a + disturbance / T_s) / drag`` while the air's velocity, averaged with the
+weights of the drag's memory, stays within ``w``.  We take ``w = max |wind_mean| + 6 wind_gust``: that average is
+normal with a standard deviation of at most ``wind_gust``, so it lies beyond ``w`` with probability below ``2e-9``
+per component and step.  Without drag the air does not act and there is no top speed; the bound is then of the
+linear plant's kind, the speed reached from rest at the largest acceleration across the arena's diagonal.
+
 So with no lag, no drag, no wind and small angles the plant linearises to eq. (6) exactly at hover
 (``tests/test_quadrotor.py`` checks it); each effect above is model error the controller's linear model does not
 have.  The step runs compiled over every world (``kernels.quadrotor_dynamics``).  Random numbers: only the gusts
@@ -34,6 +44,25 @@ import numpy as np
 
 from . import kernels
 from .scenario import Scenario
+
+
+#: The gust's standard deviations in the air speed the velocity bound allows for (``speed_bound``).
+GUST_SIGMAS = 6.0
+
+
+def speed_bound(scenario: Scenario) -> float:
+    """A bound (m/s) on every velocity component of the nonlinear pursuers of ``scenario``: their top speed against
+    the drag in the strongest air the wind model gives (module docstring), or, without drag, the linear plant's kind
+    of bound for the largest acceleration."""
+    s = scenario
+    strongest = min(s.hover_thrust + s.max_thrust_deviation, s.thrust_to_weight * s.hover_thrust)
+    f_hi = s.g * strongest / s.hover_thrust
+    f_lo = s.g * (s.hover_thrust - s.max_thrust_deviation) / s.hover_thrust
+    accel = max(f_hi * math.sin(s.max_tilt), f_hi - s.g, s.g - f_lo * math.cos(s.max_tilt) ** 2)
+    if s.drag == 0:
+        return math.sqrt(2.0 * s.arena_diagonal * accel)
+    air = max(abs(w) for w in s.wind_mean) + GUST_SIGMAS * s.wind_gust
+    return air + (accel + s.disturbance / s.dt) / s.drag
 
 
 class QuadrotorPlant:

@@ -113,8 +113,8 @@ class Scenario:
                                                                                                   Using Robot Operating
                                                                                                   System"
     drag                      0.2                   linear drag (1/s): acceleration -drag x the   literature: "System
-                                                    velocity relative to the air                  Identification of the
-                                                                                                  Crazyflie 2.0 Nano
+                                                    velocity relative to the air (drag x dt <=    Identification of the
+                                                    1 on the nonlinear plant)                     Crazyflie 2.0 Nano
                                                                                                   Quadrocopter", its rotor
                                                                                                   drag at hover rotor speed
                                                                                                   per unit mass (about 0.2)
@@ -286,6 +286,11 @@ class Scenario:
         if len(wind) != 3:
             raise ValueError(f"wind_mean must be [x, y, z] (m/s), got {self.wind_mean!r}")
         set_(self, "wind_mean", tuple(_float(f"wind_mean[{i}]", w) for i, w in enumerate(wind)))
+        if self.dynamics == "nonlinear" and self.drag * self.dt > 1.0:
+            raise ValueError(
+                f"drag * dt must be <= 1 on the nonlinear plant (a step would reverse the velocity relative to the "
+                f"air), got drag {self.drag} and dt {self.dt}"
+            )
         if self.dynamics == "linear" and (self.wind_gust > 0 or any(self.wind_mean)):
             raise ValueError("wind_mean and wind_gust act on the nonlinear plant only: set dynamics='nonlinear'")
         if self.uncertainty_delta is not None:

@@ -8,7 +8,8 @@ import pytest
 
 import pursuit_env
 from pursuit_env.dynamics import quadrotor_model
-from pursuit_env.quadrotor import QuadrotorPlant
+from pursuit_env.observations import Bounds
+from pursuit_env.quadrotor import QuadrotorPlant, speed_bound
 from pursuit_env.scenario import Scenario
 from pursuit_env.simulator import Simulation
 
@@ -150,12 +151,46 @@ def test_many_gust_draws_have_the_stationary_spread():
 def test_the_observation_layout_is_that_of_the_linear_plant_and_the_attitude_stays_inside():
     linear = pursuit_env.parallel_env("paper")
     nonlinear = pursuit_env.parallel_env("paper", **WINDY)
+    speed = Bounds.of(nonlinear.unwrapped.scenario).speed
     for agent in linear.possible_agents:
-        assert nonlinear.observation_space(agent) == linear.observation_space(agent)
-        assert nonlinear.unwrapped.observation_layout(agent).table() == linear.unwrapped.observation_layout(agent).table()
+        layouts = [env.unwrapped.observation_layout(agent) for env in (linear, nonlinear)]
+        assert layouts[0].slices == layouts[1].slices
+        assert [f.name for f in layouts[0].fields] == [f.name for f in layouts[1].fields]
+        # the bounds differ only where a velocity is: there the nonlinear plant's own speed bound
+        differ = layouts[0].high != layouts[1].high
+        assert np.any(differ) and np.all(layouts[1].high[differ] == np.float32(speed))
+        np.testing.assert_array_equal(layouts[0].low != layouts[1].low, differ)
+        assert np.all(layouts[1].low[differ] == -np.float32(speed))
     nonlinear.reset(seed=0)
     truth = nonlinear.unwrapped.ground_truth()
     assert truth["pursuer_models"] is None and truth["attitudes"].shape == (3, 2) and truth["wind"].shape == (3, 3)
+
+
+def test_the_velocity_bound_is_the_top_speed_in_the_strongest_wind():
+    s = pursuit_env.parallel_env("paper", **WINDY).unwrapped.scenario
+    accel = 1.3 * s.g * math.sin(0.3)  # full tilt at the largest thrust: the largest acceleration component
+    assert speed_bound(s) == pytest.approx(0.8 + 6 * 0.4 + accel / 0.2, rel=1e-12)
+    with_disturbance = s.replace(disturbance=0.01)
+    assert speed_bound(with_disturbance) == pytest.approx(speed_bound(s) + 0.01 / 0.1 / 0.2, rel=1e-12)
+    no_drag = s.replace(drag=0.0)  # no top speed: the linear plant's kind of bound, full acceleration across D
+    assert speed_bound(no_drag) == pytest.approx(math.sqrt(2 * s.arena_diagonal * accel), rel=1e-12)
+
+
+def test_a_pursuer_at_full_tilt_in_a_tailwind_passes_the_linear_figure_and_is_never_clipped():
+    """Held at full pitch for 60 s the pursuers near their top speed, far beyond the linear plant's velocity bound;
+    what everyone observes is their true velocity at every step (no clipping)."""
+    env = pursuit_env.parallel_env("paper", evader_policy="random", max_steps=600, **WINDY)
+    linear_figure = Bounds.of(Scenario()).speed
+    bound = Bounds.of(env.unwrapped.scenario).speed
+    observations, _ = env.reset(seed=3)
+    fastest = 0.0
+    while env.agents:
+        observations, *_ = env.step({a: np.array([0.0, 0.0, -1.0], np.float32) for a in env.unwrapped.pursuers})
+        truth = env.unwrapped.ground_truth()["pursuer_states"]
+        for i, agent in enumerate(env.unwrapped.pursuers):
+            np.testing.assert_array_equal(observations[agent][3:6], truth[i, 3:].astype(np.float32))
+        fastest = max(fastest, float(np.abs(truth[:, 3:]).max()))
+    assert 2 * linear_figure < fastest < bound
 
 
 @pytest.mark.parametrize(
@@ -165,6 +200,7 @@ def test_the_observation_layout_is_that_of_the_linear_plant_and_the_attitude_sta
         ({"dynamics": "nonlinear", "attitude_lag": -0.1}, "attitude_lag must be >= 0"),
         ({"dynamics": "nonlinear", "drag": -1.0}, "drag must be >= 0"),
         ({"dynamics": "nonlinear", "thrust_to_weight": 1.0}, "thrust_to_weight must be > 1"),
+        ({"dynamics": "nonlinear", "drag": 20.0}, "drag \\* dt must be <= 1"),
         ({"dynamics": "nonlinear", "wind_gust": -0.2}, "wind_gust must be >= 0"),
         ({"dynamics": "nonlinear", "wind_gust_time": 0.0}, "wind_gust_time must be > 0"),
         ({"dynamics": "nonlinear", "wind_mean": (1.0, 0.0)}, "wind_mean must be"),
