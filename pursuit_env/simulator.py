@@ -56,7 +56,7 @@ class Simulation:
     - ``last_seen`` (W, 2) and ``last_seen_step`` (W,): the last observed evader position (the entry point while
       it hides) and when.
     - ``zeta`` (W, n, n_delta): each pursuer's true model as coefficients of eq. (9); ``A``, ``B`` the matrices
-      (the linear plant's; zero, unused, with ``dynamics="nonlinear"``).
+      (the linear plant's; with ``dynamics="nonlinear"`` ``zeta`` is zero and the matrices are unused).
     - ``plant``: the nonlinear plant (``pursuit_env.quadrotor.QuadrotorPlant``: attitudes and gusts), or None.
 
     :param scenario: the world.
