@@ -72,6 +72,16 @@ def test_a_scripted_pursuer_gives_the_serial_report_and_traces_whatever_the_chun
     )
 
 
+def test_the_nonlinear_plant_with_identified_settings_on_ray_gives_the_serial_report(ray_here):
+    """The plant options and the settings' box and controller keywords reach the tasks as they reach a serial run."""
+    args = {"pursuers": "reference", "evader": "flee", "seed": 3, "episodes": 2, "max_steps": 15}
+    args |= {"plant": {"wind_gust": 0.5}, "settings": ROOT / "benchmarks" / "results" / "identified_nonlinear.toml"}
+    serial, _ = evaluate.evaluate(**args)
+    spread, _ = evaluate.evaluate(**args, distributed=RayOptions(workers=ray_here))
+    assert serial["config"]["dynamics"] == "nonlinear"
+    assert _without_timing(spread) == _without_timing(serial)
+
+
 def test_the_video_of_a_ray_run_is_the_serial_one(ray_here, tmp_path):
     """The featured episode is found among the tasks' results, then rendered here: the same frames, the same GIF."""
     common = ["--pursuers", "greedy", "--evader", "hide", "--episodes", "2", "--max-steps", "8", "--plot", "", "--no-progress"]
