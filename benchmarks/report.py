@@ -5,7 +5,8 @@ which
 
 * adds ``--results-dir DIR`` and ``--smoke`` to the script's parser and parses the command line;
 * calls ``run(**vars(args))`` (the script's logic, importable and callable without a command line) while a copy of
-  stdout is kept;
+  stdout is kept; a ``run`` with a ``results_dir`` parameter also gets the folder the file goes to (None when no file
+  is written), to write its figures there as ``NAME_*.png``;
 * writes ``DIR/NAME.md`` (``NAME`` is the script's file name, or what its ``stem`` makes of the options): a stamp
   (date in UTC, git commit, cores, Python and numpy versions, platform, a check of the cores' speed, the command
   line, wall time) followed by everything the run printed, replacing the previous file.  The file is written only
@@ -28,6 +29,7 @@ import argparse
 import contextlib
 import dataclasses
 import datetime
+import inspect
 import io
 import os
 import platform
@@ -91,6 +93,8 @@ def main(
     stamp = Stamp.now(path.parent, command, results_dir)
     buffer = io.StringIO()
     start = time.perf_counter()
+    if "results_dir" in inspect.signature(run).parameters:
+        args["results_dir"] = None if results_dir is None else Path(results_dir)
     with contextlib.redirect_stdout(_Tee(sys.stdout, buffer)):
         result = run(**args)
     if results_dir is not None:

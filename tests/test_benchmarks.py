@@ -63,7 +63,9 @@ def test_script_runs_at_smoke_size_and_writes_its_stamped_results(script, tmp_pa
         timeout=300,
     )
     assert done.returncode == 0, f"{relative} --smoke failed:\n{done.stdout[-2000:]}\n{done.stderr[-4000:]}"
-    assert sorted(path.name for path in tmp_path.iterdir()) == [f"{script.stem}.md"]
+    written = sorted(path.name for path in tmp_path.iterdir())
+    figures = [name for name in written if name != f"{script.stem}.md"]
+    assert f"{script.stem}.md" in written and all(re.fullmatch(rf"{script.stem}_\w+\.png", name) for name in figures)
     text = (tmp_path / f"{script.stem}.md").read_text()
     assert text.startswith(f"# {script.stem}\n")
     stamp = _stamp(text)
@@ -90,6 +92,17 @@ def test_a_call_from_python_writes_only_where_told(tmp_path, monkeypatch, capsys
         return report.main(script, parser, run, argv, smoke={"size": 1} if smoke is None else smoke)
 
     assert main(["--size", "3"]) == 3 and not (tmp_path / "default").exists()
+    folders = []
+
+    def run_with_figures(size, results_dir):
+        folders.append(results_dir)
+        print(f"| size | {size} |")
+
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--size", type=int, default=100)
+    report.main(script, parser, run_with_figures, ["--smoke", "--results-dir", str(tmp_path / "figures")], smoke={"size": 1})
+    report.main(script, argparse.ArgumentParser(), lambda results_dir: folders.append(results_dir), [], smoke={})
+    assert folders == [tmp_path / "figures", None]  # a run that asks gets the results folder; None when none is written
     assert main(["--smoke", "--results-dir", str(tmp_path / "given")]) == 1
     assert "| size | 1 |" in (tmp_path / "given" / "probe.md").read_text()
     assert main(["--smoke", "--size", "2"]) == 2  # explicit options win over the smoke sizes

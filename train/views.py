@@ -284,7 +284,8 @@ class SharedPursuersVecEnv(_BatchedVecEnv):
         n = self.team_spec.n_pursuers
         self.slots_per_world = 1 if self.joint else n
         self.action_mode = action_mode
-        self.waypoints = [WaypointActions(self.team_spec) for _ in range(n_envs)] if action_mode == "waypoint" else None
+        #: one batched safe inner loop flies every world's team (``WaypointActions(n_worlds=...)``)
+        self.waypoints = WaypointActions(self.team_spec, n_worlds=n_envs) if action_mode == "waypoint" else None
         single = self.team_spec.layout.space()
         if self.joint:
             observation_space = spaces.Box(np.tile(single.low, n), np.tile(single.high, n), dtype=np.float32)
@@ -299,8 +300,7 @@ class SharedPursuersVecEnv(_BatchedVecEnv):
     def _world_actions(self, actions: np.ndarray) -> tuple[np.ndarray, None]:
         per_world = actions.reshape(self.n_worlds, self.team_spec.n_pursuers, -1)
         if self.waypoints is not None:
-            observations = self.sim.observe()[0]
-            per_world = np.stack([self.waypoints[w](observations[w], per_world[w]) for w in range(self.n_worlds)])
+            per_world = self.waypoints.worlds(self.sim.observe()[0], per_world)
         return per_world, None
 
     def _slot_rewards(self, team_reward: np.ndarray) -> np.ndarray:
@@ -311,8 +311,7 @@ class SharedPursuersVecEnv(_BatchedVecEnv):
 
     def _reset_controllers(self, worlds: np.ndarray) -> None:
         if self.waypoints is not None:
-            for w in worlds:
-                self.waypoints[w].reset()
+            self.waypoints.reset(worlds)
 
 
 class JointPursuersVecEnv(SharedPursuersVecEnv):

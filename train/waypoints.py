@@ -3,7 +3,9 @@
 The action ``a`` in [-1, 1]^2 picks the point ``arena_low + (a + 1) / 2 * arena_size``; Algorithm 1 and the robust
 MPC (``baselines.tracking.SafeTracker``) turn it into ``[dU, roll, pitch]``, so a learned pursuer inherits the
 reference's safety.  The tracker reads the pursuers' own states from their observations, the same float32
-observations in training (the VecEnvs, ``PursuersEnv``) and in evaluation (``ModelPursuers``).
+observations in training (the VecEnvs, ``PursuersEnv``) and in evaluation (``ModelPursuers``).  With ``n_worlds``
+the teams of many worlds are flown by one batched tracker (``SafeTracker(n_worlds=...)``), whose world ``w`` gets
+the inputs a one-world tracker computes for it; that is what makes waypoint-mode training over many worlds fast.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import numpy as np
 from baselines.common import inputs_to_action
 from baselines.tracking import SafeTracker
 from pursuit_env.actions import check_batch
+from pursuit_env.checks import integer
 from pursuit_env.team import TeamSpec
 
 ACTION_MODES = ("direct", "waypoint")
@@ -22,23 +25,28 @@ ACTION_MODES = ("direct", "waypoint")
 
 
 class WaypointActions:
-    """Turns waypoint actions (n, 2) into env actions (n, 3) through Algorithm 1 + RMPC, for one world's team.
+    """Turns waypoint actions (n, 2) into env actions (n, 3) through Algorithm 1 + RMPC, for one world's team, or
+    with ``n_worlds`` for the teams of that many worlds at once (:meth:`worlds`).
 
     :param spec: the team's ``TeamSpec`` (or what ``TeamSpec.of`` takes).
+    :param n_worlds: number of worlds flown by :meth:`worlds` (>= 1); ``__call__`` is the one-world interface.
     """
 
-    def __init__(self, spec: Any) -> None:
+    def __init__(self, spec: Any, n_worlds: int = 1) -> None:
         self.spec = TeamSpec.of(spec)
-        self.tracker = SafeTracker(self.spec.scenario, self.spec.uncertainty)
+        self.n_worlds = integer("n_worlds", n_worlds, low=1)
+        self.tracker = SafeTracker(self.spec.scenario, self.spec.uncertainty, n_worlds=self.n_worlds)
         arena = np.array(self.spec.scenario.arena, dtype=float)
         self.low, self.size = arena[:2], arena[2:] - arena[:2]
 
     @property
     def fallback_count(self) -> int:
+        """World 0's solver fallbacks of this episode."""
         return self.tracker.fallback_count
 
-    def reset(self) -> None:
-        self.tracker.reset()
+    def reset(self, worlds: Any = None) -> None:
+        """Start a new episode in ``worlds`` (every world by default)."""
+        self.tracker.reset(worlds)
 
     def targets(self, actions: np.ndarray) -> np.ndarray:
         """The target points (n, 2) that waypoint actions (n, 2) pick (clipped to the arena)."""
@@ -46,10 +54,23 @@ class WaypointActions:
 
     def __call__(self, observations: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """Env actions (n, 3), float32, from the pursuers' ``observations`` (n, P) and waypoint ``actions`` (n, 2)."""
+        if self.n_worlds != 1:
+            raise ValueError(f"these waypoint actions fly {self.n_worlds} worlds: call worlds(observations, actions)")
         n = self.spec.n_pursuers
         waypoints = check_batch("actions", actions, (n, 2))
         states = self.spec.layout.split(np.asarray(observations, dtype=float))["own_state"]
         return inputs_to_action(self.tracker.track(states, self.targets(waypoints)), self.spec.scenario)
+
+    def worlds(self, observations: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """Env actions (W, n, 3), float32, from every world's pursuer ``observations`` (W, n, P) and waypoint
+        ``actions`` (W, n, 2)."""
+        W, n = self.n_worlds, self.spec.n_pursuers
+        waypoints = check_batch("actions", actions, (W, n, 2))
+        observations = np.asarray(observations, dtype=float)
+        if observations.shape != (W, n, self.spec.layout.size):
+            raise ValueError(f"observations must have shape {(W, n, self.spec.layout.size)}, got {observations.shape}")
+        states = self.spec.layout.split(observations)["own_state"]
+        return inputs_to_action(self.tracker.track_worlds(states, self.targets(waypoints)), self.spec.scenario)
 
 
 def pursuer_action_size(action_mode: str) -> int:

@@ -1,0 +1,489 @@
+"""The learned adversary on ``paper_escape``: a PPO evader trained against the reference, learned waypoint-mode
+pursuers, and where the reference lets the evader through.
+
+    python benchmarks/adversary.py [--greedy-steps N] [--evader-steps N] [--pursuer-steps N] [--round-steps N]
+        [--episodes 200] [--pursuer-episodes N] [--probe-episodes N] [--probe-every N] [--max-steps 400]
+        [--workers 2] [--cache DIR] [--out runs/adversary] [--smoke] [--results-dir DIR]
+
+1. The evader (``train.curriculum``): PPO on a 16-world ``EvaderVecEnv``, first ``--greedy-steps`` against ``greedy``
+   (cheap, so the evader first learns to reach an exit and to dodge), then ``--evader-steps`` against ``reference``.
+   Its training reward is the reach-avoid game alone (escape +10, capture -10; the distance and zone terms of the
+   scenario's reward set to 0, so holding out earns nothing) plus potential-based shaping toward the nearest goal
+   (``--shaping`` per metre; it leaves the optimal policy unchanged).  Every ``--probe-every`` steps the model plays
+   ``--probe-episodes`` validation seeds (20,000 on) against the reference: the learning curve.  The learned evader
+   is the best probe of the reference stage (early stopping on the validation seeds).
+2. The test: the learned evader and every scripted evader against ``reference``, ``reference_minimax``,
+   ``reference_goal`` and ``uniform_perimeter`` on ``--episodes`` test seeds (10,000 on; training used 0-15 and
+   1000-1015 and the worlds' own streams after them, validation 20,000 on), with 95 % Wilson intervals.
+3. Where: the exits the escapes took, where and when the evader left the zone, how far the nearest pursuer was then;
+   a figure of the escapes.
+4. The pursuers: PPO with one shared network in waypoint mode (a target point per pursuer, flown by the reference's
+   safe inner loop), ``--pursuer-steps`` pursuer-steps against ``hide_dash``, then a round of ``--round-steps``
+   against the learned evader; learning curve against ``hide_dash`` on the validation seeds.  Both learned teams,
+   their untrained policy, ``greedy`` and the reference against every evader on ``--pursuer-episodes`` test seeds.
+
+Episodes are ``--max-steps`` long (400, ``pursuit-eval``'s default).  Rows of named policies on both sides (the
+scripted evaders against the fixed pursuers) depend on no training: with ``--cache DIR`` each chunk of their episodes
+is kept there and read back by later runs, which name the commits the episodes ran at (clear it when a policy
+changes).  Models go to ``--out`` (git-ignored).  Writes ``benchmarks/results/adversary.md`` and the figures
+``adversary_evader_curve.png``, ``adversary_pursuer_curve.png``, ``adversary_escapes.png`` beside it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import pursuit_env
+from pursuit_env import checks
+from pursuit_env.evaders import EVADER_POLICIES
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # report.py beside this file, also when it is loaded by path
+import report
+
+SCENARIO = "paper_escape"
+TEST_SEED, VALIDATION_SEED = 10_000, 20_000
+COVERAGE_VARIANTS = ("reference", "reference_minimax", "reference_goal", "uniform_perimeter")
+SCRIPTED = tuple(sorted(EVADER_POLICIES))
+LEARNED_EVADER = "learned evader"
+#: the training reward: the reach-avoid game alone (the evader's side of it)
+REACH_AVOID = {"distance_weight": 0.0, "zone_penalty": 0.0}
+EVADER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4, "ent_coef": 0.0}
+PURSUER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4}
+EVADER_WORLDS, PURSUER_WORLDS = 16, 8
+CHUNK = 25  # seeds per evaluation job (and worlds stepped together in it)
+
+
+# ---------------------------------------------------------------------------------------------- evaluation jobs
+def _job(pursuers: str, evader: str, seeds: list[int], max_steps: int, record: bool) -> list[dict[str, Any]]:
+    """Episodes of one chunk of seeds as plain data for the cache and the process pool: outcome, counts, how it left
+    the zone (``_features``) and with ``record`` the paths (as lists)."""
+    import torch
+
+    from pursuit_env.geometry import ZoneMap
+    from train.batch_eval import run_episodes
+
+    torch.set_num_threads(1)  # a learned policy's small network: one thread, the other core for the other worker
+    scenario = pursuit_env.load_scenario(SCENARIO)
+    zones = ZoneMap(scenario.polygons, scenario.sensor_range)
+    episodes = run_episodes(pursuers, evader, SCENARIO, seeds, len(seeds), len(seeds), max_steps=max_steps)
+    rows = []
+    for e in episodes:
+        row = {k: getattr(e, k) for k in ("seed", "outcome", "steps", "time", "goal", "zone_steps", "hidden_steps")}
+        row.update(_features(e, scenario, zones))
+        if record:
+            row["evader_path"] = e.evader_path.round(4).tolist()
+            row["pursuer_paths"] = e.pursuer_paths.round(4).tolist()
+        rows.append(row)
+    return rows
+
+
+def _cache_file(cache: Path, pursuers: str, evader: str, seeds: list[int], max_steps: int) -> Path:
+    return cache / f"{pursuers}-{evader}-seed{seeds[0]}-n{len(seeds)}-steps{max_steps}.json"
+
+
+def evaluate_pairs(
+    pairs: list[tuple[str, str]], seeds: list[int], max_steps: int, workers: int, cache: Path | None,
+    commits: set[str], record: set[tuple[str, str]] = frozenset(),
+) -> dict[tuple[str, str], list[dict[str, Any]]]:  # fmt: skip
+    """Each ``(pursuers, evader)`` pair's episodes on ``seeds``, in chunks of ``CHUNK`` seeds run in ``workers``
+    processes.  Pairs of two names are read from and written to ``cache`` (their commits go to ``commits``); pairs
+    with a saved model always run.  Pairs in ``record`` keep their paths."""
+    chunks = [seeds[k : k + CHUNK] for k in range(0, len(seeds), CHUNK)]
+    commit = report.git_commit(Path(__file__).resolve().parent, cache)
+    jobs = [(pair, chunk) for pair in pairs for chunk in chunks]
+    found: dict[int, list[dict]] = {}
+
+    def cacheable(pair: tuple[str, str]) -> bool:
+        return cache is not None and not any(str(p).endswith(".zip") for p in pair) and pair not in record
+
+    for k, (pair, chunk) in enumerate(jobs):
+        path = _cache_file(cache, *pair, chunk, max_steps) if cacheable(pair) else None
+        if path is not None and path.is_file():
+            data = json.loads(path.read_text())
+            found[k] = data["episodes"]
+            commits.add(data["commit"])
+    todo = [k for k in range(len(jobs)) if k not in found]
+    if todo:
+        commits.add(commit)
+
+    def keep(k: int, rows: list[dict]) -> None:
+        found[k] = rows
+        pair, chunk = jobs[k]
+        if cacheable(pair):
+            cache.mkdir(parents=True, exist_ok=True)
+            _cache_file(cache, *pair, chunk, max_steps).write_text(json.dumps({"commit": commit, "episodes": rows}))
+
+    arguments = {k: (*jobs[k][0], jobs[k][1], max_steps, jobs[k][0] in record) for k in todo}
+    if workers > 1 and len(todo) > 1:
+        with ProcessPoolExecutor(workers) as pool:
+            futures = {pool.submit(_job, *arguments[k]): k for k in todo}
+            for future in as_completed(futures):
+                keep(futures[future], future.result())
+    else:
+        for k in todo:
+            keep(k, _job(*arguments[k]))
+    results: dict[tuple[str, str], list[dict]] = {pair: [] for pair in pairs}
+    for k, (pair, _) in enumerate(jobs):
+        results[pair].extend(found[k])
+    return results
+
+
+# ---------------------------------------------------------------------------------------------- statistics
+def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """The 95 % Wilson score interval of a rate."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def rate(episodes: list[dict], outcome: str = "escaped") -> str:
+    """``0.53 [0.46, 0.60]``: the rate of ``outcome`` and its 95 % interval."""
+    hits = sum(e["outcome"] == outcome for e in episodes)
+    low, high = wilson(hits, len(episodes))
+    return f"{hits / len(episodes):.3f} [{low:.2f}, {high:.2f}]"
+
+
+def escape_rate(episodes: list[dict]) -> float:
+    return sum(e["outcome"] == "escaped" for e in episodes) / len(episodes)
+
+
+# ---------------------------------------------------------------------------------------------- the learned sides
+def _ppo(base: dict[str, Any], rollout: int, slots: int) -> dict[str, Any]:
+    """``base`` with ``rollout`` steps per slot and minibatches no larger than a rollout."""
+    return {**base, "n_steps": rollout, "batch_size": min(base["batch_size"], rollout * slots)}
+
+
+def train_evader(out: Path, greedy_steps: int, evader_steps: int, probe_seeds: list[int], every: int, shaping: float,
+                 max_steps: int, rollout: int) -> dict[str, Any]:  # fmt: skip
+    """The curriculum of the evader (section 1 of the module docstring); the learned evader is ``best[-1]``."""
+    from train.curriculum import Stage, learn_stages
+
+    stages = ([Stage("greedy", greedy_steps)] if greedy_steps else []) + [Stage("reference", evader_steps)]
+    return learn_stages(
+        "evader", stages, out / "evader", SCENARIO, "reference", probe_seeds, every, n_envs=EVADER_WORLDS, seed=0,
+        overrides={**REACH_AVOID, "max_steps": max_steps}, shaping=shaping,
+        ppo=_ppo(EVADER_PPO, rollout, EVADER_WORLDS), log=_log,
+    )  # fmt: skip
+
+
+def train_pursuers(out: Path, evader: str, pursuer_steps: int, round_steps: int, probe_seeds: list[int], every: int,
+                   max_steps: int, rollout: int) -> dict[str, Any]:  # fmt: skip
+    """Waypoint-mode pursuers against ``hide_dash``, then a round against the learned ``evader`` (one curriculum of
+    two stages, probed against ``hide_dash``): the first team is ``best[0]``, the one after the round ``best[1]``."""
+    from train.curriculum import Stage, learn_stages
+
+    stages = [Stage("hide_dash", pursuer_steps), Stage(evader, round_steps)]
+    return learn_stages(
+        "pursuers", stages, out / "pursuers", SCENARIO, "hide_dash", probe_seeds, every, n_envs=8, seed=100,
+        overrides={"max_steps": max_steps}, action_mode="waypoint", ppo=PURSUER_PPO, log=_log,
+    )  # fmt: skip
+
+
+def _log(line: str) -> None:
+    print(f"[{time.strftime('%H:%M:%S')}] {line}", file=sys.stderr, flush=True)
+
+
+# ---------------------------------------------------------------------------------------------- where it escapes
+def _features(e: Any, scenario: Any, zones: Any) -> dict[str, Any]:
+    """How an episode went, from its paths: where and when the evader last left a zone (None if it never hid) and the
+    nearest pursuer's distance then."""
+    hidden = zones.inside(e.evader_path)
+    left = np.flatnonzero(hidden[:-1] & ~hidden[1:]) + 1
+    if not len(left):
+        return {"emerged_at": None, "emerged_time": None, "emergence_gap": None}
+    k = int(left[-1])
+    gap = float(np.linalg.norm(e.pursuer_paths[k] - e.evader_path[k], axis=-1).min())
+    return {"emerged_at": e.evader_path[k].round(4).tolist(), "emerged_time": k * scenario.dt, "emergence_gap": gap}
+
+
+def edge_label(point: list[float], scenario: Any) -> str:
+    """The zone edge nearest to ``point``, named by the side it faces and its line: ``east x=0.90``."""
+    from shapely.geometry import Point
+
+    best, label = math.inf, "?"
+    for poly in scenario.polygons:
+        ring = np.asarray(poly.exterior.coords)
+        for a, b in zip(ring[:-1], ring[1:], strict=True):
+            from shapely.geometry import LineString
+
+            d = LineString([a, b]).distance(Point(point))
+            if d < best:
+                mid, direction = (a + b) / 2, b - a
+                normal = np.array([direction[1], -direction[0]])
+                if poly.contains(Point(mid + 1e-3 * normal / np.linalg.norm(normal))):
+                    normal = -normal
+                horizontal = abs(normal[0]) > abs(normal[1])
+                side = ("east" if normal[0] > 0 else "west") if horizontal else ("north" if normal[1] > 0 else "south")
+                best, label = d, f"{side} x={a[0]:.2f}" if horizontal else f"{side} y={a[1]:.2f}"
+    return label
+
+
+def where_table(results: dict[tuple[str, str], list[dict]], pairs: list[tuple[str, str]], names: dict[str, str]) -> None:
+    """Per pair: escapes through each exit, the share that hid first, when it left the zone, the nearest pursuer then
+    and the zone edges it left by (the three most used)."""
+    scenario = pursuit_env.load_scenario(SCENARIO)
+    print("| evader | pursuers | escapes | left exit | right exit | hid first | left the zone at (s) | nearest pursuer "
+          "then (m) | zone edges left by (escapes) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|")
+    for pursuers, evader in pairs:
+        escapes = [e for e in results[(pursuers, evader)] if e["outcome"] == "escaped"]
+        hid = [e for e in escapes if e["emerged_at"] is not None]
+        edges: dict[str, int] = {}
+        for e in hid:
+            label = edge_label(e["emerged_at"], scenario)
+            edges[label] = edges.get(label, 0) + 1
+        top = ", ".join(f"{k} ({v})" for k, v in sorted(edges.items(), key=lambda kv: -kv[1])[:3]) or "-"
+        mean = lambda xs: f"{np.mean(xs):.1f}" if xs else "-"  # noqa: E731
+        gaps = [e["emergence_gap"] for e in hid]
+        print(
+            f"| {names.get(evader, evader)} | {pursuers} | {len(escapes)} | {sum(e['goal'] == 0 for e in escapes)} | "
+            f"{sum(e['goal'] == 1 for e in escapes)} | {len(hid)} | {mean([e['emerged_time'] for e in hid])} | "
+            f"{'-' if not gaps else f'{np.mean(gaps):.2f}'} | {top} |"
+        )
+
+
+def plot_escapes(episodes: list[dict], compare: list[dict], path: Path, title: str) -> None:
+    """Left: a few recorded episodes of the learned evader (escapes solid, captures dotted), the pursuers faint.
+    Right: where every escaping evader left the zone, coloured by the exit it took, the compared evader's in grey."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Polygon as PolygonPatch
+
+    scenario = pursuit_env.load_scenario(SCENARIO)
+    fig = Figure(figsize=(11, 4.4), dpi=110)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 2)
+    colours = ("tab:blue", "tab:orange")
+    for ax in axes:
+        for poly in scenario.polygons:
+            ax.add_patch(PolygonPatch(np.asarray(poly.exterior.coords), closed=True, fc="0.8", ec="0.4"))
+        for k, goal in enumerate(scenario.goal_regions):
+            ax.add_patch(PolygonPatch(np.asarray(goal.exterior.coords), closed=True, fc="#b8e0b8", ec=colours[k]))
+        xmin, ymin, xmax, ymax = scenario.arena
+        ax.set_xlim(xmin, xmax)
+        ax.set_ylim(ymin, ymax)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [m]")
+    shown = [e for e in episodes if e["outcome"] == "escaped"][:6] + [e for e in episodes if e["outcome"] != "escaped"][:2]
+    for e in shown:
+        path_xy = np.asarray(e["evader_path"])
+        pursuers = np.asarray(e["pursuer_paths"])
+        for i in range(pursuers.shape[1]):
+            axes[0].plot(pursuers[:, i, 0], pursuers[:, i, 1], color="0.5", lw=0.5, alpha=0.5)
+        style = "-" if e["outcome"] == "escaped" else ":"
+        colour = colours[e["goal"]] if e["goal"] is not None else "tab:red"
+        axes[0].plot(path_xy[:, 0], path_xy[:, 1], style, color=colour, lw=1.4)
+        axes[0].plot(*path_xy[0], "o", color=colour, ms=4)
+    axes[0].set_title(f"{title}: {len(shown)} test episodes (dotted: not escaped; grey: pursuers)", fontsize=8)
+    for e in compare:
+        if e["outcome"] == "escaped" and e["emerged_at"] is not None:
+            axes[1].plot(*e["emerged_at"], "x", color="0.45", ms=4)
+    for e in episodes:
+        if e["outcome"] == "escaped" and e["emerged_at"] is not None:
+            axes[1].plot(*e["emerged_at"], "o", color=colours[e["goal"]], ms=4, alpha=0.7)
+    axes[1].set_title("where escapes left the zone (dots: learned, by exit; x: hide_dash)", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def plot_curve(probes: list[Any], lines: dict[str, float], stages: list[str], path: Path, ylabel: str) -> None:
+    """The learning curve (validation escape rate against training steps), stage starts dotted, reference rates of
+    other policies on the same seeds dashed."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.4, 3.8), dpi=110)
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    ax.plot([p.timesteps for p in probes], [p.escape_rate for p in probes], "o-", color="tab:red", ms=3, label="learned")
+    for k, name in enumerate(stages):
+        starts = [p.timesteps for p in probes if p.stage == k]
+        if starts and k:
+            ax.axvline(min(starts), color="0.6", ls=":", lw=1)
+        if starts:
+            ax.text(min(starts), 1.01, f" vs {name}", fontsize=7, va="bottom")
+    for k, (label, value) in enumerate(lines.items()):
+        ax.axhline(value, ls="--", lw=1, color=f"C{k}", label=label)
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("training steps (SB3 steps; pursuer-steps for the pursuers)")
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+# ---------------------------------------------------------------------------------------------- the run
+def run(
+    greedy_steps: int = 300_000,
+    evader_steps: int = 200_000,
+    pursuer_steps: int = 150_000,
+    round_steps: int = 50_000,
+    episodes: int = 200,
+    pursuer_episodes: int = 100,
+    probe_episodes: int = 48,
+    probe_every: int = 50_000,
+    shaping: float = 1.0,
+    max_steps: int = 400,
+    rollout: int = 256,
+    workers: int = 2,
+    cache: Path | None = None,
+    out: Path | None = Path("runs/adversary"),
+    scripted: tuple[str, ...] = SCRIPTED,
+    variants: tuple[str, ...] = COVERAGE_VARIANTS,
+    results_dir: Path | None = None,
+) -> dict[str, Any]:
+    """Train both learned sides, evaluate, print the tables, write the figures to ``results_dir`` (if given).
+    ``out=None`` keeps the models in a temporary folder; ``scripted`` and ``variants`` pick the evaluated evaders
+    (``hide_dash`` among them) and coverage variants (``reference`` among them)."""
+    for name, value, low in (("greedy_steps", greedy_steps, 0), ("evader_steps", evader_steps, 1),
+                             ("pursuer_steps", pursuer_steps, 1), ("round_steps", round_steps, 1),
+                             ("episodes", episodes, 1), ("pursuer_episodes", pursuer_episodes, 1),
+                             ("probe_episodes", probe_episodes, 1), ("probe_every", probe_every, 1),
+                             ("max_steps", max_steps, 1), ("rollout", rollout, 2), ("workers", workers, 1)):  # fmt: skip
+        checks.integer(name, value, low=low)
+    checks.number("shaping", shaping, low=0.0)
+    if pursuer_episodes > episodes:
+        raise ValueError(f"pursuer_episodes must be <= episodes ({episodes}), got {pursuer_episodes}")
+    for name, chosen, allowed, needed in (("scripted", scripted, SCRIPTED, "hide_dash"),
+                                          ("variants", variants, COVERAGE_VARIANTS, "reference")):  # fmt: skip
+        if needed not in chosen or not set(chosen) <= set(allowed):
+            raise ValueError(f"{name} must hold {needed!r} and only names of {list(allowed)}, got {list(chosen)}")
+    if out is None:
+        with tempfile.TemporaryDirectory() as folder:
+            return run(greedy_steps, evader_steps, pursuer_steps, round_steps, episodes, pursuer_episodes, probe_episodes,
+                       probe_every, shaping, max_steps, rollout, workers, cache, Path(folder), scripted, variants,
+                       results_dir)  # fmt: skip
+    test = list(range(TEST_SEED, TEST_SEED + episodes))
+    validation = list(range(VALIDATION_SEED, VALIDATION_SEED + probe_episodes))
+    commits: set[str] = set()
+    print(f"`{SCENARIO}`, episodes of {max_steps} steps ({max_steps * 0.1:.0f} s), uncertainty `episode`; test seeds "
+          f"{test[0]}-{test[-1]}, validation seeds {validation[0]}-{validation[-1]}.\n")  # fmt: skip
+
+    # 1. the evader
+    started = time.perf_counter()
+    evader_run = train_evader(out, greedy_steps, evader_steps, validation, probe_every, shaping, max_steps, rollout)
+    learned = evader_run["best"][-1].path
+    names = {learned: LEARNED_EVADER}
+    evader_stages = (["greedy"] if greedy_steps else []) + ["reference"]
+    print("## The learned evader\n")
+    print(f"PPO (`{EVADER_PPO}`, MlpPolicy 64x64) on a 16-world `EvaderVecEnv`: {greedy_steps:,} steps against `greedy`, "
+          f"then {evader_steps:,} against `reference`; reward: escape +10, capture -10, no distance or zone term, "
+          f"goal shaping {shaping} per metre; {evader_run['seconds'] / 60:.0f} min of training. Learned evader: the "
+          f"probe at {evader_run['best'][-1].timesteps:,} steps (best of the reference stage on the validation seeds).\n")  # fmt: skip
+    _curve_table(evader_run["probes"], evader_stages)
+
+    # 2. the test against the coverage variants
+    evaders = [learned, *scripted]
+    pairs = [(p, e) for e in evaders for p in variants]
+    record = {(p, learned) for p in variants}
+    results = evaluate_pairs(pairs, test, max_steps, workers, cache, commits, record)
+    print(f"\n## Escape rate on {episodes} test seeds (95 % Wilson interval)\n")
+    print("| evader | " + " | ".join(f"vs `{p}`" for p in variants) + " | captured by `reference` | held by `reference` |")
+    print("|---|" + "---|" * (len(variants) + 2))
+    for e in evaders:
+        rows = [rate(results[(p, e)]) for p in variants]
+        ref = results[("reference", e)]
+        print(f"| {names.get(e, e)} | " + " | ".join(rows) + f" | {rate(ref, 'captured')} | {rate(ref, 'held')} |")
+    best_scripted = max(scripted, key=lambda e: escape_rate(results[("reference", e)]))
+    mine, theirs = escape_rate(results[("reference", learned)]), escape_rate(results[("reference", best_scripted)])
+    print(f"\nAgainst `reference`: the learned evader escapes {mine:.3f}, the best scripted evader (`{best_scripted}`) "
+          f"{theirs:.3f}: {'higher' if mine > theirs else 'NOT higher'}.")  # fmt: skip
+
+    # 3. where
+    print("\n## Where the reference lets it through\n")
+    where_table(results, [*((p, learned) for p in variants), ("reference", best_scripted), ("reference", "hide_dash")], names)
+    curve_lines = evaluate_pairs([("reference", best_scripted)], validation, max_steps, workers, cache, commits)
+    # 4. the pursuers
+    pursuer_run = train_pursuers(out, learned, pursuer_steps, round_steps, validation, probe_every, max_steps, rollout)
+    teams = {
+        "untrained (waypoint)": pursuer_run["untrained"],
+        "learned vs hide_dash": pursuer_run["best"][0].path,
+        "after the round": pursuer_run["best"][1].path,
+        "greedy": "greedy",
+        "reference": "reference",
+    }
+    print("\n## The learned pursuers\n")
+    print(f"PPO (`{PURSUER_PPO}`), one network for every pursuer, waypoint actions flown by the reference's safe inner "
+          f"loop, 8 worlds: {pursuer_steps:,} pursuer-steps against `hide_dash`, then {round_steps:,} against the "
+          f"learned evader; reward: the scenario's; {pursuer_run['seconds'] / 60:.0f} min of training.\n")  # fmt: skip
+    _curve_table(pursuer_run["probes"], ["hide_dash", LEARNED_EVADER])
+    seeds = test[:pursuer_episodes]
+    team_pairs = [(t, e) for e in evaders for t in teams.values()]
+    team_results = evaluate_pairs(team_pairs, seeds, max_steps, workers, cache, commits)
+    print(f"\nEscape rate (95 % interval) and pursuer-steps in zones, {pursuer_episodes} test seeds:\n")
+    print("| evader | " + " | ".join(teams) + " |")
+    print("|---|" + "---|" * len(teams))
+    for e in evaders:
+        cells = [f"{rate(team_results[(t, e)])}, {sum(x['zone_steps'] for x in team_results[(t, e)])}" for t in teams.values()]
+        print(f"| {names.get(e, e)} | " + " | ".join(cells) + " |")
+    pursuer_lines = evaluate_pairs([(t, "hide_dash") for t in ("greedy", "reference")], validation, max_steps, workers, cache, commits)
+    hd = {label: escape_rate(team_results[(t, "hide_dash")]) for label, t in teams.items()}
+    zone = sum(x["zone_steps"] for t in list(teams.values())[1:3] for e in evaders for x in team_results[(t, e)])
+    print(f"\nAgainst `hide_dash`: learned {hd['learned vs hide_dash']:.3f} (after the round {hd['after the round']:.3f}), "
+          f"untrained {hd['untrained (waypoint)']:.3f}, greedy {hd['greedy']:.3f}, reference {hd['reference']:.3f}; "
+          f"pursuer-steps in zones of the learned teams over every evader: {zone}.")  # fmt: skip
+
+    print(f"\nEpisodes ran at commits {', '.join(sorted(commits))}" + (f" (cached chunks read from `{cache}`)" if cache else "")
+          + f"; the whole run took {(time.perf_counter() - started) / 60:.0f} min.")  # fmt: skip
+    if results_dir is not None:
+        results_dir.mkdir(parents=True, exist_ok=True)
+        plot_curve(evader_run["probes"], {f"{best_scripted} vs reference": escape_rate(curve_lines[("reference", best_scripted)])},
+                   evader_stages, results_dir / "adversary_evader_curve.png", "escape rate vs reference (validation seeds)")
+        plot_curve(pursuer_run["probes"], {f"hide_dash vs {t}": escape_rate(pursuer_lines[(t, "hide_dash")]) for t in ("greedy", "reference")},
+                   ["hide_dash", LEARNED_EVADER], results_dir / "adversary_pursuer_curve.png", "escape rate of hide_dash (validation seeds)")
+        plot_escapes(results[("reference", learned)], results[("reference", "hide_dash")], results_dir / "adversary_escapes.png",
+                     "learned evader vs reference")  # fmt: skip
+        print("\n![learned evader: learning curve](adversary_evader_curve.png)\n")
+        print("![where the learned evader escapes](adversary_escapes.png)\n")
+        print("![learned pursuers: learning curve](adversary_pursuer_curve.png)")
+    return {"evader": mine, "best_scripted": (best_scripted, theirs), "hide_dash": hd, "zone_steps": zone}
+
+
+def _curve_table(probes: list[Any], stages: list[str]) -> None:
+    print("| steps | stage | escape rate (validation) | capture rate | training time (min) |")
+    print("|---|---|---|---|---|")
+    for p in probes:
+        stage = "untrained" if p.stage < 0 else f"vs {stages[p.stage]}"
+        print(f"| {p.timesteps:,} | {stage} | {p.escape_rate:.3f} | {p.capture_rate:.3f} | {p.seconds / 60:.1f} |")
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    for name, default in (("greedy-steps", 300_000), ("evader-steps", 200_000), ("pursuer-steps", 150_000),
+                          ("round-steps", 50_000), ("episodes", 200), ("pursuer-episodes", 100), ("probe-episodes", 48),
+                          ("probe-every", 50_000), ("max-steps", 400), ("rollout", 256), ("workers", 2)):  # fmt: skip
+        parser.add_argument(f"--{name}", type=int, default=default)
+    parser.add_argument("--shaping", type=float, default=1.0, help="goal shaping of the evader's reward (per metre)")
+    parser.add_argument("--cache", type=_optional_path, default=report.RESULTS_DIR / "adversary_cache",
+                        help="keep the named pairs' episodes here and reuse them ('' for none)")  # fmt: skip
+    parser.add_argument("--out", type=_optional_path, default=Path("runs/adversary"),
+                        help="folder for the trained models ('': a temporary one)")  # fmt: skip
+    parser.add_argument("--scripted", nargs="+", default=list(SCRIPTED), help="the scripted evaders evaluated")
+    parser.add_argument("--variants", nargs="+", default=list(COVERAGE_VARIANTS), help="the coverage variants evaluated")
+    smoke = {
+        "greedy_steps": 256, "evader_steps": 256, "pursuer_steps": 192, "round_steps": 96, "episodes": 4,
+        "pursuer_episodes": 2, "probe_episodes": 2, "probe_every": 256, "max_steps": 30, "rollout": 8, "workers": 1, "cache": None,
+        "out": None, "scripted": ["hide_dash"], "variants": ["reference", "reference_goal"],
+    }  # fmt: skip
+    report.main(__file__, parser, run, argv, smoke=smoke)
+
+
+def _optional_path(text: str) -> Path | None:
+    return Path(text) if text else None
+
+
+if __name__ == "__main__":
+    main()

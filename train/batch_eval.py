@@ -1,0 +1,233 @@
+"""Many seeded evaluation episodes at once, over the batched simulation core.
+
+``run_episodes(pursuers, evader, scenario, seeds)`` plays one episode per seed, as ``pursuit-eval`` plays it (the
+same world, the same scripted evader, the same controller), but ``n_worlds`` of them side by side in one
+``Simulation``: the reference and its variants step every world's team in one call (``act_worlds``), a waypoint-mode
+model's pursuers are flown by one batched safe inner loop, and a learned evader or pursuer network sees one batch per
+step.  That makes evaluations over hundreds of held-out seeds (``benchmarks/adversary.py``) affordable.
+
+Worlds work through the seeds as a queue: when a world's episode ends it takes the next seed (its generator re-seeded,
+its controllers reset), so an episode does not depend on ``n_worlds`` or on which world plays it.  Per episode the
+result holds the outcome (``captured``, ``escaped``, ``held``), its length, the goal reached, the pursuer-steps inside
+zones and the steps the evader hid; for the first ``record`` seeds also the evader's and the pursuers' paths.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+
+import baselines
+from pursuit_env.checks import integer
+from pursuit_env.geometry import GoalMap
+from pursuit_env.scenarios import load_scenario
+from pursuit_env.simulator import Simulation
+from pursuit_env.team import TeamSpec
+
+from .policies import _is_model_path, check_spec, load_model, make_evader, make_pursuers, model_config
+from .waypoints import WaypointActions, pursuer_action_size
+
+OUTCOMES = ("captured", "escaped", "held")
+
+
+@dataclasses.dataclass
+class Episode:
+    """One evaluated episode."""
+
+    seed: int
+    outcome: str  # "captured", "escaped" or "held" (neither until truncation)
+    steps: int
+    time: float  # seconds
+    goal: int | None  # index in ``evader_goals`` of the goal reached, None unless escaped
+    zone_steps: int  # pursuer-steps that ended inside a zone
+    hidden_steps: int  # steps that ended with the evader inside a zone
+    evader_path: np.ndarray | None = None  # (steps + 1, 2) with ``record``
+    pursuer_paths: np.ndarray | None = None  # (steps + 1, n, 2) with ``record``
+
+
+class BatchedPursuers:
+    """A pursuer policy over ``n_worlds`` worlds: ``act(observations (W, n, P)) -> actions (W, n, 3)``, ``reset(worlds)``.
+
+    Names in ``baselines.BATCHED_POLICIES`` step every world in one call; a saved model trained with parameter
+    sharing predicts one batch of every world's pursuers (in waypoint mode flown by one batched ``WaypointActions``);
+    other names (``greedy``, ``nominal_mpc``) run one controller per world.
+
+    :param spec: a pursuer policy name, a saved SB3 model (.zip) or a loaded one (anything with ``predict``).
+    :param team: the team's ``TeamSpec``.
+    :param n_worlds: number of worlds (>= 1).
+    :param action_mode: a loaded model's ``"direct"`` or ``"waypoint"`` actions (a saved one's ``model.json`` says).
+    """
+
+    def __init__(self, spec: Any, team: TeamSpec, n_worlds: int, action_mode: str = "direct") -> None:
+        self.n_worlds = integer("n_worlds", n_worlds, low=1)
+        self.team = team
+        self.batched = self.model = self.waypoints = None
+        self.controllers: list[Any] = []
+        if _is_model_path(spec):
+            check_spec("pursuers", spec)
+            spec, action_mode = load_model(spec), model_config(spec).get("action_mode", "direct")
+        if hasattr(spec, "predict"):
+            pursuer_action_size(action_mode)  # a ValueError naming action_mode
+            self.model = spec
+            if action_mode == "waypoint":
+                self.waypoints = WaypointActions(team, n_worlds=self.n_worlds)
+        elif isinstance(spec, str) and spec in baselines.BATCHED_POLICIES:
+            self.batched = baselines.make_pursuer_policy(spec, team, n_worlds=self.n_worlds)
+        else:
+            check_spec("pursuers", spec)
+            self.controllers = [make_pursuers(spec, team) for _ in range(self.n_worlds)]
+
+    def reset(self, worlds: Any = None) -> None:
+        """Start new episodes in ``worlds`` (every world by default)."""
+        chosen = range(self.n_worlds) if worlds is None else [int(w) for w in worlds]
+        if self.batched is not None:
+            self.batched.reset(None if worlds is None else list(chosen))
+        elif self.waypoints is not None:
+            self.waypoints.reset(None if worlds is None else list(chosen))
+        for w in chosen if self.controllers else ():
+            self.controllers[w].reset()
+
+    def act(self, observations: np.ndarray) -> np.ndarray:
+        """Actions (W, n, 3) from every world's pursuer observations (W, n, P)."""
+        if self.batched is not None:
+            return self.batched.act_worlds(observations)
+        W, n = self.n_worlds, self.team.n_pursuers
+        if self.model is not None:
+            flat = np.asarray(observations, dtype=np.float32).reshape(W * n, -1)
+            actions, _ = self.model.predict(flat, deterministic=True)
+            actions = np.asarray(actions, dtype=float).reshape(W, n, -1)
+            return self.waypoints.worlds(observations, actions) if self.waypoints is not None else actions
+        names = self.team.names
+        out = np.zeros((W, n, 3))
+        for w, controller in enumerate(self.controllers):
+            chosen = controller({a: observations[w, i] for i, a in enumerate(names)})
+            out[w] = [chosen[a] for a in names]
+        return out
+
+    @property
+    def fallbacks(self) -> np.ndarray:
+        """Solver fallbacks of each world's current episode (W,), where the policy counts them."""
+        tracker = getattr(self.batched, "tracker", None) or getattr(self.waypoints, "tracker", None)
+        if tracker is not None:
+            return tracker.world_fallbacks.sum(axis=1)
+        return np.array([getattr(c, "fallback_count", 0) for c in self.controllers] or [0] * self.n_worlds)
+
+
+def run_episodes(
+    pursuers: Any,
+    evader: Any,
+    scenario: Any = "paper_escape",
+    seeds: Iterable[int] = range(10),
+    n_worlds: int = 32,
+    record: int = 0,
+    **overrides: Any,
+) -> list[Episode]:
+    """One episode per seed of ``pursuers`` against ``evader`` (names or saved models, as ``pursuit-eval`` takes
+    them, or loaded SB3 models: pursuers then ``(model, action_mode)``), ``n_worlds`` at a time; the episodes in the
+    order of ``seeds``.
+
+    :param scenario: a scenario name, TOML path or ``Scenario``; ``overrides`` are ``Scenario`` fields.
+    :param seeds: the episodes' seeds (distinct integers >= 0, at least one).
+    :param n_worlds: worlds played side by side (>= 1; at most one per seed is used).
+    :param record: keep the evader's and pursuers' paths of the first ``record`` episodes (>= 0).
+    """
+    seeds = [integer("seeds", int(s), low=0) for s in seeds]
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds must be at least one distinct integer, got {len(seeds)} with {len(set(seeds))} distinct")
+    integer("n_worlds", n_worlds, low=1)
+    record = integer("record", record, low=0)
+    s = load_scenario(scenario, **overrides)
+    team = TeamSpec.from_scenario(s)
+    W = min(n_worlds, len(seeds))
+    model = evader if hasattr(evader, "predict") else None
+    if model is None:
+        check_spec("evader", evader)
+        model = load_model(evader) if _is_model_path(evader) else None
+    policies = None if model is not None else [make_evader(evader) for _ in range(W)]
+    sim = Simulation(s, n_worlds=W, evader_policies=policies)
+    spec, action_mode = pursuers if isinstance(pursuers, tuple) else (pursuers, "direct")
+    controller = BatchedPursuers(spec, team, W, action_mode)
+    goals = GoalMap(s.evader_goals, s.arena_diagonal)
+
+    episode_of = np.arange(W)  # which seed's episode each world plays; -1: none left
+    zone_steps, hidden_steps = np.zeros(W, np.int64), np.zeros(W, np.int64)
+    trails: dict[int, list[np.ndarray]] = {}  # world -> positions so far of its episode, while that one is recorded
+    results: list[Episode | None] = [None] * len(seeds)
+    sim.reset(seeds=seeds[:W])
+    controller.reset()
+    next_episode = W
+
+    def note(worlds: Any) -> None:
+        for w in worlds:
+            if w in trails:
+                trails[w].append(np.concatenate([sim.pursuer_state[w, :, :2], sim.evader_position[w][None]]))
+
+    trails.update({w: [] for w in range(min(W, record))})
+    note(range(W))
+    while (episode_of >= 0).any():
+        pursuer_obs, evader_obs = sim.observe()
+        actions = controller.act(pursuer_obs)
+        moves = None if model is None else np.asarray(model.predict(evader_obs, deterministic=True)[0], dtype=float)
+        outcome = sim.step(actions, moves)
+        zone_steps += outcome.inside.sum(axis=1)
+        hidden_steps += sim.zones.inside(sim.evader_position)
+        note(list(trails))
+        done = np.flatnonzero((outcome.terminated | outcome.truncated) & (episode_of >= 0))
+        for w in done.tolist():
+            k = int(episode_of[w])
+            trail = trails.pop(w, None)
+            results[k] = _episode(seeds[k], sim, outcome, goals, w, int(zone_steps[w]), int(hidden_steps[w]), trail)
+            episode_of[w] = next_episode if next_episode < len(seeds) else -1
+            next_episode += 1
+        restart = [w for w in done.tolist() if episode_of[w] >= 0]
+        if restart:
+            sim.reset(worlds=restart, seeds=[seeds[episode_of[w]] for w in restart])
+            controller.reset(restart)
+            zone_steps[restart] = 0
+            hidden_steps[restart] = 0
+            trails.update({w: [] for w in restart if episode_of[w] < record})
+            note(restart)
+    return results  # type: ignore[return-value]
+
+
+def _episode(seed: int, sim: Simulation, outcome: Any, goals: GoalMap, w: int, zones: int, hidden: int, path: Any) -> Episode:
+    """World ``w``'s episode, ended at this step."""
+    kind = "captured" if outcome.captured[w] else "escaped" if outcome.escaped[w] else "held"
+    goal = None
+    if kind == "escaped":
+        goal = int(np.argmax(goals.query(sim.evader_position[w])[2]))
+    steps = int(sim.step_count[w])
+    trail = np.stack(path) if path is not None else None
+    return Episode(
+        seed, kind, steps, steps * sim.scenario.dt, goal, zones, hidden,
+        None if trail is None else trail[:, -1], None if trail is None else trail[:, :-1],
+    )  # fmt: skip
+
+
+def summarize(episodes: list[Episode]) -> dict[str, Any]:
+    """Aggregate of a list of episodes: counts and rates of each outcome, mean time to escape and to capture (None
+    without one), pursuer-steps in zones, and how many escapes went through each goal."""
+    n = len(episodes)
+    outcome = [e.outcome for e in episodes]
+
+    def mean_time(kind: str) -> float | None:
+        times = [e.time for e in episodes if e.outcome == kind]
+        return float(np.mean(times)) if times else None
+
+    goals: dict[int, int] = {}
+    for e in episodes:
+        if e.goal is not None:
+            goals[e.goal] = goals.get(e.goal, 0) + 1
+    return {
+        "episodes": n,
+        **{kind: outcome.count(kind) for kind in OUTCOMES},
+        "escape_rate": outcome.count("escaped") / n if n else 0.0,
+        "capture_rate": outcome.count("captured") / n if n else 0.0,
+        "mean_time_to_escape": mean_time("escaped"),
+        "mean_time_to_capture": mean_time("captured"),
+        "zone_steps": int(sum(e.zone_steps for e in episodes)),
+        "escapes_by_goal": dict(sorted(goals.items())),
+    }
