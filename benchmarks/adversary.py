@@ -58,9 +58,13 @@ LEARNED_EVADER = "learned evader"
 #: the training reward: the reach-avoid game alone (the evader's side of it)
 REACH_AVOID = {"distance_weight": 0.0, "zone_penalty": 0.0}
 EVADER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4, "ent_coef": 0.0}
-PURSUER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4}
+#: gSDE: exploration noise that varies smoothly with the state, so that waypoints do not jump from step to step (each
+#: jump of a target costs the safe inner loop an RMPC solve: with independent noise per step training is 6x slower)
+PURSUER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4, "use_sde": True, "policy_kwargs": {"log_std_init": -1.0}}
 EVADER_WORLDS, PURSUER_WORLDS = 16, 8
 CHUNK = 25  # seeds per evaluation job (and worlds stepped together in it)
+DEMONSTRATION_SEED = 30_000  # hide_dash's demonstrations for the evader's clone
+BC_EPOCHS, BC_LOG_STD = 30, -1.0  # cloning passes; the clone's exploration noise (log std of each action entry)
 
 
 # ---------------------------------------------------------------------------------------------- evaluation jobs
@@ -166,17 +170,34 @@ def _ppo(base: dict[str, Any], rollout: int, slots: int) -> dict[str, Any]:
     return {**base, "n_steps": rollout, "batch_size": min(base["batch_size"], rollout * slots)}
 
 
-def train_evader(out: Path, greedy_steps: int, evader_steps: int, probe_seeds: list[int], every: int, shaping: float,
-                 max_steps: int, rollout: int) -> dict[str, Any]:  # fmt: skip
-    """The curriculum of the evader (section 1 of the module docstring); the learned evader is ``best[-1]``."""
-    from train.curriculum import Stage, learn_stages
+def train_evader(out: Path, demo_episodes: int, greedy_steps: int, evader_steps: int, probe_seeds: list[int], every: int,
+                 shaping: float, step_cost: float, max_steps: int, rollout: int) -> dict[str, Any]:  # fmt: skip
+    """The evader's curriculum (section 1 of the module docstring); the learned evader is ``best[-1]``, the clone
+    the first probe."""
+    from stable_baselines3 import PPO
 
+    from train.curriculum import Stage, learn_stages
+    from train.imitation import demonstrations, imitate
+    from train.views import EvaderVecEnv
+
+    overrides = {**REACH_AVOID, "max_steps": max_steps}
+    ppo = _ppo(EVADER_PPO, rollout, EVADER_WORLDS)
+    (out / "evader").mkdir(parents=True, exist_ok=True)
+    model = PPO("MlpPolicy", EvaderVecEnv(SCENARIO, n_envs=EVADER_WORLDS, opponent="greedy", **overrides), seed=0,
+                device="cpu", **ppo)  # fmt: skip
+    fit = None
+    if demo_episodes:
+        seeds = range(DEMONSTRATION_SEED, DEMONSTRATION_SEED + demo_episodes)
+        demos = demonstrations("hide_dash", "reference", SCENARIO, seeds, max_steps=max_steps)
+        fit = imitate(model, demos, SCENARIO, shaping, step_cost, epochs=BC_EPOCHS, log_std=BC_LOG_STD)
+        fit["demo_escape_rate"] = sum(e.outcome == "escaped" for e in demos) / len(demos)
+    model.save(out / "evader" / "clone.zip")
     stages = ([Stage("greedy", greedy_steps)] if greedy_steps else []) + [Stage("reference", evader_steps)]
-    return learn_stages(
+    result = learn_stages(
         "evader", stages, out / "evader", SCENARIO, "reference", probe_seeds, every, n_envs=EVADER_WORLDS, seed=0,
-        overrides={**REACH_AVOID, "max_steps": max_steps}, shaping=shaping,
-        ppo=_ppo(EVADER_PPO, rollout, EVADER_WORLDS), log=_log,
+        overrides=overrides, shaping=shaping, step_cost=step_cost, start_from=out / "evader" / "clone.zip", log=_log,
     )  # fmt: skip
+    return {**result, "imitation": fit}
 
 
 def train_pursuers(out: Path, evader: str, pursuer_steps: int, round_steps: int, probe_seeds: list[int], every: int,
@@ -326,77 +347,96 @@ def plot_curve(probes: list[Any], lines: dict[str, float], stages: list[str], pa
 
 
 # ---------------------------------------------------------------------------------------------- the run
+#: the budgets and sizes of the committed results (the command line's defaults); ``run`` takes each as a keyword
+DEFAULTS: dict[str, int | float] = {
+    "demo_episodes": 64, "greedy_steps": 300_000, "evader_steps": 100_000, "pursuer_steps": 60_000,
+    "round_steps": 30_000, "episodes": 200, "pursuer_episodes": 100, "probe_episodes": 32, "probe_every": 50_000,
+    "shaping": 1.0, "step_cost": 0.02, "max_steps": 400, "rollout": 256, "workers": 2,
+}  # fmt: skip
+SMOKE = {
+    "demo_episodes": 2, "greedy_steps": 128, "evader_steps": 128, "pursuer_steps": 96, "round_steps": 48, "episodes": 4,
+    "pursuer_episodes": 2, "probe_episodes": 2, "probe_every": 10_000, "max_steps": 30, "rollout": 8, "workers": 1,
+    "cache": None, "out": None, "scripted": ["hide_dash"], "variants": ["reference"],
+}  # fmt: skip
+
+
 def run(
-    greedy_steps: int = 300_000,
-    evader_steps: int = 200_000,
-    pursuer_steps: int = 150_000,
-    round_steps: int = 50_000,
-    episodes: int = 200,
-    pursuer_episodes: int = 100,
-    probe_episodes: int = 48,
-    probe_every: int = 50_000,
-    shaping: float = 1.0,
-    max_steps: int = 400,
-    rollout: int = 256,
-    workers: int = 2,
     cache: Path | None = None,
     out: Path | None = Path("runs/adversary"),
     scripted: tuple[str, ...] = SCRIPTED,
     variants: tuple[str, ...] = COVERAGE_VARIANTS,
     results_dir: Path | None = None,
+    **sizes: float,
 ) -> dict[str, Any]:
     """Train both learned sides, evaluate, print the tables, write the figures to ``results_dir`` (if given).
-    ``out=None`` keeps the models in a temporary folder; ``scripted`` and ``variants`` pick the evaluated evaders
-    (``hide_dash`` among them) and coverage variants (``reference`` among them)."""
-    for name, value, low in (("greedy_steps", greedy_steps, 0), ("evader_steps", evader_steps, 1),
-                             ("pursuer_steps", pursuer_steps, 1), ("round_steps", round_steps, 1),
-                             ("episodes", episodes, 1), ("pursuer_episodes", pursuer_episodes, 1),
-                             ("probe_episodes", probe_episodes, 1), ("probe_every", probe_every, 1),
-                             ("max_steps", max_steps, 1), ("rollout", rollout, 2), ("workers", workers, 1)):  # fmt: skip
-        checks.integer(name, value, low=low)
-    checks.number("shaping", shaping, low=0.0)
-    if pursuer_episodes > episodes:
-        raise ValueError(f"pursuer_episodes must be <= episodes ({episodes}), got {pursuer_episodes}")
+
+    :param cache: folder of the named pairs' episodes (None: no cache).
+    :param out: folder of the models (None: a temporary one).
+    :param scripted: the scripted evaders evaluated (``hide_dash`` among them).
+    :param variants: the coverage variants evaluated (``reference`` among them).
+    :param sizes: any of ``DEFAULTS`` (integers >= 0 for ``demo_episodes`` and ``greedy_steps``, >= 1 otherwise;
+        ``shaping`` and ``step_cost`` >= 0).
+    """
+    unknown = set(sizes) - set(DEFAULTS)
+    if unknown:
+        raise ValueError(f"unknown sizes {sorted(unknown)}; allowed: {sorted(DEFAULTS)}")
+    z = {**DEFAULTS, **sizes}
+    for name, value in z.items():
+        if name in ("shaping", "step_cost"):
+            checks.number(name, value, low=0.0)
+        else:
+            checks.integer(name, value, low=0 if name in ("demo_episodes", "greedy_steps") else 1)
+    checks.integer("rollout", z["rollout"], low=2)
+    if z["pursuer_episodes"] > z["episodes"]:
+        raise ValueError(f"pursuer_episodes must be <= episodes ({z['episodes']}), got {z['pursuer_episodes']}")
     for name, chosen, allowed, needed in (("scripted", scripted, SCRIPTED, "hide_dash"),
                                           ("variants", variants, COVERAGE_VARIANTS, "reference")):  # fmt: skip
         if needed not in chosen or not set(chosen) <= set(allowed):
             raise ValueError(f"{name} must hold {needed!r} and only names of {list(allowed)}, got {list(chosen)}")
-    if out is None:
-        with tempfile.TemporaryDirectory() as folder:
-            return run(greedy_steps, evader_steps, pursuer_steps, round_steps, episodes, pursuer_episodes, probe_episodes,
-                       probe_every, shaping, max_steps, rollout, workers, cache, Path(folder), scripted, variants,
-                       results_dir)  # fmt: skip
-    test = list(range(TEST_SEED, TEST_SEED + episodes))
-    validation = list(range(VALIDATION_SEED, VALIDATION_SEED + probe_episodes))
+    with tempfile.TemporaryDirectory() as folder:
+        return _run(z, cache, Path(folder) if out is None else Path(out), tuple(scripted), tuple(variants), results_dir)
+
+
+def _run(z: dict, cache: Path | None, out: Path, scripted: tuple, variants: tuple, results_dir: Path | None) -> dict:
+    started = time.perf_counter()
+    max_steps, workers = int(z["max_steps"]), int(z["workers"])
+    test = list(range(TEST_SEED, TEST_SEED + int(z["episodes"])))
+    validation = list(range(VALIDATION_SEED, VALIDATION_SEED + int(z["probe_episodes"])))
     commits: set[str] = set()
     print(f"`{SCENARIO}`, episodes of {max_steps} steps ({max_steps * 0.1:.0f} s), uncertainty `episode`; test seeds "
-          f"{test[0]}-{test[-1]}, validation seeds {validation[0]}-{validation[-1]}.\n")  # fmt: skip
+          f"{test[0]}-{test[-1]}, validation seeds {validation[0]}-{validation[-1]}, demonstration seeds "
+          f"{DEMONSTRATION_SEED} on.\n")  # fmt: skip
 
     # 1. the evader
-    started = time.perf_counter()
-    evader_run = train_evader(out, greedy_steps, evader_steps, validation, probe_every, shaping, max_steps, rollout)
+    evader_run = train_evader(out, int(z["demo_episodes"]), int(z["greedy_steps"]), int(z["evader_steps"]), validation,
+                              int(z["probe_every"]), z["shaping"], z["step_cost"], max_steps, int(z["rollout"]))  # fmt: skip
     learned = evader_run["best"][-1].path
     names = {learned: LEARNED_EVADER}
-    evader_stages = (["greedy"] if greedy_steps else []) + ["reference"]
+    evader_stages = (["greedy"] if z["greedy_steps"] else []) + ["reference"]
+    fit = evader_run["imitation"]
     print("## The learned evader\n")
-    print(f"PPO (`{EVADER_PPO}`, MlpPolicy 64x64) on a 16-world `EvaderVecEnv`: {greedy_steps:,} steps against `greedy`, "
-          f"then {evader_steps:,} against `reference`; reward: escape +10, capture -10, no distance or zone term, "
-          f"goal shaping {shaping} per metre; {evader_run['seconds'] / 60:.0f} min of training. Learned evader: the "
-          f"probe at {evader_run['best'][-1].timesteps:,} steps (best of the reference stage on the validation seeds).\n")  # fmt: skip
+    print(f"PPO ({_describe(EVADER_PPO, z['rollout'])}, MlpPolicy 64x64) on a {EVADER_WORLDS}-world `EvaderVecEnv`. "
+          + (f"Warm start: the policy cloned from `hide_dash` on {z['demo_episodes']} demonstration episodes against "
+             f"`reference` (escape rate {fit['demo_escape_rate']:.2f}; action MSE {fit['actions']:.3f}, critic fitted "
+             f"to the demonstrations' returns), exploration noise exp({BC_LOG_STD}). " if fit else "")
+          + f"Then {z['greedy_steps']:,} steps against `greedy` and {z['evader_steps']:,} against `reference`. Reward: "
+          f"escape +10, capture -10 (the scenario's distance and zone terms off), {z['shaping']} per metre toward the "
+          f"nearest goal (potential-based), {z['step_cost']} per step; {evader_run['seconds'] / 60:.0f} min of "
+          f"training. The learned evader is the probe at {evader_run['best'][-1].timesteps:,} steps, the best of the "
+          f"`reference` stage on the validation seeds.\n")  # fmt: skip
     _curve_table(evader_run["probes"], evader_stages)
 
     # 2. the test against the coverage variants
     evaders = [learned, *scripted]
-    pairs = [(p, e) for e in evaders for p in variants]
-    record = {(p, learned) for p in variants}
-    results = evaluate_pairs(pairs, test, max_steps, workers, cache, commits, record)
-    print(f"\n## Escape rate on {episodes} test seeds (95 % Wilson interval)\n")
+    results = evaluate_pairs([(p, e) for e in evaders for p in variants], test, max_steps, workers, cache, commits,
+                             {(p, learned) for p in variants})  # fmt: skip
+    print(f"\n## Escape rate on {len(test)} test seeds (95 % Wilson interval)\n")
     print("| evader | " + " | ".join(f"vs `{p}`" for p in variants) + " | captured by `reference` | held by `reference` |")
     print("|---|" + "---|" * (len(variants) + 2))
     for e in evaders:
-        rows = [rate(results[(p, e)]) for p in variants]
         ref = results[("reference", e)]
-        print(f"| {names.get(e, e)} | " + " | ".join(rows) + f" | {rate(ref, 'captured')} | {rate(ref, 'held')} |")
+        cells = [rate(results[(p, e)]) for p in variants] + [rate(ref, "captured"), rate(ref, "held")]
+        print(f"| {names.get(e, e)} | " + " | ".join(cells) + " |")
     best_scripted = max(scripted, key=lambda e: escape_rate(results[("reference", e)]))
     mine, theirs = escape_rate(results[("reference", learned)]), escape_rate(results[("reference", best_scripted)])
     print(f"\nAgainst `reference`: the learned evader escapes {mine:.3f}, the best scripted evader (`{best_scripted}`) "
@@ -404,45 +444,51 @@ def run(
 
     # 3. where
     print("\n## Where the reference lets it through\n")
-    where_table(results, [*((p, learned) for p in variants), ("reference", best_scripted), ("reference", "hide_dash")], names)
-    curve_lines = evaluate_pairs([("reference", best_scripted)], validation, max_steps, workers, cache, commits)
+    shown = [*((p, learned) for p in variants), *dict.fromkeys([("reference", best_scripted), ("reference", "hide_dash")])]
+    where_table(results, shown, names)
+    baseline = evaluate_pairs([("reference", best_scripted)], validation, max_steps, workers, cache, commits)
+
     # 4. the pursuers
-    pursuer_run = train_pursuers(out, learned, pursuer_steps, round_steps, validation, probe_every, max_steps, rollout)
+    pursuer_run = train_pursuers(out, learned, int(z["pursuer_steps"]), int(z["round_steps"]), validation,
+                                 int(z["probe_every"]), max_steps, int(z["rollout"]))  # fmt: skip
     teams = {
-        "untrained (waypoint)": pursuer_run["untrained"],
+        "untrained": pursuer_run["untrained"],
         "learned vs hide_dash": pursuer_run["best"][0].path,
         "after the round": pursuer_run["best"][1].path,
         "greedy": "greedy",
         "reference": "reference",
     }
     print("\n## The learned pursuers\n")
-    print(f"PPO (`{PURSUER_PPO}`), one network for every pursuer, waypoint actions flown by the reference's safe inner "
-          f"loop, 8 worlds: {pursuer_steps:,} pursuer-steps against `hide_dash`, then {round_steps:,} against the "
-          f"learned evader; reward: the scenario's; {pursuer_run['seconds'] / 60:.0f} min of training.\n")  # fmt: skip
+    print(f"PPO ({_describe(PURSUER_PPO, max(2, int(z['rollout']) // 2))}), one network for every pursuer, waypoint "
+          f"actions flown by the reference's safe inner loop, {PURSUER_WORLDS} worlds: {z['pursuer_steps']:,} "
+          f"pursuer-steps against `hide_dash`, then {z['round_steps']:,} against the learned evader (a round); "
+          f"reward: the scenario's; {pursuer_run['seconds'] / 60:.0f} min of training. Each team is the best probe "
+          f"of its stage against `hide_dash` on the validation seeds.\n")  # fmt: skip
     _curve_table(pursuer_run["probes"], ["hide_dash", LEARNED_EVADER])
-    seeds = test[:pursuer_episodes]
-    team_pairs = [(t, e) for e in evaders for t in teams.values()]
-    team_results = evaluate_pairs(team_pairs, seeds, max_steps, workers, cache, commits)
-    print(f"\nEscape rate (95 % interval) and pursuer-steps in zones, {pursuer_episodes} test seeds:\n")
-    print("| evader | " + " | ".join(teams) + " |")
+    seeds = test[: int(z["pursuer_episodes"])]
+    team_results = evaluate_pairs([(t, e) for e in evaders for t in teams.values()], seeds, max_steps, workers, cache, commits)
+    print(f"\nEscape rate (95 % interval); pursuer-steps in zones; {len(seeds)} test seeds:\n")
+    print("| evader | " + " | ".join(f"`{t}`" if t in ("greedy", "reference") else t for t in teams) + " |")
     print("|---|" + "---|" * len(teams))
     for e in evaders:
-        cells = [f"{rate(team_results[(t, e)])}, {sum(x['zone_steps'] for x in team_results[(t, e)])}" for t in teams.values()]
+        cells = [f"{rate(team_results[(t, e)])}; {sum(x['zone_steps'] for x in team_results[(t, e)])}" for t in teams.values()]
         print(f"| {names.get(e, e)} | " + " | ".join(cells) + " |")
-    pursuer_lines = evaluate_pairs([(t, "hide_dash") for t in ("greedy", "reference")], validation, max_steps, workers, cache, commits)
+    lines = evaluate_pairs([(t, "hide_dash") for t in ("greedy", "reference")], validation, max_steps, workers, cache, commits)
     hd = {label: escape_rate(team_results[(t, "hide_dash")]) for label, t in teams.items()}
-    zone = sum(x["zone_steps"] for t in list(teams.values())[1:3] for e in evaders for x in team_results[(t, e)])
+    zone = sum(x["zone_steps"] for t in list(teams.values())[:3] for e in evaders for x in team_results[(t, e)])
+    better = hd["learned vs hide_dash"] < min(hd["greedy"], hd["untrained"])
     print(f"\nAgainst `hide_dash`: learned {hd['learned vs hide_dash']:.3f} (after the round {hd['after the round']:.3f}), "
-          f"untrained {hd['untrained (waypoint)']:.3f}, greedy {hd['greedy']:.3f}, reference {hd['reference']:.3f}; "
-          f"pursuer-steps in zones of the learned teams over every evader: {zone}.")  # fmt: skip
+          f"untrained {hd['untrained']:.3f}, `greedy` {hd['greedy']:.3f}, `reference` {hd['reference']:.3f}: "
+          f"{'fewer' if better else 'NOT fewer'} escapes than `greedy` and the untrained policy; pursuer-steps in "
+          f"zones of the three waypoint-mode teams against every evader: {zone}.")  # fmt: skip
 
     print(f"\nEpisodes ran at commits {', '.join(sorted(commits))}" + (f" (cached chunks read from `{cache}`)" if cache else "")
           + f"; the whole run took {(time.perf_counter() - started) / 60:.0f} min.")  # fmt: skip
     if results_dir is not None:
         results_dir.mkdir(parents=True, exist_ok=True)
-        plot_curve(evader_run["probes"], {f"{best_scripted} vs reference": escape_rate(curve_lines[("reference", best_scripted)])},
+        plot_curve(evader_run["probes"], {f"{best_scripted} vs reference": escape_rate(baseline[("reference", best_scripted)])},
                    evader_stages, results_dir / "adversary_evader_curve.png", "escape rate vs reference (validation seeds)")
-        plot_curve(pursuer_run["probes"], {f"hide_dash vs {t}": escape_rate(pursuer_lines[(t, "hide_dash")]) for t in ("greedy", "reference")},
+        plot_curve(pursuer_run["probes"], {f"hide_dash vs {t}": escape_rate(lines[(t, "hide_dash")]) for t in ("greedy", "reference")},
                    ["hide_dash", LEARNED_EVADER], results_dir / "adversary_pursuer_curve.png", "escape rate of hide_dash (validation seeds)")
         plot_escapes(results[("reference", learned)], results[("reference", "hide_dash")], results_dir / "adversary_escapes.png",
                      "learned evader vs reference")  # fmt: skip
@@ -452,33 +498,29 @@ def run(
     return {"evader": mine, "best_scripted": (best_scripted, theirs), "hide_dash": hd, "zone_steps": zone}
 
 
+def _describe(ppo: dict[str, Any], rollout: int) -> str:
+    return ", ".join(f"{k}={v}" for k, v in {"n_steps": rollout, **ppo}.items())
+
+
 def _curve_table(probes: list[Any], stages: list[str]) -> None:
     print("| steps | stage | escape rate (validation) | capture rate | training time (min) |")
     print("|---|---|---|---|---|")
     for p in probes:
-        stage = "untrained" if p.stage < 0 else f"vs {stages[p.stage]}"
+        stage = "before training" if p.stage < 0 else f"vs {stages[p.stage]}"
         print(f"| {p.timesteps:,} | {stage} | {p.escape_rate:.3f} | {p.capture_rate:.3f} | {p.seconds / 60:.1f} |")
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    for name, default in (("greedy-steps", 300_000), ("evader-steps", 200_000), ("pursuer-steps", 150_000),
-                          ("round-steps", 50_000), ("episodes", 200), ("pursuer-episodes", 100), ("probe-episodes", 48),
-                          ("probe-every", 50_000), ("max-steps", 400), ("rollout", 256), ("workers", 2)):  # fmt: skip
-        parser.add_argument(f"--{name}", type=int, default=default)
-    parser.add_argument("--shaping", type=float, default=1.0, help="goal shaping of the evader's reward (per metre)")
+    for name, default in DEFAULTS.items():
+        parser.add_argument(f"--{name.replace('_', '-')}", type=type(default), default=default)
     parser.add_argument("--cache", type=_optional_path, default=report.RESULTS_DIR / "adversary_cache",
                         help="keep the named pairs' episodes here and reuse them ('' for none)")  # fmt: skip
     parser.add_argument("--out", type=_optional_path, default=Path("runs/adversary"),
                         help="folder for the trained models ('': a temporary one)")  # fmt: skip
     parser.add_argument("--scripted", nargs="+", default=list(SCRIPTED), help="the scripted evaders evaluated")
     parser.add_argument("--variants", nargs="+", default=list(COVERAGE_VARIANTS), help="the coverage variants evaluated")
-    smoke = {
-        "greedy_steps": 256, "evader_steps": 256, "pursuer_steps": 192, "round_steps": 96, "episodes": 4,
-        "pursuer_episodes": 2, "probe_episodes": 2, "probe_every": 256, "max_steps": 30, "rollout": 8, "workers": 1, "cache": None,
-        "out": None, "scripted": ["hide_dash"], "variants": ["reference", "reference_goal"],
-    }  # fmt: skip
-    report.main(__file__, parser, run, argv, smoke=smoke)
+    report.main(__file__, parser, run, argv, smoke=SMOKE)
 
 
 def _optional_path(text: str) -> Path | None:

@@ -9,7 +9,8 @@ step.  That makes evaluations over hundreds of held-out seeds (``benchmarks/adve
 Worlds work through the seeds as a queue: when a world's episode ends it takes the next seed (its generator re-seeded,
 its controllers reset), so an episode does not depend on ``n_worlds`` or on which world plays it.  Per episode the
 result holds the outcome (``captured``, ``escaped``, ``held``), its length, the goal reached, the pursuer-steps inside
-zones and the steps the evader hid; for the first ``record`` seeds also the evader's and the pursuers' paths.
+zones and the steps the evader hid; for the first ``record`` seeds also the evader's and the pursuers' paths and the
+evader's observations and actions (a scripted evader's, for imitation: ``train.curriculum.imitate``).
 """
 
 from __future__ import annotations
@@ -46,6 +47,8 @@ class Episode:
     hidden_steps: int  # steps that ended with the evader inside a zone
     evader_path: np.ndarray | None = None  # (steps + 1, 2) with ``record``
     pursuer_paths: np.ndarray | None = None  # (steps + 1, n, 2) with ``record``
+    evader_observations: np.ndarray | None = None  # (steps, E) float32, what the evader saw before each step
+    evader_actions: np.ndarray | None = None  # (steps, 2), what it did (the scripted evader's or the model's action)
 
 
 class BatchedPursuers:
@@ -155,6 +158,7 @@ def run_episodes(
     episode_of = np.arange(W)  # which seed's episode each world plays; -1: none left
     zone_steps, hidden_steps = np.zeros(W, np.int64), np.zeros(W, np.int64)
     trails: dict[int, list[np.ndarray]] = {}  # world -> positions so far of its episode, while that one is recorded
+    seen: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}  # world -> (observation, action) so far, likewise
     results: list[Episode | None] = [None] * len(seeds)
     sim.reset(seeds=seeds[:W])
     controller.reset()
@@ -166,11 +170,17 @@ def run_episodes(
                 trails[w].append(np.concatenate([sim.pursuer_state[w, :, :2], sim.evader_position[w][None]]))
 
     trails.update({w: [] for w in range(min(W, record))})
+    seen.update({w: [] for w in trails})
     note(range(W))
     while (episode_of >= 0).any():
         pursuer_obs, evader_obs = sim.observe()
         actions = controller.act(pursuer_obs)
-        moves = None if model is None else np.asarray(model.predict(evader_obs, deterministic=True)[0], dtype=float)
+        if model is None:
+            moves = sim.scripted_evader_actions()  # what sim.step(actions) would ask the scripted evaders
+        else:
+            moves = np.asarray(model.predict(evader_obs, deterministic=True)[0], dtype=float)
+        for w in trails:
+            seen[w].append((evader_obs[w].copy(), np.asarray(moves[w], dtype=float)))
         outcome = sim.step(actions, moves)
         zone_steps += outcome.inside.sum(axis=1)
         hidden_steps += sim.zones.inside(sim.evader_position)
@@ -178,8 +188,8 @@ def run_episodes(
         done = np.flatnonzero((outcome.terminated | outcome.truncated) & (episode_of >= 0))
         for w in done.tolist():
             k = int(episode_of[w])
-            trail = trails.pop(w, None)
-            results[k] = _episode(seeds[k], sim, outcome, goals, w, int(zone_steps[w]), int(hidden_steps[w]), trail)
+            trail, pairs = trails.pop(w, None), seen.pop(w, None)
+            results[k] = _episode(seeds[k], sim, outcome, goals, w, int(zone_steps[w]), int(hidden_steps[w]), trail, pairs)
             episode_of[w] = next_episode if next_episode < len(seeds) else -1
             next_episode += 1
         restart = [w for w in done.tolist() if episode_of[w] >= 0]
@@ -189,11 +199,14 @@ def run_episodes(
             zone_steps[restart] = 0
             hidden_steps[restart] = 0
             trails.update({w: [] for w in restart if episode_of[w] < record})
+            seen.update({w: [] for w in restart if w in trails})
             note(restart)
     return results  # type: ignore[return-value]
 
 
-def _episode(seed: int, sim: Simulation, outcome: Any, goals: GoalMap, w: int, zones: int, hidden: int, path: Any) -> Episode:
+def _episode(
+    seed: int, sim: Simulation, outcome: Any, goals: GoalMap, w: int, zones: int, hidden: int, path: Any, pairs: Any
+) -> Episode:
     """World ``w``'s episode, ended at this step."""
     kind = "captured" if outcome.captured[w] else "escaped" if outcome.escaped[w] else "held"
     goal = None
@@ -201,10 +214,12 @@ def _episode(seed: int, sim: Simulation, outcome: Any, goals: GoalMap, w: int, z
         goal = int(np.argmax(goals.query(sim.evader_position[w])[2]))
     steps = int(sim.step_count[w])
     trail = np.stack(path) if path is not None else None
-    return Episode(
-        seed, kind, steps, steps * sim.scenario.dt, goal, zones, hidden,
-        None if trail is None else trail[:, -1], None if trail is None else trail[:, :-1],
-    )  # fmt: skip
+    episode = Episode(seed, kind, steps, steps * sim.scenario.dt, goal, zones, hidden)
+    if trail is not None:
+        episode.evader_path, episode.pursuer_paths = trail[:, -1], trail[:, :-1]
+        episode.evader_observations = np.stack([o for o, _ in pairs]).astype(np.float32)
+        episode.evader_actions = np.stack([a for _, a in pairs])
+    return episode
 
 
 def summarize(episodes: list[Episode]) -> dict[str, Any]:

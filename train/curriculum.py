@@ -65,20 +65,24 @@ class Probe:
 
 
 class GoalShaping(VecEnvWrapper):
-    """Adds ``weight * (gamma * phi(s') - phi(s))`` to an ``EvaderVecEnv``'s rewards, ``phi = -distance to the
-    nearest goal`` read from the evader's observation (``goal_distances``); ``phi`` of a terminal state is 0, of a
-    truncated one its value (the episode could have gone on).
+    """Adds ``weight * (gamma * phi(s') - phi(s)) - step_cost`` to an ``EvaderVecEnv``'s rewards, ``phi = -distance
+    to the nearest goal`` read from the evader's observation (``goal_distances``); ``phi`` of a terminal state is 0,
+    of a truncated one its value (the episode could have gone on).  The potential term leaves the optimal policy
+    unchanged; ``step_cost`` makes time count, as in a reach-avoid game: holding out until truncation is then worse
+    than a run that is likely to succeed.
 
     :param venv: the evader's VecEnv (under a ``VecMonitor``, which then logs the unshaped returns).
     :param scenario: its scenario, a name or ``Scenario`` (for the observation layout).
     :param weight: reward per metre of approach (>= 0).
     :param gamma: the learner's discount.
+    :param step_cost: reward taken every step (>= 0).
     """
 
-    def __init__(self, venv: VecEnv, scenario: Any, weight: float, gamma: float) -> None:
+    def __init__(self, venv: VecEnv, scenario: Any, weight: float, gamma: float, step_cost: float = 0.0) -> None:
         super().__init__(venv)
         self.weight = number("weight", weight, low=0.0)
         self.gamma = number("gamma", gamma, low=0.0, high=1.0)
+        self.step_cost = number("step_cost", step_cost, low=0.0)
         slices = evader_layout(load_scenario(scenario)).slices
         if "goal_distances" not in slices:
             raise ValueError("GoalShaping needs a scenario with goals (evader_goals)")
@@ -100,7 +104,7 @@ class GoalShaping(VecEnvWrapper):
         for k in np.flatnonzero(dones):
             truncated = infos[k].get("TimeLimit.truncated", False)
             arrived[k] = self.potential(infos[k]["terminal_observation"]) if truncated else 0.0
-        shaped = rewards + self.weight * (self.gamma * arrived - self._potential)
+        shaped = rewards + self.weight * (self.gamma * arrived - self._potential) - self.step_cost
         self._potential = following
         return observations, shaped.astype(np.float32), dones, infos
 
@@ -150,6 +154,7 @@ def learn_stages(
     seed: int = 0,
     overrides: dict[str, Any] | None = None,
     shaping: float = 0.0,
+    step_cost: float = 0.0,
     action_mode: str = "waypoint",
     ppo: dict[str, Any] | None = None,
     start_from: str | Path | None = None,
@@ -170,7 +175,8 @@ def learn_stages(
     :param seed: stage ``k`` seeds its worlds ``seed + 1000 k + w``; the model's seed is ``seed``.
     :param overrides: ``Scenario`` fields of every stage's training env (e.g. rewards); the probes play the scenario
         as it is, with ``max_steps`` only from these.
-    :param shaping: the evader's ``GoalShaping`` weight (0: none).
+    :param shaping: the evader's ``GoalShaping`` weight (0 with no ``step_cost``: no shaping).
+    :param step_cost: the evader's ``GoalShaping`` cost per step.
     :param action_mode: the pursuers' ``"direct"`` or ``"waypoint"`` actions.
     :param ppo: keyword arguments of ``stable_baselines3.PPO`` (``device="cpu"`` and the seed are set here).
     :param start_from: a saved PPO model to go on training (its hyper-parameters; ``ppo`` is then ignored), or None.
@@ -203,15 +209,17 @@ def learn_stages(
 
     probes: list[Probe] = []
     clock = [0.0, 0.0]
-    model = None
+    model = PPO.load(start_from, device="cpu") if start_from is not None else None
+    gamma = model.gamma if model is not None else (ppo or {}).get("gamma", 0.99)
     for k, stage in enumerate(stages):
-        venv = _venv(side, scenario, stage, n_envs, seed + 1000 * k, {**overrides, **stage.overrides}, shaping, action_mode, ppo)
+        shape = (shaping, gamma, step_cost)
+        venv = _venv(side, scenario, stage, n_envs, seed + 1000 * k, {**overrides, **stage.overrides}, shape, action_mode)
         callback = _Probes(every, measure, out, k, probes, clock, log)
-        if model is None:
-            if start_from is not None:
-                model = PPO.load(start_from, env=venv, device="cpu")
-            else:
+        if k == 0:
+            if model is None:
                 model = PPO("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, **(ppo or {}))
+            else:
+                model.set_env(venv)
             _save(model, out / "untrained.zip", sidecar)
             callback.init_callback(model)
             clock[:] = [0.0, time.perf_counter()]
@@ -243,11 +251,12 @@ def learn_stages(
     }
 
 
-def _venv(side: str, scenario: str, stage: Stage, n_envs: int, seed: int, overrides: dict, shaping: float, mode: str, ppo):
+def _venv(side: str, scenario: str, stage: Stage, n_envs: int, seed: int, overrides: dict, shape: tuple, mode: str):
+    """The stage's training VecEnv; ``shape``: the evader's ``(weight, gamma, step_cost)`` of ``GoalShaping``."""
     if side == "evader":
         venv: VecEnv = VecMonitor(EvaderVecEnv(scenario, n_envs=n_envs, opponent=stage.opponent, **overrides))
-        if shaping:
-            venv = GoalShaping(venv, load_scenario(scenario, **overrides), shaping, (ppo or {}).get("gamma", 0.99))
+        if shape[0] or shape[2]:
+            venv = GoalShaping(venv, load_scenario(scenario, **overrides), *shape)
     else:
         venv = VecMonitor(SharedPursuersVecEnv(scenario, n_envs=n_envs, evader=stage.opponent, action_mode=mode, **overrides))
     venv.seed(seed)
