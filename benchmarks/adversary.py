@@ -1,26 +1,31 @@
 """The learned adversary on ``paper_escape``: a PPO evader trained against the reference, learned waypoint-mode
 pursuers, and where the reference lets the evader through.
 
-    python benchmarks/adversary.py [--greedy-steps N] [--evader-steps N] [--pursuer-steps N] [--round-steps N]
-        [--episodes 200] [--pursuer-episodes N] [--probe-episodes N] [--probe-every N] [--max-steps 400]
-        [--workers 2] [--cache DIR] [--out runs/adversary] [--smoke] [--results-dir DIR]
+    python benchmarks/adversary.py [--demo-episodes N] [--evader-steps N] [--pursuer-steps N] [--round-steps N]
+        [--episodes 200] [--pursuer-episodes N] [--probe-episodes N] [--max-steps 400] [--workers 2] [--cache DIR]
+        [--out runs/adversary] [--smoke] [--results-dir DIR]      (every size: see DEFAULTS and --help)
 
-1. The evader (``train.curriculum``): PPO on a 16-world ``EvaderVecEnv``, first ``--greedy-steps`` against ``greedy``
-   (cheap, so the evader first learns to reach an exit and to dodge), then ``--evader-steps`` against ``reference``.
-   Its training reward is the reach-avoid game alone (escape +10, capture -10; the distance and zone terms of the
-   scenario's reward set to 0, so holding out earns nothing) plus potential-based shaping toward the nearest goal
-   (``--shaping`` per metre; it leaves the optimal policy unchanged).  Every ``--probe-every`` steps the model plays
-   ``--probe-episodes`` validation seeds (20,000 on) against the reference: the learning curve.  The learned evader
-   is the best probe of the reference stage (early stopping on the validation seeds).
+1. The evader.  Warm start (``train.imitation``): the policy is cloned from ``dash`` (of the scripted evaders the one
+   that escapes the reference most; memoryless, so a network can copy it) on ``--demo-episodes`` demonstrations
+   against the reference whose executed actions are perturbed (DART: the clone also sees how to recover), its critic
+   fitted to their returns.  Then PPO (``train.curriculum``) on a 16-world ``EvaderVecEnv``: ``--greedy-steps``
+   against ``greedy`` (0 by default), ``--evader-steps`` against ``reference``.  Training reward: the reach-avoid
+   outcome alone (escape +10, capture -10; the scenario's distance and zone terms, which pay for holding out, off),
+   potential-based shaping toward the nearest goal (``--shaping`` per metre) and ``--step-cost`` per step (time
+   counts).  Every ``--probe-every`` steps the model plays ``--probe-episodes`` validation seeds against the
+   reference: the learning curve; the learned evader is the best probe of the reference stage (early stopping on the
+   validation seeds).
 2. The test: the learned evader and every scripted evader against ``reference``, ``reference_minimax``,
-   ``reference_goal`` and ``uniform_perimeter`` on ``--episodes`` test seeds (10,000 on; training used 0-15 and
-   1000-1015 and the worlds' own streams after them, validation 20,000 on), with 95 % Wilson intervals.
-3. Where: the exits the escapes took, where and when the evader left the zone, how far the nearest pursuer was then;
-   a figure of the escapes.
-4. The pursuers: PPO with one shared network in waypoint mode (a target point per pursuer, flown by the reference's
-   safe inner loop), ``--pursuer-steps`` pursuer-steps against ``hide_dash``, then a round of ``--round-steps``
-   against the learned evader; learning curve against ``hide_dash`` on the validation seeds.  Both learned teams,
-   their untrained policy, ``greedy`` and the reference against every evader on ``--pursuer-episodes`` test seeds.
+   ``reference_goal`` and ``uniform_perimeter`` on ``--episodes`` test seeds, with 95 % Wilson intervals.  Seeds:
+   test 10,000 on, validation 20,000 on, demonstrations 30,000 on; training worlds start from seeds 0-15 (and
+   100-107 for the pursuers) and go on with their own streams.
+3. Where: the exits the escapes took, where and when the evader last left the zone, how far the nearest pursuer was
+   then; a figure of the escapes.
+4. The pursuers: one shared network in waypoint mode (a target point per pursuer, flown by the reference's safe inner
+   loop), cloned from the reference's targets on ``--pursuer-demo-episodes`` demonstrations against ``hide_dash``,
+   then PPO with gSDE exploration for ``--pursuer-steps`` pursuer-steps against ``hide_dash`` and a round of
+   ``--round-steps`` against the learned evader, probed against ``hide_dash``.  The untrained network, both learned
+   teams, ``greedy`` and the reference against every evader on the first ``--pursuer-episodes`` test seeds.
 
 Episodes are ``--max-steps`` long (400, ``pursuit-eval``'s default).  Rows of named policies on both sides (the
 scripted evaders against the fixed pursuers) depend on no training: with ``--cache DIR`` each chunk of their episodes
@@ -63,8 +68,12 @@ EVADER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4, "ent_coe
 PURSUER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4, "use_sde": True, "policy_kwargs": {"log_std_init": -1.0}}
 EVADER_WORLDS, PURSUER_WORLDS = 16, 8
 CHUNK = 25  # seeds per evaluation job (and worlds stepped together in it)
-DEMONSTRATION_SEED = 30_000  # hide_dash's demonstrations for the evader's clone
-BC_EPOCHS, BC_LOG_STD = 30, -1.0  # cloning passes; the clone's exploration noise (log std of each action entry)
+DEMONSTRATION_SEED = 30_000  # the teachers' demonstrations for the clones
+#: the evader's teacher: of the scripted evaders the one that escapes the reference most (the test table shows it),
+#: and memoryless with goals (its action is a function of the observation), so a network can copy it
+TEACHER = "dash"
+DART_NOISE = 0.3  # its demonstrations' executed actions are perturbed (recorded: its own), so the clone sees recoveries
+CLONE_EPOCHS, CLONE_LOG_STD = 30, -1.0  # cloning passes; the clones' exploration noise (log std)
 
 
 # ---------------------------------------------------------------------------------------------- evaluation jobs
@@ -170,47 +179,66 @@ def _ppo(base: dict[str, Any], rollout: int, slots: int) -> dict[str, Any]:
     return {**base, "n_steps": rollout, "batch_size": min(base["batch_size"], rollout * slots)}
 
 
-def train_evader(out: Path, demo_episodes: int, greedy_steps: int, evader_steps: int, probe_seeds: list[int], every: int,
-                 shaping: float, step_cost: float, max_steps: int, rollout: int) -> dict[str, Any]:  # fmt: skip
-    """The evader's curriculum (section 1 of the module docstring); the learned evader is ``best[-1]``, the clone
-    the first probe."""
+def train_evader(out: Path, z: dict[str, Any], probe_seeds: list[int]) -> dict[str, Any]:
+    """The evader's curriculum (section 1 of the module docstring): the clone of ``TEACHER`` (probed first), then
+    the PPO stages; the learned evader is ``best[-1]``."""
     from stable_baselines3 import PPO
 
     from train.curriculum import Stage, learn_stages
     from train.imitation import demonstrations, imitate
     from train.views import EvaderVecEnv
 
-    overrides = {**REACH_AVOID, "max_steps": max_steps}
-    ppo = _ppo(EVADER_PPO, rollout, EVADER_WORLDS)
-    (out / "evader").mkdir(parents=True, exist_ok=True)
+    overrides = {**REACH_AVOID, "max_steps": int(z["max_steps"])}
+    folder = out / "evader"
+    folder.mkdir(parents=True, exist_ok=True)
     model = PPO("MlpPolicy", EvaderVecEnv(SCENARIO, n_envs=EVADER_WORLDS, opponent="greedy", **overrides), seed=0,
-                device="cpu", **ppo)  # fmt: skip
+                device="cpu", **_ppo(EVADER_PPO, int(z["rollout"]), EVADER_WORLDS))  # fmt: skip
     fit = None
-    if demo_episodes:
-        seeds = range(DEMONSTRATION_SEED, DEMONSTRATION_SEED + demo_episodes)
-        demos = demonstrations("hide_dash", "reference", SCENARIO, seeds, max_steps=max_steps)
-        fit = imitate(model, demos, SCENARIO, shaping, step_cost, epochs=BC_EPOCHS, log_std=BC_LOG_STD)
+    if z["demo_episodes"]:
+        seeds = range(DEMONSTRATION_SEED, DEMONSTRATION_SEED + int(z["demo_episodes"]))
+        demos = demonstrations(TEACHER, "reference", SCENARIO, seeds, DART_NOISE, max_steps=int(z["max_steps"]))
+        fit = imitate(model, demos, SCENARIO, z["shaping"], z["step_cost"], epochs=CLONE_EPOCHS, log_std=CLONE_LOG_STD)
         fit["demo_escape_rate"] = sum(e.outcome == "escaped" for e in demos) / len(demos)
-    model.save(out / "evader" / "clone.zip")
-    stages = ([Stage("greedy", greedy_steps)] if greedy_steps else []) + [Stage("reference", evader_steps)]
+    model.save(folder / "clone.zip")
+    stages = ([Stage("greedy", int(z["greedy_steps"]))] if z["greedy_steps"] else []) + [Stage("reference", int(z["evader_steps"]))]
     result = learn_stages(
-        "evader", stages, out / "evader", SCENARIO, "reference", probe_seeds, every, n_envs=EVADER_WORLDS, seed=0,
-        overrides=overrides, shaping=shaping, step_cost=step_cost, start_from=out / "evader" / "clone.zip", log=_log,
+        "evader", stages, folder, SCENARIO, "reference", probe_seeds, int(z["probe_every"]), n_envs=EVADER_WORLDS,
+        seed=0, overrides=overrides, shaping=z["shaping"], step_cost=z["step_cost"], start_from=folder / "clone.zip",
+        log=_log,
     )  # fmt: skip
     return {**result, "imitation": fit}
 
 
-def train_pursuers(out: Path, evader: str, pursuer_steps: int, round_steps: int, probe_seeds: list[int], every: int,
-                   max_steps: int, rollout: int) -> dict[str, Any]:  # fmt: skip
-    """Waypoint-mode pursuers against ``hide_dash``, then a round against the learned ``evader`` (one curriculum of
-    two stages, probed against ``hide_dash``): the first team is ``best[0]``, the one after the round ``best[1]``."""
-    from train.curriculum import Stage, learn_stages
+def train_pursuers(out: Path, evader: str, z: dict[str, Any], probe_seeds: list[int]) -> dict[str, Any]:
+    """Waypoint-mode pursuers: the clone of the reference's targets (probed first), PPO against ``hide_dash``, then
+    a round against the learned ``evader``, probed against ``hide_dash``: the first team is ``best[0]``, the one
+    after the round ``best[1]``."""
+    from stable_baselines3 import PPO
 
-    stages = [Stage("hide_dash", pursuer_steps), Stage(evader, round_steps)]
-    return learn_stages(
-        "pursuers", stages, out / "pursuers", SCENARIO, "hide_dash", probe_seeds, every, n_envs=8, seed=100,
-        overrides={"max_steps": max_steps}, action_mode="waypoint", ppo=PURSUER_PPO, log=_log,
+    from train.curriculum import Stage, learn_stages
+    from train.imitation import fit, teach_pursuers
+    from train.views import SharedPursuersVecEnv
+
+    folder = out / "pursuers"
+    folder.mkdir(parents=True, exist_ok=True)
+    max_steps = int(z["max_steps"])
+    venv = SharedPursuersVecEnv(SCENARIO, n_envs=PURSUER_WORLDS, evader="hide_dash", action_mode="waypoint", max_steps=max_steps)
+    model = PPO("MlpPolicy", venv, seed=100, device="cpu", **_ppo(PURSUER_PPO, max(2, int(z["rollout"]) // 2), venv.num_envs))
+    untrained = folder / "untrained_policy.zip"
+    model.save(untrained)
+    untrained.with_suffix(".json").write_text(json.dumps({"side": "pursuers", "algo": "ppo", "action_mode": "waypoint"}))
+    errors = None
+    if z["pursuer_demo_episodes"]:
+        seeds = range(DEMONSTRATION_SEED, DEMONSTRATION_SEED + int(z["pursuer_demo_episodes"]))
+        data = teach_pursuers(model, "reference", "hide_dash", SCENARIO, seeds, max_steps=max_steps)
+        errors = fit(model, *data, epochs=CLONE_EPOCHS, log_std=CLONE_LOG_STD)
+    model.save(folder / "clone.zip")
+    stages = [Stage("hide_dash", int(z["pursuer_steps"])), Stage(evader, int(z["round_steps"]))]
+    result = learn_stages(
+        "pursuers", stages, folder, SCENARIO, "hide_dash", probe_seeds, int(z["pursuer_probe_every"]), n_envs=PURSUER_WORLDS,
+        seed=100, overrides={"max_steps": max_steps}, action_mode="waypoint", start_from=folder / "clone.zip", log=_log,
     )  # fmt: skip
+    return {**result, "untrained": str(untrained), "imitation": errors}
 
 
 def _log(line: str) -> None:
@@ -349,15 +377,18 @@ def plot_curve(probes: list[Any], lines: dict[str, float], stages: list[str], pa
 # ---------------------------------------------------------------------------------------------- the run
 #: the budgets and sizes of the committed results (the command line's defaults); ``run`` takes each as a keyword
 DEFAULTS: dict[str, int | float] = {
-    "demo_episodes": 64, "greedy_steps": 300_000, "evader_steps": 100_000, "pursuer_steps": 60_000,
-    "round_steps": 30_000, "episodes": 200, "pursuer_episodes": 100, "probe_episodes": 32, "probe_every": 50_000,
-    "shaping": 1.0, "step_cost": 0.02, "max_steps": 400, "rollout": 256, "workers": 2,
+    "demo_episodes": 256, "greedy_steps": 0, "evader_steps": 200_000, "pursuer_demo_episodes": 32,
+    "pursuer_steps": 60_000, "round_steps": 30_000, "episodes": 200, "pursuer_episodes": 100, "probe_episodes": 32,
+    "probe_every": 50_000, "pursuer_probe_every": 20_000, "shaping": 1.0, "step_cost": 0.02, "max_steps": 400,
+    "rollout": 256, "workers": 2,
 }  # fmt: skip
 SMOKE = {
-    "demo_episodes": 2, "greedy_steps": 128, "evader_steps": 128, "pursuer_steps": 96, "round_steps": 48, "episodes": 4,
-    "pursuer_episodes": 2, "probe_episodes": 2, "probe_every": 10_000, "max_steps": 30, "rollout": 8, "workers": 1,
-    "cache": None, "out": None, "scripted": ["hide_dash"], "variants": ["reference"],
+    "demo_episodes": 2, "greedy_steps": 128, "evader_steps": 128, "pursuer_demo_episodes": 1, "pursuer_steps": 96,
+    "round_steps": 48, "episodes": 4, "pursuer_episodes": 2, "probe_episodes": 2, "probe_every": 10_000,
+    "pursuer_probe_every": 10_000, "max_steps": 30, "rollout": 8, "workers": 1, "cache": None, "out": None,
+    "scripted": ["hide_dash"], "variants": ["reference"],
 }  # fmt: skip
+ZERO_ALLOWED = ("demo_episodes", "greedy_steps", "pursuer_demo_episodes")
 
 
 def run(
@@ -374,8 +405,8 @@ def run(
     :param out: folder of the models (None: a temporary one).
     :param scripted: the scripted evaders evaluated (``hide_dash`` among them).
     :param variants: the coverage variants evaluated (``reference`` among them).
-    :param sizes: any of ``DEFAULTS`` (integers >= 0 for ``demo_episodes`` and ``greedy_steps``, >= 1 otherwise;
-        ``shaping`` and ``step_cost`` >= 0).
+    :param sizes: any of ``DEFAULTS`` (integers, >= 0 for those in ``ZERO_ALLOWED`` and >= 1 otherwise; ``shaping``
+        and ``step_cost`` numbers >= 0).
     """
     unknown = set(sizes) - set(DEFAULTS)
     if unknown:
@@ -385,7 +416,7 @@ def run(
         if name in ("shaping", "step_cost"):
             checks.number(name, value, low=0.0)
         else:
-            checks.integer(name, value, low=0 if name in ("demo_episodes", "greedy_steps") else 1)
+            checks.integer(name, value, low=0 if name in ZERO_ALLOWED else 1)
     checks.integer("rollout", z["rollout"], low=2)
     if z["pursuer_episodes"] > z["episodes"]:
         raise ValueError(f"pursuer_episodes must be <= episodes ({z['episodes']}), got {z['pursuer_episodes']}")
@@ -408,22 +439,23 @@ def _run(z: dict, cache: Path | None, out: Path, scripted: tuple, variants: tupl
           f"{DEMONSTRATION_SEED} on.\n")  # fmt: skip
 
     # 1. the evader
-    evader_run = train_evader(out, int(z["demo_episodes"]), int(z["greedy_steps"]), int(z["evader_steps"]), validation,
-                              int(z["probe_every"]), z["shaping"], z["step_cost"], max_steps, int(z["rollout"]))  # fmt: skip
+    evader_run = train_evader(out, z, validation)
     learned = evader_run["best"][-1].path
     names = {learned: LEARNED_EVADER}
     evader_stages = (["greedy"] if z["greedy_steps"] else []) + ["reference"]
     fit = evader_run["imitation"]
     print("## The learned evader\n")
-    print(f"PPO ({_describe(EVADER_PPO, z['rollout'])}, MlpPolicy 64x64) on a {EVADER_WORLDS}-world `EvaderVecEnv`. "
-          + (f"Warm start: the policy cloned from `hide_dash` on {z['demo_episodes']} demonstration episodes against "
-             f"`reference` (escape rate {fit['demo_escape_rate']:.2f}; action MSE {fit['actions']:.3f}, critic fitted "
-             f"to the demonstrations' returns), exploration noise exp({BC_LOG_STD}). " if fit else "")
-          + f"Then {z['greedy_steps']:,} steps against `greedy` and {z['evader_steps']:,} against `reference`. Reward: "
-          f"escape +10, capture -10 (the scenario's distance and zone terms off), {z['shaping']} per metre toward the "
-          f"nearest goal (potential-based), {z['step_cost']} per step; {evader_run['seconds'] / 60:.0f} min of "
-          f"training. The learned evader is the probe at {evader_run['best'][-1].timesteps:,} steps, the best of the "
-          f"`reference` stage on the validation seeds.\n")  # fmt: skip
+    greedy = f"{z['greedy_steps']:,} steps against `greedy`, then " if z["greedy_steps"] else ""
+    print(f"PPO ({_describe(EVADER_PPO, z['rollout'])}; MlpPolicy 64x64) on a {EVADER_WORLDS}-world `EvaderVecEnv`. "
+          + (f"Warm start (the first row): the policy cloned from `{TEACHER}` on {z['demo_episodes']} demonstration "
+             f"episodes against `reference` (executed actions perturbed by N(0, {DART_NOISE}²), recorded ones "
+             f"`{TEACHER}`'s own; its escape rate there {fit['demo_escape_rate']:.2f}; action MSE {fit['actions']:.4f}), "
+             f"the critic fitted to the demonstrations' returns, exploration noise exp({CLONE_LOG_STD}). " if fit else "")
+          + f"Then PPO: {greedy}{z['evader_steps']:,} steps against `reference`. Reward: escape +10, capture -10 "
+          f"(the scenario's distance and zone terms off), {z['shaping']} per metre toward the nearest goal "
+          f"(potential-based), -{z['step_cost']} per step; {evader_run['seconds'] / 60:.0f} min of training (probes "
+          f"excluded). The learned evader is the probe at {evader_run['best'][-1].timesteps:,} steps, the best of "
+          f"the `reference` stage on the validation seeds.\n")  # fmt: skip
     _curve_table(evader_run["probes"], evader_stages)
 
     # 2. the test against the coverage variants
@@ -449,8 +481,7 @@ def _run(z: dict, cache: Path | None, out: Path, scripted: tuple, variants: tupl
     baseline = evaluate_pairs([("reference", best_scripted)], validation, max_steps, workers, cache, commits)
 
     # 4. the pursuers
-    pursuer_run = train_pursuers(out, learned, int(z["pursuer_steps"]), int(z["round_steps"]), validation,
-                                 int(z["probe_every"]), max_steps, int(z["rollout"]))  # fmt: skip
+    pursuer_run = train_pursuers(out, learned, z, validation)
     teams = {
         "untrained": pursuer_run["untrained"],
         "learned vs hide_dash": pursuer_run["best"][0].path,
@@ -459,11 +490,16 @@ def _run(z: dict, cache: Path | None, out: Path, scripted: tuple, variants: tupl
         "reference": "reference",
     }
     print("\n## The learned pursuers\n")
-    print(f"PPO ({_describe(PURSUER_PPO, max(2, int(z['rollout']) // 2))}), one network for every pursuer, waypoint "
-          f"actions flown by the reference's safe inner loop, {PURSUER_WORLDS} worlds: {z['pursuer_steps']:,} "
-          f"pursuer-steps against `hide_dash`, then {z['round_steps']:,} against the learned evader (a round); "
-          f"reward: the scenario's; {pursuer_run['seconds'] / 60:.0f} min of training. Each team is the best probe "
-          f"of its stage against `hide_dash` on the validation seeds.\n")  # fmt: skip
+    errors = pursuer_run["imitation"]
+    print(f"PPO ({_describe(PURSUER_PPO, max(2, int(z['rollout']) // 2))}), one network for every pursuer (an SB3 "
+          f"slot per pursuer of {PURSUER_WORLDS} worlds), waypoint actions flown by the reference's safe inner loop. "
+          + (f"Warm start (the first row): the waypoints cloned from `reference`'s targets (the evader while seen, "
+             f"the coverage points while it hides) on {z['pursuer_demo_episodes']} demonstration episodes against "
+             f"`hide_dash` (action MSE {errors['actions']:.4f}). " if errors else "")
+          + f"Then PPO: {z['pursuer_steps']:,} pursuer-steps against `hide_dash`, then {z['round_steps']:,} against "
+          f"the learned evader (a round); reward: the scenario's; {pursuer_run['seconds'] / 60:.0f} min of training. "
+          f"Each team is the best probe of its stage against `hide_dash` on the validation seeds; `untrained` is the "
+          f"network before cloning.\n")  # fmt: skip
     _curve_table(pursuer_run["probes"], ["hide_dash", LEARNED_EVADER])
     seeds = test[: int(z["pursuer_episodes"])]
     team_results = evaluate_pairs([(t, e) for e in evaders for t in teams.values()], seeds, max_steps, workers, cache, commits)
@@ -506,7 +542,7 @@ def _curve_table(probes: list[Any], stages: list[str]) -> None:
     print("| steps | stage | escape rate (validation) | capture rate | training time (min) |")
     print("|---|---|---|---|---|")
     for p in probes:
-        stage = "before training" if p.stage < 0 else f"vs {stages[p.stage]}"
+        stage = "clone (before PPO)" if p.stage < 0 else f"vs {stages[p.stage]}"
         print(f"| {p.timesteps:,} | {stage} | {p.escape_rate:.3f} | {p.capture_rate:.3f} | {p.seconds / 60:.1f} |")
 
 

@@ -75,6 +75,27 @@ def test_script_runs_at_smoke_size_and_writes_its_stamped_results(script, tmp_pa
     table = [line for line in done.stdout.splitlines() if line.startswith("|")]
     assert any(set(line) <= set("|-") for line in table), "no markdown table printed"
     assert all(line in text.splitlines() for line in table), "the results file lacks lines that the script printed"
+    CHECKS.get(script.stem, lambda text, figures: None)(text, figures)
+
+
+def _check_adversary(text, figures):
+    """The adversary's smoke run: the learning curves, the escape table with its intervals, the pursuers' table, the
+    two verdicts and the three figures it links."""
+    rate = r"\d\.\d{3} \[\d\.\d\d, \d\.\d\d\]"
+    assert "| 0 | clone (before PPO) |" in text
+    assert re.search(r"^\| [\d,]+ \| vs reference \| \d\.\d{3} \| \d\.\d{3} \|", text, flags=re.MULTILINE)
+    assert re.search(rf"^\| learned evader \| {rate} \| {rate} \| {rate} \|$", text, flags=re.MULTILINE)
+    assert re.search(rf"^\| hide_dash \| {rate} \| {rate} \| {rate} \|$", text, flags=re.MULTILINE)
+    assert re.search(r"the learned evader escapes \d\.\d{3}, the best scripted evader \(`hide_dash`\) \d\.\d{3}", text)
+    header = "| evader | untrained | learned vs hide_dash | after the round | `greedy` | `reference` |"
+    assert header in text and re.search(rf"^\| learned evader( \| {rate}; \d+){{5}} \|$", text, flags=re.MULTILINE)
+    assert re.search(r"escapes than `greedy` and the untrained policy; pursuer-steps in zones .*: 0\.", text)
+    linked = re.findall(r"!\[[^]]*\]\((adversary_\w+\.png)\)", text)
+    assert sorted(linked) == sorted(figures) == ["adversary_escapes.png", "adversary_evader_curve.png", "adversary_pursuer_curve.png"]
+
+
+#: further checks of a script's smoke output, by script: ``check(text of the results file, figure names written)``
+CHECKS = {"adversary": _check_adversary}
 
 
 def test_a_call_from_python_writes_only_where_told(tmp_path, monkeypatch, capsys):

@@ -7,10 +7,12 @@ import torch
 from stable_baselines3 import PPO
 
 import pursuit_env
+from pursuit_env.evaders import make_evader_policy
 from pursuit_env.observations import evader_layout
 from train.batch_eval import run_episodes
-from train.imitation import demonstrations, imitate, returns
-from train.views import EvaderVecEnv
+from train.imitation import demonstrations, fit, imitate, returns, teach_pursuers
+from train.views import EvaderVecEnv, SharedPursuersVecEnv
+from train.waypoints import WaypointActions
 
 
 @pytest.fixture(scope="module")
@@ -57,14 +59,45 @@ def test_cloning_fits_the_actions_and_sets_the_exploration_noise(demos):
     observations = torch.as_tensor(np.concatenate([e.evader_observations for e in demos]))
     actions = np.concatenate([e.evader_actions for e in demos])
     before = float(((model.policy.predict(observations.numpy(), deterministic=True)[0] - actions) ** 2).mean())
-    errors = imitate(model, demos, "paper_escape", shaping=1.0, epochs=40, log_std=-1.5)
+    errors = imitate(model, demos, "paper_escape", shaping=1.0, epochs=15, log_std=-1.5)
     after = float(((model.policy.predict(observations.numpy(), deterministic=True)[0] - actions) ** 2).mean())
     assert errors["actions"] < 0.5 * before and after < 0.5 * before
     assert torch.allclose(model.policy.log_std, torch.full((2,), -1.5))
     again = _model()
-    imitate(again, demos, "paper_escape", shaping=1.0, epochs=40, log_std=-1.5)
+    imitate(again, demos, "paper_escape", shaping=1.0, epochs=15, log_std=-1.5)
     for a, b in zip(model.policy.parameters(), again.policy.parameters(), strict=True):
         assert torch.equal(a, b)  # same seed, same clone
+
+
+def test_noisy_demonstrations_perturb_the_run_but_record_the_evaders_own_actions():
+    clean = demonstrations("dash", "greedy", "paper_escape", [30_001], max_steps=60)[0]
+    noisy = demonstrations("dash", "greedy", "paper_escape", [30_001], action_noise=0.5, max_steps=60)[0]
+    again = demonstrations("dash", "greedy", "paper_escape", [30_001], action_noise=0.5, max_steps=60)[0]
+    assert noisy.evader_observations.tobytes() == again.evader_observations.tobytes()  # seeded noise
+    assert not np.array_equal(noisy.evader_path[:5], clean.evader_path[:5])
+    dash = make_evader_policy("dash")  # memoryless with goals: its action is a function of the observation
+    dash.reset(pursuit_env.load_scenario("paper_escape", max_steps=60), np.random.default_rng(0))
+    own = np.stack([dash(o) for o in noisy.evader_observations])
+    np.testing.assert_allclose(noisy.evader_actions, own, atol=1e-6)  # recorded: dash's own, not the perturbed ones
+    with pytest.raises(ValueError, match="action_noise is for scripted evaders"):
+        run_episodes("greedy", _model(), "paper_escape", [1], action_noise=0.1, max_steps=5)
+
+
+def test_pursuers_learn_the_teachers_targets_as_waypoints():
+    venv = SharedPursuersVecEnv("paper_escape", n_envs=1, evader="hide_dash", action_mode="waypoint", max_steps=25)
+    model = PPO("MlpPolicy", venv, n_steps=8, batch_size=24, gamma=0.9, seed=0, device="cpu", use_sde=True)
+    observations, actions, values = teach_pursuers(model, "reference", "hide_dash", "paper_escape", [3], max_steps=25)
+    assert observations.shape == (75, venv.observation_space.shape[0]) and actions.shape == (75, 2) == (len(values), 2)
+    assert np.abs(actions).max() <= 1.0
+    targets = WaypointActions(pursuit_env.TeamSpec.from_scenario("paper_escape")).targets(actions[:3])
+    evader = observations[0, 18:20] + observations[0, :2]  # seen at the start: every pursuer's target is the evader
+    np.testing.assert_allclose(targets, np.tile(evader, (3, 1)), atol=1e-5)
+    np.testing.assert_array_equal(values[0::3], values[2::3])  # one return per step, shared by the team
+    before = fit(model, observations, actions, values, epochs=1, log_std=-0.5)
+    after = fit(model, observations, actions, values, epochs=20, log_std=-0.5)
+    assert after["actions"] < before["actions"]
+    with pytest.raises(ValueError, match="one row per sample"):
+        fit(model, observations, actions[:5], values)
 
 
 def test_bad_arguments_raise_value_errors_naming_them(demos):

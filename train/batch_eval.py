@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 import baselines
-from pursuit_env.checks import integer
+from pursuit_env.checks import integer, number
 from pursuit_env.geometry import GoalMap
 from pursuit_env.scenarios import load_scenario
 from pursuit_env.simulator import Simulation
@@ -126,6 +126,7 @@ def run_episodes(
     seeds: Iterable[int] = range(10),
     n_worlds: int = 32,
     record: int = 0,
+    action_noise: float = 0.0,
     **overrides: Any,
 ) -> list[Episode]:
     """One episode per seed of ``pursuers`` against ``evader`` (names or saved models, as ``pursuit-eval`` takes
@@ -136,12 +137,16 @@ def run_episodes(
     :param seeds: the episodes' seeds (distinct integers >= 0, at least one).
     :param n_worlds: worlds played side by side (>= 1; at most one per seed is used).
     :param record: keep the evader's and pursuers' paths of the first ``record`` episodes (>= 0).
+    :param action_noise: a scripted evader's executed actions get Gaussian noise of this standard deviation (>= 0;
+        drawn from a generator seeded with the episode's seed), while the recorded actions stay the evader's own:
+        demonstrations that also show how the evader recovers from a deviation (DART).
     """
     seeds = [integer("seeds", int(s), low=0) for s in seeds]
     if not seeds or len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds must be at least one distinct integer, got {len(seeds)} with {len(set(seeds))} distinct")
     integer("n_worlds", n_worlds, low=1)
     record = integer("record", record, low=0)
+    action_noise = number("action_noise", action_noise, low=0.0)
     s = load_scenario(scenario, **overrides)
     team = TeamSpec.from_scenario(s)
     W = min(n_worlds, len(seeds))
@@ -149,6 +154,8 @@ def run_episodes(
     if model is None:
         check_spec("evader", evader)
         model = load_model(evader) if _is_model_path(evader) else None
+    if model is not None and action_noise:
+        raise ValueError("action_noise is for scripted evaders; a model's actions are its own")
     policies = None if model is not None else [make_evader(evader) for _ in range(W)]
     sim = Simulation(s, n_worlds=W, evader_policies=policies)
     spec, action_mode = pursuers if isinstance(pursuers, tuple) else (pursuers, "direct")
@@ -163,6 +170,7 @@ def run_episodes(
     sim.reset(seeds=seeds[:W])
     controller.reset()
     next_episode = W
+    noise = [np.random.default_rng([seeds[w], 1]) for w in range(W)]  # one stream per episode, from its seed
 
     def note(worlds: Any) -> None:
         for w in worlds:
@@ -181,6 +189,8 @@ def run_episodes(
             moves = np.asarray(model.predict(evader_obs, deterministic=True)[0], dtype=float)
         for w in trails:
             seen[w].append((evader_obs[w].copy(), np.asarray(moves[w], dtype=float)))
+        if action_noise:
+            moves = moves + np.stack([rng.normal(0.0, action_noise, 2) for rng in noise])
         outcome = sim.step(actions, moves)
         zone_steps += outcome.inside.sum(axis=1)
         hidden_steps += sim.zones.inside(sim.evader_position)
@@ -196,6 +206,8 @@ def run_episodes(
         if restart:
             sim.reset(worlds=restart, seeds=[seeds[episode_of[w]] for w in restart])
             controller.reset(restart)
+            for w in restart:
+                noise[w] = np.random.default_rng([seeds[episode_of[w]], 1])
             zone_steps[restart] = 0
             hidden_steps[restart] = 0
             trails.update({w: [] for w in restart if episode_of[w] < record})

@@ -24,11 +24,15 @@ from pursuit_env.scenarios import load_scenario
 from .batch_eval import Episode, run_episodes
 
 
-def demonstrations(evader: str, opponent: str, scenario: Any, seeds: Sequence[int], **overrides: Any) -> list[Episode]:
+def demonstrations(
+    evader: str, opponent: str, scenario: Any, seeds: Sequence[int], action_noise: float = 0.0, **overrides: Any
+) -> list[Episode]:
     """Episodes of the scripted ``evader`` against ``opponent`` on ``seeds``, with the evader's observations and
-    actions (``train.batch_eval.run_episodes`` with ``record``)."""
+    actions (``train.batch_eval.run_episodes`` with ``record``); with ``action_noise`` the executed actions are
+    perturbed and the recorded ones are the evader's own, so the clone also sees how to recover (DART)."""
     seeds = list(seeds)
-    return run_episodes(opponent, evader, scenario, seeds, n_worlds=min(32, len(seeds)), record=len(seeds), **overrides)
+    n_worlds = min(32, len(seeds))
+    return run_episodes(opponent, evader, scenario, seeds, n_worlds, len(seeds), action_noise, **overrides)
 
 
 def returns(
@@ -75,45 +79,114 @@ def imitate(
     :param log_std: the policy's exploration noise afterwards (log of the standard deviation of each action entry).
     :param seed: the order of the minibatches.
     """
-    import torch
-
-    integer("epochs", epochs, low=1)
-    integer("batch_size", batch_size, low=1)
-    number("learning_rate", learning_rate, low=0.0, low_open=True)
     if not episodes or any(e.evader_observations is None for e in episodes):
         raise ValueError("episodes must be at least one, each recorded with its observations and actions")
     slices = evader_layout(load_scenario(scenario)).slices
     if shaping and "goal_distances" not in slices:
         raise ValueError("shaping needs a scenario with goals (evader_goals)")
     goal_slice = slices.get("goal_distances", slice(0, 0))
-    gamma = float(model.gamma)
     observations = np.concatenate([e.evader_observations for e in episodes])
-    actions = np.clip(np.concatenate([e.evader_actions for e in episodes]), -1.0, 1.0).astype(np.float32)
-    targets = np.concatenate([returns(e, gamma, shaping, goal_slice, win, loss, step_cost) for e in episodes])
+    actions = np.concatenate([e.evader_actions for e in episodes])
+    targets = np.concatenate([returns(e, float(model.gamma), shaping, goal_slice, win, loss, step_cost) for e in episodes])
+    return fit(model, observations, actions, targets, epochs, batch_size, learning_rate, log_std, seed)
+
+
+def teach_pursuers(
+    model: Any, teacher: str, evader: str, scenario: Any, seeds: Sequence[int], **overrides: Any
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Demonstrations for waypoint-mode pursuers: the ``teacher``'s (a ``ReferencePursuers`` variant's) coverage
+    targets as waypoint actions, every pursuer's observation beside them, against ``evader`` on ``seeds``; with the
+    discounted team return (``model.gamma``) of each step.  Returns ``(observations, actions, returns)`` for ``fit``.
+
+    The targets are the teacher's stage 1 (``diagnostics["targets"]``: the evader while seen, the coverage rule's
+    points while it hides), mapped to waypoint actions in [-1, 1]^2 (``train.waypoints``); its safe inner loop is
+    the same one that flies the learned waypoints."""
+    import pursuit_env
+    from baselines import make_pursuer_policy
+
+    from .policies import make_evader
+
+    env = pursuit_env.parallel_env(scenario, evader_policy=make_evader(evader), **overrides)
+    spec = env.unwrapped.team_spec
+    controller = make_pursuer_policy(teacher, spec)
+    arena = np.asarray(spec.scenario.arena, dtype=float)
+    low, size = arena[:2], arena[2:] - arena[:2]
+    observations, actions, returns_ = [], [], []
+    for seed in seeds:
+        obs, _ = env.reset(seed=int(seed))
+        controller.reset()
+        rewards = []
+        while env.agents:
+            team = np.stack([obs[a] for a in spec.names])
+            moves = controller(obs)
+            waypoint = np.clip((controller.diagnostics["targets"] - low) / size * 2.0 - 1.0, -1.0, 1.0)
+            observations.append(team)
+            actions.append(waypoint)
+            obs, reward, _, _, _ = env.step(moves)
+            rewards.append(float(reward[spec.names[0]]))
+        running, episode = 0.0, []
+        for r in reversed(rewards):
+            running = r + model.gamma * running
+            episode.append(running)
+        returns_.extend(reversed(episode))
+    n = spec.n_pursuers
+    flat = np.concatenate(observations).astype(np.float32)
+    return flat, np.concatenate(actions), np.repeat(np.asarray(returns_), n)
+
+
+def fit(
+    model: Any,
+    observations: np.ndarray,
+    actions: np.ndarray,
+    returns_: np.ndarray,
+    epochs: int = 30,
+    batch_size: int = 256,
+    learning_rate: float = 1e-3,
+    log_std: float = -1.0,
+    seed: int = 0,
+) -> dict[str, float]:
+    """Fit an SB3 PPO ``model``'s mean action to ``actions`` and its critic to ``returns_`` on ``observations``
+    (mean squared errors, Adam); then set its exploration noise to ``log_std``.  Returns the final errors
+    ``{"actions": ..., "values": ...}``.
+
+    :param epochs: passes over the data (>= 1); ``batch_size`` (>= 1) samples per gradient step.
+    :param log_std: log of the standard deviation of each action entry afterwards (with gSDE: of the noise weights).
+    :param seed: the order of the minibatches.
+    """
+    import torch
+
+    integer("epochs", epochs, low=1)
+    integer("batch_size", batch_size, low=1)
+    number("learning_rate", learning_rate, low=0.0, low_open=True)
+    torch.set_num_threads(1)  # a small network: more threads only contend for the cores
+    if not len(observations) or not len(observations) == len(actions) == len(returns_):
+        raise ValueError(
+            f"observations, actions and returns_ must have one row per sample, got {len(observations)}, {len(actions)}, "
+            f"{len(returns_)}"
+        )
     policy = model.policy
-    obs_t = torch.as_tensor(observations)
-    act_t = torch.as_tensor(actions)
-    ret_t = torch.as_tensor(targets, dtype=torch.float32)
+    obs_t = torch.as_tensor(np.asarray(observations, dtype=np.float32))
+    act_t = torch.as_tensor(np.clip(actions, -1.0, 1.0).astype(np.float32))
+    ret_t = torch.as_tensor(np.asarray(returns_, dtype=np.float32))
     parameters = [p for name, p in policy.named_parameters() if name != "log_std"]
     optimizer = torch.optim.Adam(parameters, lr=learning_rate)
     rng = np.random.default_rng(seed)
+
+    def errors(batch: Any) -> tuple[Any, Any]:
+        latent_pi, latent_vf = policy.mlp_extractor(policy.extract_features(obs_t[batch]))
+        action_error = ((policy.action_net(latent_pi) - act_t[batch]) ** 2).mean()
+        return action_error, ((policy.value_net(latent_vf).squeeze(-1) - ret_t[batch]) ** 2).mean()
+
     policy.set_training_mode(True)
     for _ in range(epochs):
-        order = rng.permutation(len(observations))
+        order = rng.permutation(len(obs_t))
         for start in range(0, len(order), batch_size):
-            batch = torch.as_tensor(order[start : start + batch_size])
-            features = policy.extract_features(obs_t[batch])
-            latent_pi, latent_vf = policy.mlp_extractor(features)
-            action_loss = ((policy.action_net(latent_pi) - act_t[batch]) ** 2).mean()
-            value_loss = ((policy.value_net(latent_vf).squeeze(-1) - ret_t[batch]) ** 2).mean()
+            action_error, value_error = errors(torch.as_tensor(order[start : start + batch_size]))
             optimizer.zero_grad()
-            (action_loss + value_loss).backward()
+            (action_error + value_error).backward()
             optimizer.step()
     policy.set_training_mode(False)
     with torch.no_grad():
         policy.log_std.fill_(float(log_std))
-        features = policy.extract_features(obs_t)
-        latent_pi, latent_vf = policy.mlp_extractor(features)
-        action_error = float(((policy.action_net(latent_pi) - act_t) ** 2).mean())
-        value_error = float(((policy.value_net(latent_vf).squeeze(-1) - ret_t) ** 2).mean())
-    return {"actions": action_error, "values": value_error}
+        action_error, value_error = errors(slice(None))
+    return {"actions": float(action_error), "values": float(value_error)}
