@@ -37,6 +37,7 @@ changes).  Models go to ``--out`` (git-ignored).  Writes ``benchmarks/results/ad
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import sys
@@ -65,7 +66,8 @@ REACH_AVOID = {"distance_weight": 0.0, "zone_penalty": 0.0}
 EVADER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4, "ent_coef": 0.0}
 #: gSDE: exploration noise that varies smoothly with the state, so that waypoints do not jump from step to step (each
 #: jump of a target costs the safe inner loop an RMPC solve: with independent noise per step training is 6x slower)
-PURSUER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4, "use_sde": True, "policy_kwargs": {"log_std_init": -1.0}}
+PURSUER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4, "use_sde": True,
+               "policy_kwargs": {"log_std_init": -1.0}}  # fmt: skip
 EVADER_WORLDS, PURSUER_WORLDS = 16, 8
 CHUNK = 25  # seeds per evaluation job (and worlds stepped together in it)
 DEMONSTRATION_SEED = 30_000  # the teachers' demonstrations for the clones
@@ -176,7 +178,7 @@ def escape_rate(episodes: list[dict]) -> float:
 # ---------------------------------------------------------------------------------------------- the learned sides
 def _ppo(base: dict[str, Any], rollout: int, slots: int) -> dict[str, Any]:
     """``base`` with ``rollout`` steps per slot and minibatches no larger than a rollout."""
-    return {**base, "n_steps": rollout, "batch_size": min(base["batch_size"], rollout * slots)}
+    return {"n_steps": rollout, **base, "batch_size": min(base["batch_size"], rollout * slots)}
 
 
 def train_evader(out: Path, z: dict[str, Any], probe_seeds: list[int]) -> dict[str, Any]:
@@ -200,7 +202,8 @@ def train_evader(out: Path, z: dict[str, Any], probe_seeds: list[int]) -> dict[s
         fit = imitate(model, demos, SCENARIO, z["shaping"], z["step_cost"], epochs=CLONE_EPOCHS, log_std=CLONE_LOG_STD)
         fit["demo_escape_rate"] = sum(e.outcome == "escaped" for e in demos) / len(demos)
     model.save(folder / "clone.zip")
-    stages = ([Stage("greedy", int(z["greedy_steps"]))] if z["greedy_steps"] else []) + [Stage("reference", int(z["evader_steps"]))]
+    stages = [Stage("greedy", int(z["greedy_steps"]))] if z["greedy_steps"] else []
+    stages.append(Stage("reference", int(z["evader_steps"])))
     result = learn_stages(
         "evader", stages, folder, SCENARIO, "reference", probe_seeds, int(z["probe_every"]), n_envs=EVADER_WORLDS,
         seed=0, overrides=overrides, shaping=z["shaping"], step_cost=z["step_cost"], start_from=folder / "clone.zip",
@@ -222,7 +225,7 @@ def train_pursuers(out: Path, evader: str, z: dict[str, Any], probe_seeds: list[
     folder = out / "pursuers"
     folder.mkdir(parents=True, exist_ok=True)
     max_steps = int(z["max_steps"])
-    venv = SharedPursuersVecEnv(SCENARIO, n_envs=PURSUER_WORLDS, evader="hide_dash", action_mode="waypoint", max_steps=max_steps)
+    venv = SharedPursuersVecEnv(SCENARIO, PURSUER_WORLDS, "hide_dash", action_mode="waypoint", max_steps=max_steps)
     model = PPO("MlpPolicy", venv, seed=100, device="cpu", **_ppo(PURSUER_PPO, max(2, int(z["rollout"]) // 2), venv.num_envs))
     untrained = folder / "untrained_policy.zip"
     model.save(untrained)
@@ -260,14 +263,12 @@ def _features(e: Any, scenario: Any, zones: Any) -> dict[str, Any]:
 
 def edge_label(point: list[float], scenario: Any) -> str:
     """The zone edge nearest to ``point``, named by the side it faces and its line: ``east x=0.90``."""
-    from shapely.geometry import Point
+    from shapely.geometry import LineString, Point
 
     best, label = math.inf, "?"
     for poly in scenario.polygons:
         ring = np.asarray(poly.exterior.coords)
-        for a, b in zip(ring[:-1], ring[1:], strict=True):
-            from shapely.geometry import LineString
-
+        for a, b in itertools.pairwise(ring):
             d = LineString([a, b]).distance(Point(point))
             if d < best:
                 mid, direction = (a + b) / 2, b - a
@@ -429,12 +430,17 @@ def run(
 
 
 def _run(z: dict, cache: Path | None, out: Path, scripted: tuple, variants: tuple, results_dir: Path | None) -> dict:
+    import torch
+
+    torch.set_num_threads(1)  # as pursuit-train; a network's initial weights also depend on the thread count
     started = time.perf_counter()
     max_steps, workers = int(z["max_steps"]), int(z["workers"])
     test = list(range(TEST_SEED, TEST_SEED + int(z["episodes"])))
     validation = list(range(VALIDATION_SEED, VALIDATION_SEED + int(z["probe_episodes"])))
     commits: set[str] = set()
-    print(f"`{SCENARIO}`, episodes of {max_steps} steps ({max_steps * 0.1:.0f} s), uncertainty `episode`; test seeds "
+    scenario = pursuit_env.load_scenario(SCENARIO)
+    print(f"`{SCENARIO}`, episodes of {max_steps} steps ({max_steps * scenario.dt:.0f} s), uncertainty "
+          f"`{scenario.uncertainty}`; test seeds "
           f"{test[0]}-{test[-1]}, validation seeds {validation[0]}-{validation[-1]}, demonstration seeds "
           f"{DEMONSTRATION_SEED} on.\n")  # fmt: skip
 
@@ -446,7 +452,8 @@ def _run(z: dict, cache: Path | None, out: Path, scripted: tuple, variants: tupl
     fit = evader_run["imitation"]
     print("## The learned evader\n")
     greedy = f"{z['greedy_steps']:,} steps against `greedy`, then " if z["greedy_steps"] else ""
-    print(f"PPO ({_describe(EVADER_PPO, z['rollout'])}; MlpPolicy 64x64) on a {EVADER_WORLDS}-world `EvaderVecEnv`. "
+    ppo = _describe(_ppo(EVADER_PPO, int(z["rollout"]), EVADER_WORLDS))
+    print(f"PPO ({ppo}; MlpPolicy 64x64) on a {EVADER_WORLDS}-world `EvaderVecEnv`. "
           + (f"Warm start (the first row): the policy cloned from `{TEACHER}` on {z['demo_episodes']} demonstration "
              f"episodes against `reference` (executed actions perturbed by N(0, {DART_NOISE}²), recorded ones "
              f"`{TEACHER}`'s own; its escape rate there {fit['demo_escape_rate']:.2f}; action MSE {fit['actions']:.4f}), "
@@ -491,7 +498,8 @@ def _run(z: dict, cache: Path | None, out: Path, scripted: tuple, variants: tupl
     }
     print("\n## The learned pursuers\n")
     errors = pursuer_run["imitation"]
-    print(f"PPO ({_describe(PURSUER_PPO, max(2, int(z['rollout']) // 2))}), one network for every pursuer (an SB3 "
+    ppo = _describe(_ppo(PURSUER_PPO, max(2, int(z["rollout"]) // 2), PURSUER_WORLDS * scenario.n_pursuers))
+    print(f"PPO ({ppo}), one network for every pursuer (an SB3 "
           f"slot per pursuer of {PURSUER_WORLDS} worlds), waypoint actions flown by the reference's safe inner loop. "
           + (f"Warm start (the first row): the waypoints cloned from `reference`'s targets (the evader while seen, "
              f"the coverage points while it hides) on {z['pursuer_demo_episodes']} demonstration episodes against "
@@ -518,24 +526,26 @@ def _run(z: dict, cache: Path | None, out: Path, scripted: tuple, variants: tupl
           f"{'fewer' if better else 'NOT fewer'} escapes than `greedy` and the untrained policy; pursuer-steps in "
           f"zones of the three waypoint-mode teams against every evader: {zone}.")  # fmt: skip
 
-    print(f"\nEpisodes ran at commits {', '.join(sorted(commits))}" + (f" (cached chunks read from `{cache}`)" if cache else "")
-          + f"; the whole run took {(time.perf_counter() - started) / 60:.0f} min.")  # fmt: skip
+    print(f"\nEpisodes ran at commits {', '.join(sorted(commits))}" + (f" (cached chunks read from `{cache}`)" if cache
+          else "") + f"; the whole run took {(time.perf_counter() - started) / 60:.0f} min.")  # fmt: skip
     if results_dir is not None:
         results_dir.mkdir(parents=True, exist_ok=True)
-        plot_curve(evader_run["probes"], {f"{best_scripted} vs reference": escape_rate(baseline[("reference", best_scripted)])},
-                   evader_stages, results_dir / "adversary_evader_curve.png", "escape rate vs reference (validation seeds)")
-        plot_curve(pursuer_run["probes"], {f"hide_dash vs {t}": escape_rate(lines[(t, "hide_dash")]) for t in ("greedy", "reference")},
-                   ["hide_dash", LEARNED_EVADER], results_dir / "adversary_pursuer_curve.png", "escape rate of hide_dash (validation seeds)")
-        plot_escapes(results[("reference", learned)], results[("reference", "hide_dash")], results_dir / "adversary_escapes.png",
-                     "learned evader vs reference")  # fmt: skip
+        scripted_line = {f"{best_scripted} vs reference": escape_rate(baseline[("reference", best_scripted)])}
+        plot_curve(evader_run["probes"], scripted_line, evader_stages, results_dir / "adversary_evader_curve.png",
+                   "escape rate vs reference (validation seeds)")  # fmt: skip
+        team_lines = {f"hide_dash vs {t}": escape_rate(lines[(t, "hide_dash")]) for t in ("greedy", "reference")}
+        plot_curve(pursuer_run["probes"], team_lines, ["hide_dash", LEARNED_EVADER],
+                   results_dir / "adversary_pursuer_curve.png", "escape rate of hide_dash (validation seeds)")  # fmt: skip
+        plot_escapes(results[("reference", learned)], results[("reference", "hide_dash")],
+                     results_dir / "adversary_escapes.png", "learned evader vs reference")  # fmt: skip
         print("\n![learned evader: learning curve](adversary_evader_curve.png)\n")
         print("![where the learned evader escapes](adversary_escapes.png)\n")
         print("![learned pursuers: learning curve](adversary_pursuer_curve.png)")
     return {"evader": mine, "best_scripted": (best_scripted, theirs), "hide_dash": hd, "zone_steps": zone}
 
 
-def _describe(ppo: dict[str, Any], rollout: int) -> str:
-    return ", ".join(f"{k}={v}" for k, v in {"n_steps": rollout, **ppo}.items())
+def _describe(ppo: dict[str, Any]) -> str:
+    return ", ".join(f"{k}={v}" for k, v in ppo.items())
 
 
 def _curve_table(probes: list[Any], stages: list[str]) -> None:

@@ -91,7 +91,8 @@ def _check_adversary(text, figures):
     assert header in text and re.search(rf"^\| learned evader( \| {rate}; \d+){{5}} \|$", text, flags=re.MULTILINE)
     assert re.search(r"escapes than `greedy` and the untrained policy; pursuer-steps in zones .*: 0\.", text)
     linked = re.findall(r"!\[[^]]*\]\((adversary_\w+\.png)\)", text)
-    assert sorted(linked) == sorted(figures) == ["adversary_escapes.png", "adversary_evader_curve.png", "adversary_pursuer_curve.png"]
+    names = ["adversary_escapes.png", "adversary_evader_curve.png", "adversary_pursuer_curve.png"]
+    assert sorted(linked) == sorted(figures) == names
 
 
 #: further checks of a script's smoke output, by script: ``check(text of the results file, figure names written)``

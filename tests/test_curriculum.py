@@ -1,6 +1,7 @@
 """Curriculum training on tiny budgets: stages, probes (the learning curve), the best model of each stage, goal
 shaping's arithmetic, determinism, and bad arguments."""
 
+import itertools
 import json
 
 import numpy as np
@@ -28,7 +29,7 @@ def test_stages_probe_save_and_pick_each_stages_best(tmp_path):
     probes = result["probes"]
     assert probes[0].timesteps == 0 and probes[0].stage == -1  # the untrained model
     assert [p.stage for p in probes[1:]] == sorted(p.stage for p in probes[1:]) and {0, 1} <= {p.stage for p in probes}
-    assert all(b.timesteps > a.timesteps for a, b in zip(probes, probes[1:], strict=False))
+    assert all(b.timesteps > a.timesteps for a, b in itertools.pairwise(probes))
     assert probes[-1].timesteps == 256 and len(lines) == len(probes)
     for k, best in enumerate(result["best"]):
         in_stage = [p for p in probes if p.stage == k]

@@ -33,7 +33,7 @@ def test_demonstrations_hold_what_the_scripted_evader_saw_and_did(demos):
     first = demos[0].evader_observations[0]
     env = pursuit_env.parallel_env("paper_escape", max_steps=60)
     observations, _ = env.reset(seed=demos[0].seed)
-    assert observations["evader"].tobytes() == first.tobytes() and first[goals].min() > 0
+    assert observations[pursuit_env.EVADER].tobytes() == first.tobytes() and first[goals].min() > 0
 
 
 def test_returns_are_the_discounted_shaped_outcome():
@@ -87,10 +87,14 @@ def test_pursuers_learn_the_teachers_targets_as_waypoints():
     venv = SharedPursuersVecEnv("paper_escape", n_envs=1, evader="hide_dash", action_mode="waypoint", max_steps=25)
     model = PPO("MlpPolicy", venv, n_steps=8, batch_size=24, gamma=0.9, seed=0, device="cpu", use_sde=True)
     observations, actions, values = teach_pursuers(model, "reference", "hide_dash", "paper_escape", [3], max_steps=25)
-    assert observations.shape == (75, venv.observation_space.shape[0]) and actions.shape == (75, 2) == (len(values), 2)
+    rows = 3 * run_episodes("reference", "hide_dash", "paper_escape", [3], max_steps=25)[0].steps  # the same episode
+    assert observations.shape == (rows, venv.observation_space.shape[0]) and actions.shape == (rows, 2)
+    assert len(values) == rows
     assert np.abs(actions).max() <= 1.0
-    targets = WaypointActions(pursuit_env.TeamSpec.from_scenario("paper_escape")).targets(actions[:3])
-    evader = observations[0, 18:20] + observations[0, :2]  # seen at the start: every pursuer's target is the evader
+    spec = pursuit_env.TeamSpec.from_scenario("paper_escape")
+    targets = WaypointActions(spec).targets(actions[:3])
+    first = spec.layout.split(observations[0])
+    evader = first["evader_relative"] + first["own_state"][:2]  # seen at the start: every pursuer's target is the evader
     np.testing.assert_allclose(targets, np.tile(evader, (3, 1)), atol=1e-5)
     np.testing.assert_array_equal(values[0::3], values[2::3])  # one return per step, shared by the team
     before = fit(model, observations, actions, values, epochs=1, log_std=-0.5)

@@ -148,72 +148,97 @@ def run_episodes(
     record = integer("record", record, low=0)
     action_noise = number("action_noise", action_noise, low=0.0)
     s = load_scenario(scenario, **overrides)
-    team = TeamSpec.from_scenario(s)
     W = min(n_worlds, len(seeds))
-    model = evader if hasattr(evader, "predict") else None
-    if model is None:
-        check_spec("evader", evader)
-        model = load_model(evader) if _is_model_path(evader) else None
-    if model is not None and action_noise:
-        raise ValueError("action_noise is for scripted evaders; a model's actions are its own")
-    policies = None if model is not None else [make_evader(evader) for _ in range(W)]
-    sim = Simulation(s, n_worlds=W, evader_policies=policies)
+    model = _evader_model(evader, action_noise)
+    sim = Simulation(s, n_worlds=W, evader_policies=None if model is not None else [make_evader(evader) for _ in range(W)])
     spec, action_mode = pursuers if isinstance(pursuers, tuple) else (pursuers, "direct")
-    controller = BatchedPursuers(spec, team, W, action_mode)
-    goals = GoalMap(s.evader_goals, s.arena_diagonal)
-
-    episode_of = np.arange(W)  # which seed's episode each world plays; -1: none left
-    zone_steps, hidden_steps = np.zeros(W, np.int64), np.zeros(W, np.int64)
-    trails: dict[int, list[np.ndarray]] = {}  # world -> positions so far of its episode, while that one is recorded
-    seen: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}  # world -> (observation, action) so far, likewise
-    results: list[Episode | None] = [None] * len(seeds)
+    controller = BatchedPursuers(spec, TeamSpec.from_scenario(s), W, action_mode)
+    queue = _Queue(seeds, record, W, GoalMap(s.evader_goals, s.arena_diagonal))
     sim.reset(seeds=seeds[:W])
     controller.reset()
-    next_episode = W
-    noise = [np.random.default_rng([seeds[w], 1]) for w in range(W)]  # one stream per episode, from its seed
-
-    def note(worlds: Any) -> None:
-        for w in worlds:
-            if w in trails:
-                trails[w].append(np.concatenate([sim.pursuer_state[w, :, :2], sim.evader_position[w][None]]))
-
-    trails.update({w: [] for w in range(min(W, record))})
-    seen.update({w: [] for w in trails})
-    note(range(W))
-    while (episode_of >= 0).any():
+    queue.begin(sim, range(W))
+    while (queue.episode_of >= 0).any():
         pursuer_obs, evader_obs = sim.observe()
         actions = controller.act(pursuer_obs)
         if model is None:
             moves = sim.scripted_evader_actions()  # what sim.step(actions) would ask the scripted evaders
         else:
             moves = np.asarray(model.predict(evader_obs, deterministic=True)[0], dtype=float)
-        for w in trails:
-            seen[w].append((evader_obs[w].copy(), np.asarray(moves[w], dtype=float)))
+        queue.saw(evader_obs, moves)
         if action_noise:
-            moves = moves + np.stack([rng.normal(0.0, action_noise, 2) for rng in noise])
-        outcome = sim.step(actions, moves)
-        zone_steps += outcome.inside.sum(axis=1)
-        hidden_steps += sim.zones.inside(sim.evader_position)
-        note(list(trails))
-        done = np.flatnonzero((outcome.terminated | outcome.truncated) & (episode_of >= 0))
-        for w in done.tolist():
-            k = int(episode_of[w])
-            trail, pairs = trails.pop(w, None), seen.pop(w, None)
-            results[k] = _episode(seeds[k], sim, outcome, goals, w, int(zone_steps[w]), int(hidden_steps[w]), trail, pairs)
-            episode_of[w] = next_episode if next_episode < len(seeds) else -1
-            next_episode += 1
-        restart = [w for w in done.tolist() if episode_of[w] >= 0]
+            moves = moves + np.stack([rng.normal(0.0, action_noise, 2) for rng in queue.noise])
+        restart = queue.after(sim, sim.step(actions, moves))
         if restart:
-            sim.reset(worlds=restart, seeds=[seeds[episode_of[w]] for w in restart])
+            sim.reset(worlds=restart, seeds=[seeds[queue.episode_of[w]] for w in restart])
             controller.reset(restart)
-            for w in restart:
-                noise[w] = np.random.default_rng([seeds[episode_of[w]], 1])
-            zone_steps[restart] = 0
-            hidden_steps[restart] = 0
-            trails.update({w: [] for w in restart if episode_of[w] < record})
-            seen.update({w: [] for w in restart if w in trails})
-            note(restart)
-    return results  # type: ignore[return-value]
+            queue.begin(sim, restart)
+    return queue.results  # type: ignore[return-value]
+
+
+def _evader_model(evader: Any, action_noise: float) -> Any:
+    """The SB3 model that ``evader`` is or names, or None for a scripted evader (checked)."""
+    model = evader if hasattr(evader, "predict") else None
+    if model is None:
+        check_spec("evader", evader)
+        model = load_model(evader) if _is_model_path(evader) else None
+    if model is not None and action_noise:
+        raise ValueError("action_noise is for scripted evaders; a model's actions are its own")
+    return model
+
+
+class _Queue:
+    """The seeds that the ``n_worlds`` worlds of one ``run_episodes`` work through, and what each world's current
+    episode has counted and recorded so far (read from the simulation its methods are given).  ``episode_of[w]``: the
+    index in ``seeds`` of the episode world ``w`` plays (-1: none left)."""
+
+    def __init__(self, seeds: list[int], record: int, n_worlds: int, goals: GoalMap) -> None:
+        W = n_worlds
+        self.seeds, self.record, self.goals = seeds, record, goals
+        self.episode_of = np.arange(W)
+        self.next_episode = W
+        self.zone_steps, self.hidden_steps = np.zeros(W, np.int64), np.zeros(W, np.int64)
+        self.trails: dict[int, list[np.ndarray]] = {}  # world -> positions so far, while its episode is recorded
+        self.seen: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}  # world -> (observation, action) so far
+        self.noise: list[Any] = [None] * W  # each world's noise generator, set by begin
+        self.results: list[Episode | None] = [None] * len(seeds)
+
+    def begin(self, sim: Simulation, worlds: Iterable[int]) -> None:
+        """Count and record afresh in ``worlds``, just reset to the episodes ``episode_of`` names."""
+        worlds = list(worlds)
+        for w in worlds:
+            k = int(self.episode_of[w])
+            self.noise[w] = np.random.default_rng([self.seeds[k], 1])  # one stream per episode, from its seed
+            self.zone_steps[w] = self.hidden_steps[w] = 0
+            if k < self.record:
+                self.trails[w], self.seen[w] = [], []
+        self._note(sim, worlds)
+
+    def saw(self, evader_observations: np.ndarray, moves: np.ndarray) -> None:
+        """Record what the evaders of the recorded episodes saw and did (before any action noise)."""
+        for w in self.trails:
+            self.seen[w].append((evader_observations[w].copy(), np.asarray(moves[w], dtype=float)))
+
+    def after(self, sim: Simulation, outcome: Any) -> list[int]:
+        """Count a step, close the episodes it ended and hand their worlds the next seeds; returns the worlds to
+        reset (those with an episode left)."""
+        self.zone_steps += outcome.inside.sum(axis=1)
+        self.hidden_steps += sim.zones.inside(sim.evader_position)
+        self._note(sim, list(self.trails))
+        done = np.flatnonzero((outcome.terminated | outcome.truncated) & (self.episode_of >= 0)).tolist()
+        for w in done:
+            k = int(self.episode_of[w])
+            trail, pairs = self.trails.pop(w, None), self.seen.pop(w, None)
+            zones, hidden = int(self.zone_steps[w]), int(self.hidden_steps[w])
+            self.results[k] = _episode(self.seeds[k], sim, outcome, self.goals, w, zones, hidden, trail, pairs)
+            self.episode_of[w] = self.next_episode if self.next_episode < len(self.seeds) else -1
+            self.next_episode += 1
+        return [w for w in done if self.episode_of[w] >= 0]
+
+    def _note(self, sim: Simulation, worlds: Iterable[int]) -> None:
+        for w in worlds:
+            if w in self.trails:
+                positions = sim.pursuer_state[w, :, :2], sim.evader_position[w][None]
+                self.trails[w].append(np.concatenate(positions))
 
 
 def _episode(

@@ -116,10 +116,10 @@ class _Probes(BaseCallback):
         super().__init__()
         self.every, self.measure, self.out, self.stage, self.probes, self.clock = every, measure, out, stage, probes, clock
         self.log = log
-        self.next_at = (self.probes[-1].timesteps if self.probes else 0) + every
+        self.next_at = every  # from the model's step count when training starts
 
     def _on_training_start(self) -> None:
-        self.clock.append(time.perf_counter())  # training time runs from here, probes excluded
+        self.next_at = self.model.num_timesteps + self.every  # a model loaded to go on has trained before
 
     def _on_step(self) -> bool:
         if self.num_timesteps >= self.next_at:
@@ -128,15 +128,18 @@ class _Probes(BaseCallback):
         return True
 
     def probe(self) -> None:
+        """Save and measure the model as it is now (also before training, when the callback's own step count is
+        not yet the model's)."""
         trained = self.clock[0] + time.perf_counter() - self.clock[1]
-        path = self.out / "probes" / f"model_{self.num_timesteps}.zip"
+        steps = self.model.num_timesteps
+        path = self.out / "probes" / f"model_{steps}.zip"
         self.model.save(path)
         summary = self.measure(self.model)
-        probe = Probe(self.num_timesteps, self.stage, summary["escape_rate"], summary["capture_rate"], trained, str(path))
+        probe = Probe(steps, self.stage, summary["escape_rate"], summary["capture_rate"], trained, str(path))
         self.probes.append(probe)
         if self.log is not None:
             self.log(
-                f"{self.num_timesteps} steps (stage {self.stage}), {trained:.0f} s: escape rate "
+                f"{steps} steps (stage {self.stage}), {trained:.0f} s: escape rate "
                 f"{probe.escape_rate:.3f}, capture rate {probe.capture_rate:.3f}"
             )
         self.clock[:] = [trained, time.perf_counter()]
@@ -184,15 +187,7 @@ def learn_stages(
     """
     import torch
 
-    choice("side", side, SIDES)
-    if not stages:
-        raise ValueError("stages must hold at least one Stage")
-    for k, stage in enumerate(stages):
-        integer(f"stages[{k}].timesteps", stage.timesteps, low=1)
-        check_spec("pursuers" if side == "evader" else "evader", stage.opponent)
-    check_spec("pursuers" if side == "evader" else "evader", probe_opponent)
-    integer("every", every, low=1)
-    pursuer_action_size(action_mode)
+    _check(side, stages, probe_opponent, every, action_mode)
     torch.set_num_threads(1)  # as pursuit-train: the simulation, not the small network, is the work
     out = Path(out)
     (out / "probes").mkdir(parents=True, exist_ok=True)
@@ -201,11 +196,8 @@ def learn_stages(
     probe_overrides = {k: v for k, v in overrides.items() if k == "max_steps"}
 
     def measure(model: Any) -> dict[str, Any]:
-        if side == "evader":
-            episodes = run_episodes(probe_opponent, model, scenario, probe_seeds, len(probe_seeds), **probe_overrides)
-        else:
-            episodes = run_episodes((model, action_mode), probe_opponent, scenario, probe_seeds, len(probe_seeds), **probe_overrides)
-        return summarize(episodes)
+        pair = (probe_opponent, model) if side == "evader" else ((model, action_mode), probe_opponent)
+        return summarize(run_episodes(*pair, scenario, probe_seeds, len(probe_seeds), **probe_overrides))
 
     probes: list[Probe] = []
     clock = [0.0, 0.0]
@@ -235,20 +227,37 @@ def learn_stages(
     _save(model, out / "model.zip", sidecar)
     for probe in probes:
         Path(probe.path).with_suffix(".json").write_text(sidecar)
-    sign = 1 if side == "evader" else -1
-    best = []
-    for k in range(len(stages)):
-        chosen = max((p for p in probes if p.stage == k), key=lambda p: (sign * p.escape_rate, p.timesteps))  # ties: later
-        shutil.copyfile(chosen.path, out / f"best_{k}.zip")
-        (out / f"best_{k}.json").write_text(sidecar)
-        best.append(dataclasses.replace(chosen, path=str(out / f"best_{k}.zip")))
     return {
         "untrained": str(out / "untrained.zip"),
         "model": str(out / "model.zip"),
-        "best": best,
+        "best": [_best(probes, k, side, out, sidecar) for k in range(len(stages))],
         "probes": probes,
         "seconds": clock[0] + time.perf_counter() - clock[1],
     }
+
+
+def _check(side: str, stages: Sequence[Stage], probe_opponent: str, every: int, action_mode: str) -> None:
+    """ValueError naming the first bad argument of ``learn_stages``."""
+    choice("side", side, SIDES)
+    if not stages:
+        raise ValueError("stages must hold at least one Stage")
+    opponents = "pursuers" if side == "evader" else "evader"
+    for k, stage in enumerate(stages):
+        integer(f"stages[{k}].timesteps", stage.timesteps, low=1)
+        check_spec(opponents, stage.opponent)
+    check_spec(opponents, probe_opponent)
+    integer("every", every, low=1)
+    pursuer_action_size(action_mode)
+
+
+def _best(probes: list[Probe], k: int, side: str, out: Path, sidecar: str) -> Probe:
+    """Stage ``k``'s best probe (the highest escape rate for the evader, the lowest for the pursuers; ties: the later
+    one), its model copied to ``out/best_K.zip``."""
+    sign = 1 if side == "evader" else -1
+    chosen = max((p for p in probes if p.stage == k), key=lambda p: (sign * p.escape_rate, p.timesteps))
+    shutil.copyfile(chosen.path, out / f"best_{k}.zip")
+    (out / f"best_{k}.json").write_text(sidecar)
+    return dataclasses.replace(chosen, path=str(out / f"best_{k}.zip"))
 
 
 def _venv(side: str, scenario: str, stage: Stage, n_envs: int, seed: int, overrides: dict, shape: tuple, mode: str):

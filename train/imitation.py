@@ -22,6 +22,7 @@ from pursuit_env.observations import evader_layout
 from pursuit_env.scenarios import load_scenario
 
 from .batch_eval import Episode, run_episodes
+from .waypoints import waypoint_actions
 
 
 def demonstrations(
@@ -99,7 +100,7 @@ def teach_pursuers(
     discounted team return (``model.gamma``) of each step.  Returns ``(observations, actions, returns)`` for ``fit``.
 
     The targets are the teacher's stage 1 (``diagnostics["targets"]``: the evader while seen, the coverage rule's
-    points while it hides), mapped to waypoint actions in [-1, 1]^2 (``train.waypoints``); its safe inner loop is
+    points while it hides), mapped to waypoint actions (``train.waypoints.waypoint_actions``); its safe inner loop is
     the same one that flies the learned waypoints."""
     import pursuit_env
     from baselines import make_pursuer_policy
@@ -109,8 +110,6 @@ def teach_pursuers(
     env = pursuit_env.parallel_env(scenario, evader_policy=make_evader(evader), **overrides)
     spec = env.unwrapped.team_spec
     controller = make_pursuer_policy(teacher, spec)
-    arena = np.asarray(spec.scenario.arena, dtype=float)
-    low, size = arena[:2], arena[2:] - arena[:2]
     observations, actions, returns_ = [], [], []
     for seed in seeds:
         obs, _ = env.reset(seed=int(seed))
@@ -119,9 +118,8 @@ def teach_pursuers(
         while env.agents:
             team = np.stack([obs[a] for a in spec.names])
             moves = controller(obs)
-            waypoint = np.clip((controller.diagnostics["targets"] - low) / size * 2.0 - 1.0, -1.0, 1.0)
             observations.append(team)
-            actions.append(waypoint)
+            actions.append(waypoint_actions(controller.diagnostics["targets"], spec.scenario.arena))
             obs, reward, _, _, _ = env.step(moves)
             rewards.append(float(reward[spec.names[0]]))
         running, episode = 0.0, []
@@ -158,7 +156,6 @@ def fit(
     integer("epochs", epochs, low=1)
     integer("batch_size", batch_size, low=1)
     number("learning_rate", learning_rate, low=0.0, low_open=True)
-    torch.set_num_threads(1)  # a small network: more threads only contend for the cores
     if not len(observations) or not len(observations) == len(actions) == len(returns_):
         raise ValueError(
             f"observations, actions and returns_ must have one row per sample, got {len(observations)}, {len(actions)}, "
@@ -177,16 +174,21 @@ def fit(
         action_error = ((policy.action_net(latent_pi) - act_t[batch]) ** 2).mean()
         return action_error, ((policy.value_net(latent_vf).squeeze(-1) - ret_t[batch]) ** 2).mean()
 
-    policy.set_training_mode(True)
-    for _ in range(epochs):
-        order = rng.permutation(len(obs_t))
-        for start in range(0, len(order), batch_size):
-            action_error, value_error = errors(torch.as_tensor(order[start : start + batch_size]))
-            optimizer.zero_grad()
-            (action_error + value_error).backward()
-            optimizer.step()
-    policy.set_training_mode(False)
-    with torch.no_grad():
-        policy.log_std.fill_(float(log_std))
-        action_error, value_error = errors(slice(None))
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # a small network: more threads only contend for the cores (and change the bits)
+    try:
+        policy.set_training_mode(True)
+        for _ in range(epochs):
+            order = rng.permutation(len(obs_t))
+            for start in range(0, len(order), batch_size):
+                action_error, value_error = errors(torch.as_tensor(order[start : start + batch_size]))
+                optimizer.zero_grad()
+                (action_error + value_error).backward()
+                optimizer.step()
+        policy.set_training_mode(False)
+        with torch.no_grad():
+            policy.log_std.fill_(float(log_std))
+            action_error, value_error = errors(slice(None))
+    finally:
+        torch.set_num_threads(threads)  # the caller's setting, which the initialisation of its next model depends on
     return {"actions": float(action_error), "values": float(value_error)}

@@ -73,6 +73,14 @@ class WaypointActions:
         return inputs_to_action(self.tracker.track_worlds(states, self.targets(waypoints)), self.spec.scenario)
 
 
+def waypoint_actions(targets: np.ndarray, arena: Any) -> np.ndarray:
+    """The waypoint actions (n, 2) that pick the points ``targets`` (n, 2) of ``arena`` (``[xmin, ymin, xmax, ymax]``):
+    the inverse of ``WaypointActions.targets``, clipped to [-1, 1] (a point outside the arena: its nearest one)."""
+    arena = np.asarray(arena, dtype=float)
+    low, size = arena[:2], arena[2:] - arena[:2]
+    return np.clip((np.asarray(targets, dtype=float) - low) / size * 2.0 - 1.0, -1.0, 1.0)
+
+
 def pursuer_action_size(action_mode: str) -> int:
     """Entries per pursuer of an action in ``action_mode``."""
     if action_mode not in ACTION_MODES:
