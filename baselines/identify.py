@@ -269,6 +269,13 @@ def identify(
     """Record, fit, cover and size the margin (module docstring) for the plant of ``scenarios`` (all alike in their
     plant and box fields)."""
     factor = number("safety_factor", safety_factor, low=1.0)
+    # every size checked before the recording, which takes minutes, rather than where each is used
+    integer("episodes", episodes, low=1)
+    integer("max_steps", max_steps, low=1)
+    number("excitation", excitation, low=0.0, high=1.0)
+    number("level", level, low=0.0, high=1.0, low_open=True)
+    number("max_relative", max_relative, low=0.0, high=1.0, high_open=True)
+    integer("rounds", rounds, low=0)
     plants = {tuple(getattr(s, f) for f in (*PLANT_FIELDS, "uncertainty_delta", "dt", "g", "hover_thrust")) for s in scenarios}
     if len(plants) != 1:
         raise ValueError("scenarios must share the plant, the box, dt, g and hover_thrust: one plant is identified")
