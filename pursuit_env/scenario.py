@@ -87,7 +87,7 @@ class Scenario:
     uncertainty               "episode"             how the true model is drawn from eq. (8):     ours; time_varying is the
                                                     nominal, episode (once per reset),            paper's LTV view (Sec. IV)
                                                     time_varying (every step), worst (a random
-                                                    vertex per reset)
+                                                    vertex per reset); linear plant only
     uncertainty_a             0.05                  relative bound on A's T_s entries (eq. (8))   ours: eq. (8) gives the form,
                                                                                                   not the size
     uncertainty_b             0.10                  relative bound on B's non-zero entries        ours, as uncertainty_a
@@ -290,6 +290,11 @@ class Scenario:
             raise ValueError(
                 f"drag * dt must be <= 1 on the nonlinear plant (a step would reverse the velocity relative to the "
                 f"air), got drag {self.drag} and dt {self.dt}"
+            )
+        if self.dynamics == "nonlinear" and self.uncertainty != "episode":
+            raise ValueError(
+                f"uncertainty draws the linear plant's true model from eq. (8); the nonlinear plant has none to draw: "
+                f"leave it at 'episode' with dynamics='nonlinear', got {self.uncertainty!r}"
             )
         if self.dynamics == "linear" and (self.wind_gust > 0 or any(self.wind_mean)):
             raise ValueError("wind_mean and wind_gust act on the nonlinear plant only: set dynamics='nonlinear'")

@@ -205,6 +205,7 @@ def test_a_pursuer_at_full_tilt_in_a_tailwind_passes_the_linear_figure_and_is_ne
         ({"dynamics": "nonlinear", "wind_gust_time": 0.0}, "wind_gust_time must be > 0"),
         ({"dynamics": "nonlinear", "wind_mean": (1.0, 0.0)}, "wind_mean must be"),
         ({"dynamics": "nonlinear", "wind_mean": (1.0, float("nan"), 0.0)}, "wind_mean\\[1\\] must be finite"),
+        ({"dynamics": "nonlinear", "uncertainty": "worst"}, "the nonlinear plant has none to draw"),
         ({"wind_mean": (1.0, 0.0, 0.0)}, "nonlinear plant only"),
         ({"wind_gust": 0.5}, "nonlinear plant only"),
         ({"uncertainty_delta": np.zeros((6, 6))}, "uncertainty_delta must have shape \\(6, 9\\)"),
