@@ -286,16 +286,8 @@ class Scenario:
         if len(wind) != 3:
             raise ValueError(f"wind_mean must be [x, y, z] (m/s), got {self.wind_mean!r}")
         set_(self, "wind_mean", tuple(_float(f"wind_mean[{i}]", w) for i, w in enumerate(wind)))
-        if self.dynamics == "nonlinear" and self.drag * self.dt > 1.0:
-            raise ValueError(
-                f"drag * dt must be <= 1 on the nonlinear plant (a step would reverse the velocity relative to the "
-                f"air), got drag {self.drag} and dt {self.dt}"
-            )
-        if self.dynamics == "nonlinear" and self.uncertainty != "episode":
-            raise ValueError(
-                f"uncertainty draws the linear plant's true model from eq. (8); the nonlinear plant has none to draw: "
-                f"leave it at 'episode' with dynamics='nonlinear', got {self.uncertainty!r}"
-            )
+        if self.dynamics == "nonlinear":
+            self._check_nonlinear()
         if self.dynamics == "linear" and (self.wind_gust > 0 or any(self.wind_mean)):
             raise ValueError("wind_mean and wind_gust act on the nonlinear plant only: set dynamics='nonlinear'")
         if self.uncertainty_delta is not None:
@@ -307,6 +299,20 @@ class Scenario:
             if (self.uncertainty_a, self.uncertainty_b) != (defaults["uncertainty_a"], defaults["uncertainty_b"]):
                 raise ValueError("uncertainty_delta replaces uncertainty_a and uncertainty_b: leave those at their defaults")
             set_(self, "uncertainty_delta", tuple(tuple(float(v) for v in row) for row in delta))
+
+    def _check_nonlinear(self) -> None:
+        """What the nonlinear plant asks of the other fields: a drag that does not reverse a step's velocity, and no
+        model draw (there is no linear model to draw)."""
+        if self.drag * self.dt > 1.0:
+            raise ValueError(
+                f"drag * dt must be <= 1 on the nonlinear plant (a step would reverse the velocity relative to the "
+                f"air), got drag {self.drag} and dt {self.dt}"
+            )
+        if self.uncertainty != "episode":
+            raise ValueError(
+                f"uncertainty draws the linear plant's true model from eq. (8); the nonlinear plant has none to draw: "
+                f"leave it at 'episode' with dynamics='nonlinear', got {self.uncertainty!r}"
+            )
 
     def _check_limits_and_altitudes(self) -> None:
         if self.max_thrust_deviation >= self.hover_thrust:
