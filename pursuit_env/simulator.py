@@ -197,7 +197,7 @@ class Simulation:
         s = self.scenario
         if evader_actions is None:
             evader_actions = self.scripted_evader_actions()
-        if s.uncertainty == "time_varying" and self.plant is None:
+        if s.uncertainty == "time_varying":  # the linear plant only (Scenario refuses it with the nonlinear one)
             for w in range(self.n_worlds):
                 self.zeta[w] = self.uncertainty.sample_zeta(self.rngs[w], (self.n_pursuers,))
             self.A, self.B = self.uncertainty.matrices(self.zeta)
