@@ -137,6 +137,7 @@ class PursuitEvasionEnv(ParallelEnv):
         self._has_reset = False
         self._renderer = None
         self._window = None
+        self._window_closed = False  # the user closed the human window: the env steps on without drawing
         self._overlay: Callable[[Any], None] | None = None
         self._shapes: Callable[[], dict[str, Any]] | None = None
         self.trail: list[np.ndarray] = []
@@ -290,13 +291,20 @@ class PursuitEvasionEnv(ParallelEnv):
         return self._renderer.draw(self.ground_truth(), np.array(self.trail), np.array(self._evader_trail), self._overlay)
 
     def _show(self) -> None:
-        """Draw the live window and wait out the rest of ``dt`` since the last frame (real time)."""
+        """Draw the live window and wait out the rest of ``dt`` since the last frame (real time).  Closing the window
+        (its close button) stops the drawing for the rest of this env's life; the episode and a training loop go on,
+        unpaced, as with ``render_mode=None``."""
+        if self._window_closed:
+            return
         if self._window is None:
             from .window import Window
 
             self._window = Window(self.scenario, title=f"pursuit-env: {self.scenario.name}", status_lines=1)
             self._clock = self._window.pygame.time.Clock()
-        self._window.events()  # answer the system; closing the window is env.close()
+        if any(event.type == self._window.pygame.QUIT for event in self._window.events()):  # also answers the system
+            self._window.close()
+            self._window, self._window_closed = None, True
+            return
         truth = self.ground_truth()
         status = f"{self.scenario.name}   t = {truth['time']:.1f} s" + ("   evader hidden" if truth["evader_hidden"] else "")
         shapes = self._shapes() if self._shapes is not None else None

@@ -214,6 +214,22 @@ def test_human_mode_is_the_live_window_with_the_controllers_overlay():
     assert not pygame.display.get_init()
 
 
+def test_closing_the_human_window_stops_the_drawing_not_the_episode():
+    pygame = pytest.importorskip("pygame")
+    env = pursuit_env.parallel_env("paper", render_mode="human", evader_policy="hide", max_steps=20)
+    obs, _ = env.reset(seed=1)
+    actions = {agent: np.zeros(3, np.float32) for agent in env.agents}
+    env.step(actions)
+    assert pygame.display.get_init()
+    pygame.event.post(pygame.event.Event(pygame.QUIT))  # what the window's close button sends
+    env.step(actions)
+    assert not pygame.display.get_init()
+    for _ in range(3):
+        obs, *_ = env.step(actions)  # the episode goes on, the window stays closed
+        assert not pygame.display.get_init() and set(obs) == set(env.agents)
+    env.close()
+
+
 def test_the_package_imports_and_replays_headless_without_pygame(tmp_path):
     """Without pygame: the package imports, a headless replay runs, and human mode says what to install."""
     (tmp_path / "game.keys").write_text("d\nd\n\nw\n")

@@ -143,3 +143,11 @@ def test_resume_without_a_model_fails_clearly(tmp_path, capsys):
     with pytest.raises(SystemExit):
         cli.main(["evader", "--out", str(tmp_path / "empty"), "--resume", "--opponent", "greedy", "--no-progress"])
     assert "--resume: no model.zip" in capsys.readouterr().err
+
+
+def test_evaluation_table_shows_no_escape_rate_without_goals():
+    """An escape rate of 0 on a map without goals says nothing: the table reads n/a there, the rate with goals."""
+    row = {"capture_rate": 0.5, "escape_rate": 0.0, "mean_time_to_capture": 3.0, "zone_violations": 0, "fallbacks": 1}
+    without, with_goals = cli.format_evaluation({"a": {**row, "goals": 0}}), cli.format_evaluation({"a": {**row, "goals": 2}})
+    assert without.splitlines()[-1] == "| a | 0.50 | n/a | 3.0 | 0 | 1 |"
+    assert with_goals.splitlines()[-1] == "| a | 0.50 | 0.00 | 3.0 | 0 | 1 |"

@@ -224,14 +224,14 @@ def evaluate_run(
             if isinstance(evader, Path) and not evader.is_file():
                 continue
             report, _ = evaluate("reference", str(evader), scenario, uncertainty, seed, episodes, max_steps)
-            rows[label] = report["aggregate"]
+            rows[label] = {**report["aggregate"], "goals": report["config"]["goals"]}
     else:
         candidates = {"trained": out / "model.zip", "untrained": out / "untrained.zip", "reference": "reference"}
         for label, pursuers in candidates.items():
             if isinstance(pursuers, Path) and not pursuers.is_file():
                 continue
             report, _ = evaluate(str(pursuers), opponent, scenario, uncertainty, seed, episodes, max_steps)
-            rows[label] = report["aggregate"]
+            rows[label] = {**report["aggregate"], "goals": report["config"]["goals"]}
     return rows
 
 
@@ -353,13 +353,16 @@ def _seconds(value: float | None) -> str:
 
 
 def format_evaluation(evaluation: dict[str, Any]) -> str:
+    """The held-out evaluation as a markdown table; without goals the escape rate reads "n/a" (as ``pursuit-eval``'s
+    table: a rate of 0 there says nothing)."""
     lines = [
         "| policy | capture rate | escape rate | mean time to capture (s) | pursuer-steps in zones | fallbacks |",
         "|---|---|---|---|---|---|",
     ]
     for label, a in evaluation.items():
+        escapes = f"{a['escape_rate']:.2f}" if a["goals"] else "n/a"
         lines.append(
-            f"| {label} | {a['capture_rate']:.2f} | {a['escape_rate']:.2f} | {_seconds(a['mean_time_to_capture'])} | "
+            f"| {label} | {a['capture_rate']:.2f} | {escapes} | {_seconds(a['mean_time_to_capture'])} | "
             f"{a['zone_violations']} | {a['fallbacks']} |"
         )
     return "\n".join(lines)

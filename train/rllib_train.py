@@ -353,7 +353,7 @@ def evaluate_checkpoint(checkpoint: Path, run: dict[str, Any], episodes: int, se
         report, _ = evaluate(
             pursuers, evader, run["scenario"], overrides.get("uncertainty"), seed, episodes, overrides.get("max_steps")
         )
-        rows[label] = report["aggregate"]
+        rows[label] = {**report["aggregate"], "goals": report["config"]["goals"]}
     return rows
 
 
@@ -430,5 +430,6 @@ def run_cli(args: argparse.Namespace, overrides: dict[str, Any]) -> dict[str, An
     reached = report["iterations"][-1]["iteration"] if report["iterations"] else args.iterations
     print(f"iteration {reached}" + (f" ({rate:.0f} env steps/s)" if rate else "") + f"; checkpoint {report['checkpoint']}")
     for label, a in report.get("evaluation", {}).items():
-        print(f"{label}: capture rate {a['capture_rate']:.2f}, escape rate {a['escape_rate']:.2f}")
+        escapes = f"{a['escape_rate']:.2f}" if a["goals"] else "n/a (no goals)"
+        print(f"{label}: capture rate {a['capture_rate']:.2f}, escape rate {escapes}")
     return report
