@@ -25,8 +25,8 @@ def test_episodes_are_pursuit_evals_whatever_the_number_of_worlds(pursuers, evad
     for n_worlds in (1, 2):  # two worlds for three seeds: one world plays a second episode after a reset
         episodes = run_episodes(pursuers, evader, "paper_escape", seeds, n_worlds=n_worlds, max_steps=max_steps)
         assert [e.seed for e in episodes] == seeds
-        got = [(e.outcome, round(e.time, 6), e.zone_steps, e.hidden_steps) for e in episodes]
-        want = [(e["outcome"], round(e["time"], 6), e["zone_violations"], e["hidden_steps"]) for e in expected]
+        got = [(e.outcome, round(e.time, 6), e.zone_steps, e.hidden_steps, e.fallbacks) for e in episodes]
+        want = [(e["outcome"], round(e["time"], 6), e["zone_violations"], e["hidden_steps"], e["fallbacks"]) for e in expected]
         assert got == want
 
 
@@ -45,6 +45,7 @@ def test_escapes_name_their_goal_and_recorded_paths_end_there():
     assert summary["episodes"] == 6 and summary["captured"] + summary["escaped"] + summary["held"] == 6
     assert sum(summary["escapes_by_goal"].values()) == summary["escaped"]
     assert summary["escape_rate"] == summary["escaped"] / 6
+    assert summary["fallbacks"] == sum(e.fallbacks for e in episodes) == 0  # greedy has no solver to fall back from
 
 
 def test_a_loaded_evader_model_plays_as_its_saved_file(tmp_path):

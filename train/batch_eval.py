@@ -45,6 +45,7 @@ class Episode:
     goal: int | None  # index in ``evader_goals`` of the goal reached, None unless escaped
     zone_steps: int  # pursuer-steps that ended inside a zone
     hidden_steps: int  # steps that ended with the evader inside a zone
+    fallbacks: int = 0  # the pursuer policy's solver fallbacks in the episode, where it counts them
     evader_path: np.ndarray | None = None  # (steps + 1, 2) with ``record``
     pursuer_paths: np.ndarray | None = None  # (steps + 1, n, 2) with ``record``
     evader_observations: np.ndarray | None = None  # (steps, E) float32, what the evader saw before each step
@@ -167,7 +168,7 @@ def run_episodes(
         queue.saw(evader_obs, moves)
         if action_noise:
             moves = moves + np.stack([rng.normal(0.0, action_noise, 2) for rng in queue.noise])
-        restart = queue.after(sim, sim.step(actions, moves))
+        restart = queue.after(sim, sim.step(actions, moves), controller.fallbacks)
         if restart:
             sim.reset(worlds=restart, seeds=[seeds[queue.episode_of[w]] for w in restart])
             controller.reset(restart)
@@ -218,9 +219,9 @@ class _Queue:
         for w in self.trails:
             self.seen[w].append((evader_observations[w].copy(), np.asarray(moves[w], dtype=float)))
 
-    def after(self, sim: Simulation, outcome: Any) -> list[int]:
-        """Count a step, close the episodes it ended and hand their worlds the next seeds; returns the worlds to
-        reset (those with an episode left)."""
+    def after(self, sim: Simulation, outcome: Any, fallbacks: np.ndarray) -> list[int]:
+        """Count a step, close the episodes it ended (with each world's ``fallbacks`` so far) and hand their worlds
+        the next seeds; returns the worlds to reset (those with an episode left)."""
         self.zone_steps += outcome.inside.sum(axis=1)
         self.hidden_steps += sim.zones.inside(sim.evader_position)
         self._note(sim, list(self.trails))
@@ -230,6 +231,7 @@ class _Queue:
             trail, pairs = self.trails.pop(w, None), self.seen.pop(w, None)
             zones, hidden = int(self.zone_steps[w]), int(self.hidden_steps[w])
             self.results[k] = _episode(self.seeds[k], sim, outcome, self.goals, w, zones, hidden, trail, pairs)
+            self.results[k].fallbacks = int(fallbacks[w])
             self.episode_of[w] = self.next_episode if self.next_episode < len(self.seeds) else -1
             self.next_episode += 1
         return [w for w in done if self.episode_of[w] >= 0]
@@ -281,5 +283,6 @@ def summarize(episodes: list[Episode]) -> dict[str, Any]:
         "mean_time_to_escape": mean_time("escaped"),
         "mean_time_to_capture": mean_time("captured"),
         "zone_steps": int(sum(e.zone_steps for e in episodes)),
+        "fallbacks": int(sum(e.fallbacks for e in episodes)),
         "escapes_by_goal": dict(sorted(goals.items())),
     }
