@@ -175,6 +175,20 @@ def escape_rate(episodes: list[dict]) -> float:
     return sum(e["outcome"] == "escaped" for e in episodes) / len(episodes)
 
 
+def paired_difference(a: list[dict], b: list[dict], z: float = 1.96) -> tuple[int, int, float, float]:
+    """Two evaders' escapes on the same seeds: ``(only_a, only_b, difference, half_width)``, the episodes where only
+    ``a`` (only ``b``) escaped and the difference of the escape rates with the half-width of its 95 % interval (the
+    paired normal interval: the seeds' shared luck cancels)."""
+    if [e["seed"] for e in a] != [e["seed"] for e in b]:
+        raise ValueError("paired episodes must be on the same seeds, in the same order")
+    n = len(a)
+    only_a = sum(x["outcome"] == "escaped" and y["outcome"] != "escaped" for x, y in zip(a, b, strict=True))
+    only_b = sum(y["outcome"] == "escaped" and x["outcome"] != "escaped" for x, y in zip(a, b, strict=True))
+    difference = (only_a - only_b) / n
+    half = z * math.sqrt(max(only_a + only_b - n * difference**2, 0.0)) / n
+    return only_a, only_b, difference, half
+
+
 # ---------------------------------------------------------------------------------------------- the learned sides
 def _ppo(base: dict[str, Any], rollout: int, slots: int) -> dict[str, Any]:
     """``base`` with ``rollout`` steps per slot and minibatches no larger than a rollout."""
@@ -478,8 +492,12 @@ def _run(z: dict, cache: Path | None, out: Path, scripted: tuple, variants: tupl
         print(f"| {names.get(e, e)} | " + " | ".join(cells) + " |")
     best_scripted = max(scripted, key=lambda e: escape_rate(results[("reference", e)]))
     mine, theirs = escape_rate(results[("reference", learned)]), escape_rate(results[("reference", best_scripted)])
+    only_mine, only_theirs, difference, half = paired_difference(results[("reference", learned)],
+                                                                 results[("reference", best_scripted)])  # fmt: skip
     print(f"\nAgainst `reference`: the learned evader escapes {mine:.3f}, the best scripted evader (`{best_scripted}`) "
-          f"{theirs:.3f}: {'higher' if mine > theirs else 'NOT higher'}.")  # fmt: skip
+          f"{theirs:.3f}: {'higher' if mine > theirs else 'NOT higher'}. Paired on the same seeds: the learned evader "
+          f"escapes in {only_mine} episodes where `{best_scripted}` does not, `{best_scripted}` in {only_theirs} where "
+          f"the learned one does not; difference {difference:+.3f} ± {half:.3f} (95 %).")  # fmt: skip
 
     # 3. where
     print("\n## Where the reference lets it through\n")

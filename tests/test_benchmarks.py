@@ -8,6 +8,7 @@ never touched.  ``anchors.py`` needs the ``bench`` extra (MPE2, VMAS), which the
 
 import argparse
 import importlib.util
+import math
 import os
 import re
 import subprocess
@@ -87,12 +88,26 @@ def _check_adversary(text, figures):
     assert re.search(rf"^\| learned evader \| {rate} \| {rate} \| {rate} \|$", text, flags=re.MULTILINE)
     assert re.search(rf"^\| hide_dash \| {rate} \| {rate} \| {rate} \|$", text, flags=re.MULTILINE)
     assert re.search(r"the learned evader escapes \d\.\d{3}, the best scripted evader \(`hide_dash`\) \d\.\d{3}", text)
+    assert re.search(r"Paired on the same seeds: .* difference [+-]\d\.\d{3} ± \d\.\d{3} \(95 %\)", text)
     header = "| evader | untrained | learned vs hide_dash | after the round | `greedy` | `reference` |"
     assert header in text and re.search(rf"^\| learned evader( \| {rate}; \d+){{5}} \|$", text, flags=re.MULTILINE)
     assert re.search(r"escapes than `greedy` and the untrained policy; pursuer-steps in zones .*: 0\.", text)
     linked = re.findall(r"!\[[^]]*\]\((adversary_\w+\.png)\)", text)
     names = ["adversary_escapes.png", "adversary_evader_curve.png", "adversary_pursuer_curve.png"]
     assert sorted(linked) == sorted(figures) == names
+
+
+def test_the_adversary_pairs_two_evaders_seed_by_seed():
+    adversary = _load("adversary")
+    outcomes = lambda kinds: [{"seed": k, "outcome": o} for k, o in enumerate(kinds)]  # noqa: E731
+    a = outcomes(["escaped", "escaped", "captured", "escaped", "held"])
+    b = outcomes(["escaped", "captured", "escaped", "captured", "held"])
+    only_a, only_b, difference, half = adversary.paired_difference(a, b)
+    assert (only_a, only_b) == (2, 1) and difference == pytest.approx(0.2)
+    assert half == pytest.approx(1.96 * math.sqrt(3 - 5 * 0.2**2) / 5)
+    assert adversary.paired_difference(a, a)[2:] == (0.0, 0.0)  # the same episodes: no difference, no doubt
+    with pytest.raises(ValueError, match="same seeds"):
+        adversary.paired_difference(a, b[::-1])
 
 
 #: further checks of a script's smoke output, by script: ``check(text of the results file, figure names written)``
