@@ -24,7 +24,10 @@ Fallbacks, counted per episode in ``fallbacks`` (by kind) and never NaN:
 2. ``backoff``: else Algorithm 1's back-off: the dummy evader moves toward the pursuer
    (``e* <- theta_p p + (1 - theta_p) e*``, as step 21), a new safety ellipse, a new solve; up to ``max_backoffs``;
 3. ``hover``: else brake to a stop where it is, with the nominal LQR gain on velocity and altitude (saturated):
-   no certificate, but no commanded motion toward anything.
+   no certificate, but no commanded motion toward anything.  A pursuer inside the zones as the controller sees
+   them (the true zones grown by ``zone_margin``: a plant outside the model pushed it past the margin, and there
+   Algorithm 1 has no plan) instead flies back to the nearest point ``RETREAT_CLEARANCE`` clear of them, with the
+   same gain on the position error: braking in place would let the wind carry it on into the zone.
 ``planner``: Algorithm 1 itself used a fallback (``PlanResult.fallback``); counted too.
 """
 
@@ -37,6 +40,7 @@ import numpy as np
 
 from pursuit_env.checks import choice, flag, indices, integer
 from pursuit_env.dynamics import UncertaintySet
+from pursuit_env.geometry import ZoneMap
 from pursuit_env.scenario import Scenario
 
 from .certificate import RMPCResult
@@ -49,6 +53,9 @@ from .tracking_kernels import EVENT_NONE, EVENT_PLAN, TrackState, track_worlds
 
 RESOLVE_MODES = ("every_step", "certified")
 FALLBACK_KINDS = ("planner", "previous_gain", "backoff", "hover")
+#: how far past the controller's zone boundary (m) the brake takes a pursuer it finds inside: the planner's SDP margin
+#: ``eps`` default, so that the point it stops at is one Algorithm 1 can plan from again
+RETREAT_CLEARANCE = 0.05
 
 
 class Tracker:
@@ -77,6 +84,7 @@ class Tracker:
         self.scenario = scenario
         self.altitudes = scenario.altitudes
         self.planner = Planner(list(scenario.polygons), r_min=r_min, r_max=r_max, eps=eps, detour=detour)
+        self.zones = ZoneMap(scenario.polygons, scenario.sensor_range)
         self.limits = input_limits(scenario)
         self.state_weight, self.input_weight = default_weights()
         self.lqr_gain, self.riccati = discrete_lqr(uncertainty.A, uncertainty.B, self.state_weight, self.input_weight)
@@ -102,10 +110,18 @@ class Tracker:
         x[2] -= self.altitudes[i]
         return x
 
+    def hover_point(self, position: np.ndarray) -> np.ndarray:
+        """Where the brake stops a pursuer at ``position`` (2,): there, or, inside the controller's zones, the nearest
+        point ``RETREAT_CLEARANCE`` outside them."""
+        vector, distance = self.zones.nearest_boundary(position)
+        if distance >= 0.0:
+            return np.array(position, dtype=float)
+        return position + vector * (1.0 + RETREAT_CLEARANCE / float(np.linalg.norm(vector)))
+
     def _hover(self, i: int, state: np.ndarray) -> np.ndarray:
-        """The last fallback: brake to a stop where the pursuer is and hold its altitude (nominal LQR on the
-        velocity and altitude error, saturated)."""
-        x = self._deviation(i, state, state[:2])
+        """The last fallback: brake to a stop at ``hover_point`` and hold the altitude (nominal LQR on the position,
+        velocity and altitude error, saturated; where the pursuer is, the position error is zero)."""
+        x = self._deviation(i, state, self.hover_point(state[:2]))
         return np.clip(self.lqr_gain @ x, -self.limits, self.limits)
 
     def draw(self, ax: Any) -> None:
@@ -378,7 +394,7 @@ class SafeTracker(Tracker):
                 backed_off = PlanResult(target, Q, plan.iterations, plan.backoffs, "rmpc_backoff")
                 return result.F @ x, backed_off, result, True, seconds
         self.world_fallbacks[w, 3] += 1
-        hover = PlanResult(p.copy(), None, plan.iterations, plan.backoffs, "hover")
+        hover = PlanResult(self.hover_point(p), None, plan.iterations, plan.backoffs, "hover")
         return self._hover(i, state), hover, None, False, seconds
 
     def _remember(self, w: int, i: int, result: RMPCResult) -> None:

@@ -111,6 +111,32 @@ def test_the_zone_margin_grows_the_zones_the_controller_plans_with():
         ReferencePursuers(spec, zone_margin=-0.1)
 
 
+def test_a_pursuer_found_inside_the_grown_zones_brakes_back_out_of_them():
+    """A plant outside the model can push a pursuer past the margin, where Algorithm 1 has no plan: the brake then
+    flies it to the nearest point RETREAT_CLEARANCE outside the grown zones (braking in place, the wind would carry
+    it on into the true zone); outside them it brakes where it is, as before."""
+    from shapely.geometry import Point
+
+    from baselines.tracking import RETREAT_CLEARANCE
+
+    spec = TeamSpec.from_scenario("two_zones")
+    controller = ReferencePursuers(spec, zone_margin=0.1)
+    tracker, true, grown = controller.tracker, spec.zones[0], controller.zones[0]
+    edge = np.asarray(true.exterior.interpolate(0.3).coords[0])
+    outward = edge - np.asarray(true.centroid.coords[0])
+    band = edge + 0.04 * outward / np.linalg.norm(outward)  # past the true edge, within the margin
+    assert not true.contains(Point(band)) and grown.contains(Point(band))
+    anchor = tracker.hover_point(band)
+    assert not grown.contains(Point(anchor)) and grown.exterior.distance(Point(anchor)) == pytest.approx(RETREAT_CLEARANCE)
+    far = band + 3.0 * outward / np.linalg.norm(outward)
+    assert controller.tracker.zones.nearest_boundary(far)[1] > 0 and np.array_equal(tracker.hover_point(far), far)
+    state = np.r_[band, spec.altitudes[0], 0.0, 0.0, 0.0]
+    u = tracker._hover(0, state)
+    push = (spec.uncertainty.B @ u)[3:5]  # the velocity change the nominal model gives the brake's inputs
+    assert push @ (anchor - band) > 0.5 * np.linalg.norm(push) * np.linalg.norm(anchor - band)  # out of the zone
+    assert np.array_equal(tracker._hover(0, np.r_[far, spec.altitudes[0], 0.0, 0.0, 0.0]), np.zeros(3))  # at rest
+
+
 @pytest.fixture(scope="module")
 def settings_file(tmp_path_factory):
     delta = np.zeros((6, 9))
