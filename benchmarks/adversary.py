@@ -30,8 +30,10 @@ pursuers, and where the reference lets the evader through.
 Episodes are ``--max-steps`` long (400, ``pursuit-eval``'s default).  Rows of named policies on both sides (the
 scripted evaders against the fixed pursuers) depend on no training: with ``--cache DIR`` each chunk of their episodes
 is kept there and read back by later runs, which name the commits the episodes ran at (clear it when a policy
-changes).  Models go to ``--out`` (git-ignored).  Writes ``benchmarks/results/adversary.md`` and the figures
-``adversary_evader_curve.png``, ``adversary_pursuer_curve.png``, ``adversary_escapes.png`` beside it.
+changes).  Models go to ``--out`` (git-ignored), each side with its ``run.json``: with ``--resume`` a side
+finished there with the same sizes is read back, not trained again (``adversary_training.py``).  Writes
+``benchmarks/results/adversary.md`` and the figures ``adversary_evader_curve.png``, ``adversary_pursuer_curve.png``,
+``adversary_escapes.png`` beside it.
 """
 
 from __future__ import annotations
@@ -55,27 +57,16 @@ from pursuit_env.evaders import EVADER_POLICIES
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # report.py beside this file, also when it is loaded by path
 import report
+from adversary_training import (
+    CLONE_LOG_STD, DART_NOISE, DEMONSTRATION_SEED, EVADER_PPO, EVADER_SIZES, EVADER_WORLDS, PURSUER_PPO, PURSUER_WORLDS,
+    SCENARIO, TEACHER, _ppo, _sizes, train_evader, train_pursuers,
+)  # fmt: skip
 
-SCENARIO = "paper_escape"
 TEST_SEED, VALIDATION_SEED = 10_000, 20_000
 COVERAGE_VARIANTS = ("reference", "reference_minimax", "reference_goal", "uniform_perimeter")
 SCRIPTED = tuple(sorted(EVADER_POLICIES))
 LEARNED_EVADER = "learned evader"
-#: the training reward: the reach-avoid game alone (the evader's side of it)
-REACH_AVOID = {"distance_weight": 0.0, "zone_penalty": 0.0}
-EVADER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4, "ent_coef": 0.0}
-#: gSDE: exploration noise that varies smoothly with the state, so that waypoints do not jump from step to step (each
-#: jump of a target costs the safe inner loop an RMPC solve: with independent noise per step training is 6x slower)
-PURSUER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4, "use_sde": True,
-               "policy_kwargs": {"log_std_init": -1.0}}  # fmt: skip
-EVADER_WORLDS, PURSUER_WORLDS = 16, 8
 CHUNK = 25  # seeds per evaluation job (and worlds stepped together in it)
-DEMONSTRATION_SEED = 30_000  # the teachers' demonstrations for the clones
-#: the evader's teacher: of the scripted evaders the one that escapes the reference most (the test table shows it),
-#: and memoryless with goals (its action is a function of the observation), so a network can copy it
-TEACHER = "dash"
-DART_NOISE = 0.3  # its demonstrations' executed actions are perturbed (recorded: its own), so the clone sees recoveries
-CLONE_EPOCHS, CLONE_LOG_STD = 30, -1.0  # cloning passes; the clones' exploration noise (log std)
 
 
 # ---------------------------------------------------------------------------------------------- evaluation jobs
@@ -187,79 +178,6 @@ def paired_difference(a: list[dict], b: list[dict], z: float = 1.96) -> tuple[in
     difference = (only_a - only_b) / n
     half = z * math.sqrt(max(only_a + only_b - n * difference**2, 0.0)) / n
     return only_a, only_b, difference, half
-
-
-# ---------------------------------------------------------------------------------------------- the learned sides
-def _ppo(base: dict[str, Any], rollout: int, slots: int) -> dict[str, Any]:
-    """``base`` with ``rollout`` steps per slot and minibatches no larger than a rollout."""
-    return {"n_steps": rollout, **base, "batch_size": min(base["batch_size"], rollout * slots)}
-
-
-def train_evader(out: Path, z: dict[str, Any], probe_seeds: list[int]) -> dict[str, Any]:
-    """The evader's curriculum (section 1 of the module docstring): the clone of ``TEACHER`` (probed first), then
-    the PPO stages; the learned evader is ``best[-1]``."""
-    from stable_baselines3 import PPO
-
-    from train.curriculum import Stage, learn_stages
-    from train.imitation import demonstrations, imitate
-    from train.views import EvaderVecEnv
-
-    overrides = {**REACH_AVOID, "max_steps": int(z["max_steps"])}
-    folder = out / "evader"
-    folder.mkdir(parents=True, exist_ok=True)
-    model = PPO("MlpPolicy", EvaderVecEnv(SCENARIO, n_envs=EVADER_WORLDS, opponent="greedy", **overrides), seed=0,
-                device="cpu", **_ppo(EVADER_PPO, int(z["rollout"]), EVADER_WORLDS))  # fmt: skip
-    fit = None
-    if z["demo_episodes"]:
-        seeds = range(DEMONSTRATION_SEED, DEMONSTRATION_SEED + int(z["demo_episodes"]))
-        demos = demonstrations(TEACHER, "reference", SCENARIO, seeds, DART_NOISE, max_steps=int(z["max_steps"]))
-        fit = imitate(model, demos, SCENARIO, z["shaping"], z["step_cost"], epochs=CLONE_EPOCHS, log_std=CLONE_LOG_STD)
-        fit["demo_escape_rate"] = sum(e.outcome == "escaped" for e in demos) / len(demos)
-    model.save(folder / "clone.zip")
-    stages = [Stage("greedy", int(z["greedy_steps"]))] if z["greedy_steps"] else []
-    stages.append(Stage("reference", int(z["evader_steps"])))
-    result = learn_stages(
-        "evader", stages, folder, SCENARIO, "reference", probe_seeds, int(z["probe_every"]), n_envs=EVADER_WORLDS,
-        seed=0, overrides=overrides, shaping=z["shaping"], step_cost=z["step_cost"], start_from=folder / "clone.zip",
-        log=_log,
-    )  # fmt: skip
-    return {**result, "imitation": fit}
-
-
-def train_pursuers(out: Path, evader: str, z: dict[str, Any], probe_seeds: list[int]) -> dict[str, Any]:
-    """Waypoint-mode pursuers: the clone of the reference's targets (probed first), PPO against ``hide_dash``, then
-    a round against the learned ``evader``, probed against ``hide_dash``: the first team is ``best[0]``, the one
-    after the round ``best[1]``."""
-    from stable_baselines3 import PPO
-
-    from train.curriculum import Stage, learn_stages
-    from train.imitation import fit, teach_pursuers
-    from train.views import SharedPursuersVecEnv
-
-    folder = out / "pursuers"
-    folder.mkdir(parents=True, exist_ok=True)
-    max_steps = int(z["max_steps"])
-    venv = SharedPursuersVecEnv(SCENARIO, PURSUER_WORLDS, "hide_dash", action_mode="waypoint", max_steps=max_steps)
-    model = PPO("MlpPolicy", venv, seed=100, device="cpu", **_ppo(PURSUER_PPO, max(2, int(z["rollout"]) // 2), venv.num_envs))
-    untrained = folder / "untrained_policy.zip"
-    model.save(untrained)
-    untrained.with_suffix(".json").write_text(json.dumps({"side": "pursuers", "algo": "ppo", "action_mode": "waypoint"}))
-    errors = None
-    if z["pursuer_demo_episodes"]:
-        seeds = range(DEMONSTRATION_SEED, DEMONSTRATION_SEED + int(z["pursuer_demo_episodes"]))
-        data = teach_pursuers(model, "reference", "hide_dash", SCENARIO, seeds, max_steps=max_steps)
-        errors = fit(model, *data, epochs=CLONE_EPOCHS, log_std=CLONE_LOG_STD)
-    model.save(folder / "clone.zip")
-    stages = [Stage("hide_dash", int(z["pursuer_steps"])), Stage(evader, int(z["round_steps"]))]
-    result = learn_stages(
-        "pursuers", stages, folder, SCENARIO, "hide_dash", probe_seeds, int(z["pursuer_probe_every"]), n_envs=PURSUER_WORLDS,
-        seed=100, overrides={"max_steps": max_steps}, action_mode="waypoint", start_from=folder / "clone.zip", log=_log,
-    )  # fmt: skip
-    return {**result, "untrained": str(untrained), "imitation": errors}
-
-
-def _log(line: str) -> None:
-    print(f"[{time.strftime('%H:%M:%S')}] {line}", file=sys.stderr, flush=True)
 
 
 # ---------------------------------------------------------------------------------------------- where it escapes
@@ -412,6 +330,7 @@ def run(
     scripted: tuple[str, ...] = SCRIPTED,
     variants: tuple[str, ...] = COVERAGE_VARIANTS,
     results_dir: Path | None = None,
+    resume: bool = False,
     **sizes: float,
 ) -> dict[str, Any]:
     """Train both learned sides, evaluate, print the tables, write the figures to ``results_dir`` (if given).
@@ -420,6 +339,8 @@ def run(
     :param out: folder of the models (None: a temporary one).
     :param scripted: the scripted evaders evaluated (``hide_dash`` among them).
     :param variants: the coverage variants evaluated (``reference`` among them).
+    :param resume: reuse a side already trained in ``out`` (its ``run.json``) with the same sizes instead of
+        training it again.
     :param sizes: any of ``DEFAULTS`` (integers, >= 0 for those in ``ZERO_ALLOWED`` and >= 1 otherwise; ``shaping``
         and ``step_cost`` numbers >= 0).
     """
@@ -440,10 +361,13 @@ def run(
         if needed not in chosen or not set(chosen) <= set(allowed):
             raise ValueError(f"{name} must hold {needed!r} and only names of {list(allowed)}, got {list(chosen)}")
     with tempfile.TemporaryDirectory() as folder:
-        return _run(z, cache, Path(folder) if out is None else Path(out), tuple(scripted), tuple(variants), results_dir)
+        where = Path(folder) if out is None else Path(out)
+        return _run(z, cache, where, tuple(scripted), tuple(variants), results_dir, resume)
 
 
-def _run(z: dict, cache: Path | None, out: Path, scripted: tuple, variants: tuple, results_dir: Path | None) -> dict:
+def _run(
+    z: dict, cache: Path | None, out: Path, scripted: tuple, variants: tuple, results_dir: Path | None, resume: bool
+) -> dict:
     import torch
 
     torch.set_num_threads(1)  # as pursuit-train; a network's initial weights also depend on the thread count
@@ -459,7 +383,7 @@ def _run(z: dict, cache: Path | None, out: Path, scripted: tuple, variants: tupl
           f"{DEMONSTRATION_SEED} on.\n")  # fmt: skip
 
     # 1. the evader
-    evader_run = train_evader(out, z, validation)
+    evader_run = train_evader(out, z, validation, resume)
     learned = evader_run["best"][-1].path
     names = {learned: LEARNED_EVADER}
     evader_stages = (["greedy"] if z["greedy_steps"] else []) + ["reference"]
@@ -475,8 +399,9 @@ def _run(z: dict, cache: Path | None, out: Path, scripted: tuple, variants: tupl
           + f"Then PPO: {greedy}{z['evader_steps']:,} steps against `reference`. Reward: escape +10, capture -10 "
           f"(the scenario's distance and zone terms off), {z['shaping']} per metre toward the nearest goal "
           f"(potential-based), -{z['step_cost']} per step; {evader_run['seconds'] / 60:.0f} min of training (probes "
-          f"excluded). The learned evader is the probe at {evader_run['best'][-1].timesteps:,} steps, the best of "
-          f"the `reference` stage on the validation seeds.\n")  # fmt: skip
+          f"excluded), at commit {evader_run['commit']}. The learned evader is the probe at "
+          f"{evader_run['best'][-1].timesteps:,} steps, the best of the `reference` stage on the validation "
+          f"seeds.\n")  # fmt: skip
     _curve_table(evader_run["probes"], evader_stages)
 
     # 2. the test against the coverage variants
@@ -506,7 +431,7 @@ def _run(z: dict, cache: Path | None, out: Path, scripted: tuple, variants: tupl
     baseline = evaluate_pairs([("reference", best_scripted)], validation, max_steps, workers, cache, commits)
 
     # 4. the pursuers
-    pursuer_run = train_pursuers(out, learned, z, validation)
+    pursuer_run = train_pursuers(out, learned, z, validation, resume, _sizes(z, EVADER_SIZES))
     teams = {
         "untrained": pursuer_run["untrained"],
         "learned vs hide_dash": pursuer_run["best"][0].path,
@@ -523,7 +448,8 @@ def _run(z: dict, cache: Path | None, out: Path, scripted: tuple, variants: tupl
              f"the coverage points while it hides) on {z['pursuer_demo_episodes']} demonstration episodes against "
              f"`hide_dash` (action MSE {errors['actions']:.4f}). " if errors else "")
           + f"Then PPO: {z['pursuer_steps']:,} pursuer-steps against `hide_dash`, then {z['round_steps']:,} against "
-          f"the learned evader (a round); reward: the scenario's; {pursuer_run['seconds'] / 60:.0f} min of training. "
+          f"the learned evader (a round); reward: the scenario's; {pursuer_run['seconds'] / 60:.0f} min of training, at "
+          f"commit {pursuer_run['commit']}. "
           f"Each team is the best probe of its stage against `hide_dash` on the validation seeds; `untrained` is the "
           f"network before cloning.\n")  # fmt: skip
     _curve_table(pursuer_run["probes"], ["hide_dash", LEARNED_EVADER])
@@ -584,6 +510,8 @@ def main(argv: list[str] | None = None) -> None:
                         help="folder for the trained models ('': a temporary one)")  # fmt: skip
     parser.add_argument("--scripted", nargs="+", default=list(SCRIPTED), help="the scripted evaders evaluated")
     parser.add_argument("--variants", nargs="+", default=list(COVERAGE_VARIANTS), help="the coverage variants evaluated")
+    parser.add_argument("--resume", action="store_true",
+                        help="reuse a side trained in --out with the same sizes (run.json), not train it")  # fmt: skip
     report.main(__file__, parser, run, argv, smoke=SMOKE)
 
 

@@ -8,6 +8,7 @@ never touched.  ``anchors.py`` needs the ``bench`` extra (MPE2, VMAS), which the
 
 import argparse
 import importlib.util
+import json
 import math
 import os
 import re
@@ -108,6 +109,34 @@ def test_the_adversary_pairs_two_evaders_seed_by_seed():
     assert adversary.paired_difference(a, a)[2:] == (0.0, 0.0)  # the same episodes: no difference, no doubt
     with pytest.raises(ValueError, match="same seeds"):
         adversary.paired_difference(a, b[::-1])
+
+
+def test_a_trained_side_is_read_back_only_with_the_same_sizes_and_models(tmp_path):
+    from train.curriculum import Probe
+
+    training = _load("adversary_training")
+    folder = tmp_path / "evader"
+    (folder / "probes").mkdir(parents=True)
+    for name in ("untrained.zip", "model.zip", "best_0.zip", "probes/0.zip", "probes/1.zip"):
+        (folder / name).write_bytes(b"model")
+    probes = [
+        Probe(0, -1, 0.25, 0.5, 0.0, str(folder / "probes/0.zip")),
+        Probe(64, 0, 0.5, 0.25, 1.5, str(folder / "probes/1.zip")),
+    ]
+    result = {"untrained": str(folder / "untrained.zip"), "model": str(folder / "model.zip"), "probes": probes,
+              "best": [Probe(64, 0, 0.5, 0.25, 1.5, str(folder / "best_0.zip"))], "seconds": 1.5,
+              "imitation": {"actions": 0.01}}  # fmt: skip
+    sizes = {"evader_steps": 64, "shaping": 1.0}
+    written = training.write_run(folder, sizes, result)
+    saved = json.loads((folder / "run.json").read_text())
+    assert written["commit"] == saved["commit"] and saved["sizes"] == sizes
+    assert [p["path"] for p in saved["result"]["probes"]] == ["probes/0.zip", "probes/1.zip"]  # movable: relative
+    back = training.read_run(folder, sizes)
+    assert back == {**result, "commit": written["commit"]}  # the same probes, paths and numbers
+    assert training.read_run(folder, {**sizes, "evader_steps": 128}) is None  # other sizes: trained again
+    assert training.read_run(tmp_path / "pursuers", sizes) is None  # nothing there
+    (folder / "best_0.zip").unlink()
+    assert training.read_run(folder, sizes) is None  # a model gone: trained again
 
 
 #: further checks of a script's smoke output, by script: ``check(text of the results file, figure names written)``

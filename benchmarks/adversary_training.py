@@ -1,0 +1,169 @@
+"""The adversary benchmark's learned sides: the PPO evader trained against the reference and the waypoint-mode
+pursuers, each recorded in its ``--out`` folder (``run.json``: sizes, commit, learning curve, model paths) so that a
+later run with ``--resume`` reads a finished side back instead of training it again (a long benchmark can run in
+pieces).  ``benchmarks/adversary.py`` (its module docstring, sections 1 and 4) says what is trained and how.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # report.py beside this file, also when it is loaded by path
+import report
+
+SCENARIO = "paper_escape"
+#: the training reward: the reach-avoid game alone (the evader's side of it)
+REACH_AVOID = {"distance_weight": 0.0, "zone_penalty": 0.0}
+EVADER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4, "ent_coef": 0.0}
+#: gSDE: exploration noise that varies smoothly with the state, so that waypoints do not jump from step to step (each
+#: jump of a target costs the safe inner loop an RMPC solve: with independent noise per step training is 6x slower)
+PURSUER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4, "use_sde": True,
+               "policy_kwargs": {"log_std_init": -1.0}}  # fmt: skip
+EVADER_WORLDS, PURSUER_WORLDS = 16, 8
+DEMONSTRATION_SEED = 30_000  # the teachers' demonstrations for the clones
+#: the evader's teacher: of the scripted evaders the one that escapes the reference most (the test table shows it),
+#: and memoryless with goals (its action is a function of the observation), so a network can copy it
+TEACHER = "dash"
+DART_NOISE = 0.3  # its demonstrations' executed actions are perturbed (recorded: its own), so the clone sees recoveries
+CLONE_EPOCHS, CLONE_LOG_STD = 30, -1.0  # cloning passes; the clones' exploration noise (log std)
+
+
+def _ppo(base: dict[str, Any], rollout: int, slots: int) -> dict[str, Any]:
+    """``base`` with ``rollout`` steps per slot and minibatches no larger than a rollout."""
+    return {"n_steps": rollout, **base, "batch_size": min(base["batch_size"], rollout * slots)}
+
+
+def train_evader(out: Path, z: dict[str, Any], probe_seeds: list[int], resume: bool = False) -> dict[str, Any]:
+    """The evader's curriculum (section 1 of the module docstring): the clone of ``TEACHER`` (probed first), then
+    the PPO stages; the learned evader is ``best[-1]``.  With ``resume`` a finished run in ``out/evader`` with the
+    same sizes is read back instead."""
+    from stable_baselines3 import PPO
+
+    from train.curriculum import Stage, learn_stages
+    from train.imitation import demonstrations, imitate
+    from train.views import EvaderVecEnv
+
+    overrides = {**REACH_AVOID, "max_steps": int(z["max_steps"])}
+    folder = out / "evader"
+    sizes = _sizes(z, EVADER_SIZES)
+    if resume and (saved := read_run(folder, sizes)) is not None:
+        return saved
+    folder.mkdir(parents=True, exist_ok=True)
+    model = PPO("MlpPolicy", EvaderVecEnv(SCENARIO, n_envs=EVADER_WORLDS, opponent="greedy", **overrides), seed=0,
+                device="cpu", **_ppo(EVADER_PPO, int(z["rollout"]), EVADER_WORLDS))  # fmt: skip
+    fit = None
+    if z["demo_episodes"]:
+        seeds = range(DEMONSTRATION_SEED, DEMONSTRATION_SEED + int(z["demo_episodes"]))
+        demos = demonstrations(TEACHER, "reference", SCENARIO, seeds, DART_NOISE, max_steps=int(z["max_steps"]))
+        fit = imitate(model, demos, SCENARIO, z["shaping"], z["step_cost"], epochs=CLONE_EPOCHS, log_std=CLONE_LOG_STD)
+        fit["demo_escape_rate"] = sum(e.outcome == "escaped" for e in demos) / len(demos)
+    model.save(folder / "clone.zip")
+    stages = [Stage("greedy", int(z["greedy_steps"]))] if z["greedy_steps"] else []
+    stages.append(Stage("reference", int(z["evader_steps"])))
+    result = learn_stages(
+        "evader", stages, folder, SCENARIO, "reference", probe_seeds, int(z["probe_every"]), n_envs=EVADER_WORLDS,
+        seed=0, overrides=overrides, shaping=z["shaping"], step_cost=z["step_cost"], start_from=folder / "clone.zip",
+        log=_log,
+    )  # fmt: skip
+    return write_run(folder, sizes, {**result, "imitation": fit})
+
+
+def train_pursuers(
+    out: Path, evader: str, z: dict[str, Any], probe_seeds: list[int], resume: bool = False,
+    evader_sizes: dict[str, Any] | None = None,
+) -> dict[str, Any]:  # fmt: skip
+    """Waypoint-mode pursuers: the clone of the reference's targets (probed first), PPO against ``hide_dash``, then
+    a round against the learned ``evader``, probed against ``hide_dash``: the first team is ``best[0]``, the one
+    after the round ``best[1]``.  With ``resume`` a finished run in ``out/pursuers`` with the same sizes (and the
+    same ``evader_sizes``, the sizes of the evader its round played) is read back instead."""
+    from stable_baselines3 import PPO
+
+    from train.curriculum import Stage, learn_stages
+    from train.imitation import fit, teach_pursuers
+    from train.views import SharedPursuersVecEnv
+
+    folder = out / "pursuers"
+    sizes = {**_sizes(z, PURSUER_SIZES), "evader": evader_sizes}
+    if resume and (saved := read_run(folder, sizes)) is not None:
+        return saved
+    folder.mkdir(parents=True, exist_ok=True)
+    max_steps = int(z["max_steps"])
+    venv = SharedPursuersVecEnv(SCENARIO, PURSUER_WORLDS, "hide_dash", action_mode="waypoint", max_steps=max_steps)
+    model = PPO("MlpPolicy", venv, seed=100, device="cpu", **_ppo(PURSUER_PPO, max(2, int(z["rollout"]) // 2), venv.num_envs))
+    untrained = folder / "untrained_policy.zip"
+    model.save(untrained)
+    untrained.with_suffix(".json").write_text(json.dumps({"side": "pursuers", "algo": "ppo", "action_mode": "waypoint"}))
+    errors = None
+    if z["pursuer_demo_episodes"]:
+        seeds = range(DEMONSTRATION_SEED, DEMONSTRATION_SEED + int(z["pursuer_demo_episodes"]))
+        data = teach_pursuers(model, "reference", "hide_dash", SCENARIO, seeds, max_steps=max_steps)
+        errors = fit(model, *data, epochs=CLONE_EPOCHS, log_std=CLONE_LOG_STD)
+    model.save(folder / "clone.zip")
+    stages = [Stage("hide_dash", int(z["pursuer_steps"])), Stage(evader, int(z["round_steps"]))]
+    result = learn_stages(
+        "pursuers", stages, folder, SCENARIO, "hide_dash", probe_seeds, int(z["pursuer_probe_every"]), n_envs=PURSUER_WORLDS,
+        seed=100, overrides={"max_steps": max_steps}, action_mode="waypoint", start_from=folder / "clone.zip", log=_log,
+    )  # fmt: skip
+    return write_run(folder, sizes, {**result, "untrained": str(untrained), "imitation": errors})
+
+
+#: the sizes a trained side depends on: a run in ``--out`` is reused (``--resume``) only when they are the same
+EVADER_SIZES = ("demo_episodes", "greedy_steps", "evader_steps", "probe_episodes", "probe_every", "shaping",
+                "step_cost", "max_steps", "rollout")  # fmt: skip
+PURSUER_SIZES = ("pursuer_demo_episodes", "pursuer_steps", "round_steps", "probe_episodes", "pursuer_probe_every",
+                 "max_steps", "rollout")  # fmt: skip
+RUN_FILE = "run.json"
+
+
+def _sizes(z: dict[str, Any], names: tuple[str, ...]) -> dict[str, Any]:
+    return {name: z[name] for name in names}
+
+
+def write_run(folder: Path, sizes: dict[str, Any], result: dict[str, Any]) -> dict[str, Any]:
+    """Record a finished training run in ``folder/run.json`` (its sizes, the commit, the result with the model paths
+    relative to ``folder``) so that ``--resume`` can read it back; returns ``result``."""
+    from dataclasses import asdict
+
+    def relative(path: str) -> str:
+        return Path(path).resolve().relative_to(folder.resolve()).as_posix()
+
+    saved = {k: v for k, v in result.items() if k not in ("best", "probes")}
+    saved.update(model=relative(result["model"]), untrained=relative(result["untrained"]))
+    saved["probes"] = [{**asdict(p), "path": relative(p.path)} for p in result["probes"]]
+    saved["best"] = [{**asdict(p), "path": relative(p.path)} for p in result["best"]]
+    commit = report.git_commit(Path(__file__).resolve().parent)
+    (folder / RUN_FILE).write_text(json.dumps({"sizes": sizes, "commit": commit, "result": saved}, indent=1))
+    return {**result, "commit": commit}
+
+
+def read_run(folder: Path, sizes: dict[str, Any]) -> dict[str, Any] | None:
+    """The result :func:`write_run` recorded in ``folder``, with absolute model paths, if it was trained with
+    ``sizes`` and its models are all there; else None (and a line on stderr saying why)."""
+    from train.curriculum import Probe
+
+    path = folder / RUN_FILE
+    if not path.is_file():
+        _log(f"--resume: no {path}; training")
+        return None
+    saved = json.loads(path.read_text())
+    if saved["sizes"] != sizes:
+        _log(f"--resume: {path} was trained with other sizes ({saved['sizes']}, now {sizes}); training")
+        return None
+    result = dict(saved["result"])
+    result["probes"] = [Probe(**{**p, "path": str(folder / p["path"])}) for p in result["probes"]]
+    result["best"] = [Probe(**{**p, "path": str(folder / p["path"])}) for p in result["best"]]
+    result.update(model=str(folder / result["model"]), untrained=str(folder / result["untrained"]))
+    missing = [p for p in [result["model"], result["untrained"], *(b.path for b in result["best"])] if not Path(p).is_file()]
+    if missing:
+        _log(f"--resume: {path} names models that are missing ({missing}); training")
+        return None
+    _log(f"--resume: {folder} read back (trained at {saved['commit']})")
+    return {**result, "commit": saved["commit"]}
+
+
+def _log(line: str) -> None:
+    print(f"[{time.strftime('%H:%M:%S')}] {line}", file=sys.stderr, flush=True)
