@@ -1,14 +1,14 @@
 """The learned adversary on ``paper_escape``: a PPO evader trained against the reference, learned waypoint-mode
 pursuers, and where the reference lets the evader through.
 
-    python benchmarks/adversary.py [--demo-episodes N] [--evader-steps N] [--pursuer-steps N] [--round-steps N]
+    python benchmarks/adversary.py [--evader-steps N] [--pursuer-steps N] [--round-steps N]
         [--episodes 200] [--pursuer-episodes N] [--probe-episodes N] [--max-steps 400] [--workers 2] [--cache DIR]
         [--out runs/adversary] [--smoke] [--results-dir DIR]      (every size: see DEFAULTS and --help)
 
-1. The evader.  Warm start (``train.imitation``): the policy is cloned from ``dash`` (of the scripted evaders the one
-   that escapes the reference most; memoryless, so a network can copy it) on ``--demo-episodes`` demonstrations
-   against the reference whose executed actions are perturbed (DART: the clone also sees how to recover), its critic
-   fitted to their returns.  Then PPO (``train.curriculum``) on a 16-world ``EvaderVecEnv``: ``--greedy-steps``
+1. The evader.  A residual policy (``train.residual``): the network's action is a correction added to ``dash``'s
+   (of the scripted evaders the one that escapes the reference most, and memoryless), so training starts at ``dash``
+   and the learned evader is measured against it on equal terms.  PPO (``train.curriculum``) on a 16-world
+   ``EvaderVecEnv``: ``--greedy-steps``
    against ``greedy`` (0 by default), ``--evader-steps`` against ``reference``.  Training reward: the reach-avoid
    outcome alone (escape +10, capture -10; the scenario's distance and zone terms, which pay for holding out, off),
    potential-based shaping toward the nearest goal (``--shaping`` per metre) and ``--step-cost`` per step (time
@@ -17,7 +17,7 @@ pursuers, and where the reference lets the evader through.
    validation seeds).
 2. The test: the learned evader and every scripted evader against ``reference``, ``reference_minimax``,
    ``reference_goal`` and ``uniform_perimeter`` on ``--episodes`` test seeds, with 95 % Wilson intervals.  Seeds:
-   test 10,000 on, validation 20,000 on, demonstrations 30,000 on; training worlds start from seeds 0-15 (and
+   test 10,000 on, validation 20,000 on, the pursuers' demonstrations 30,000 on; training worlds start from seeds 0-15 (and
    100-107 for the pursuers) and go on with their own streams.
 3. Where: the exits the escapes took, where and when the evader last left the zone, how far the nearest pursuer was
    then; a figure of the escapes.
@@ -58,8 +58,8 @@ from pursuit_env.evaders import EVADER_POLICIES
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # report.py beside this file, also when it is loaded by path
 import report
 from adversary_training import (
-    CLONE_LOG_STD, DART_NOISE, DEMONSTRATION_SEED, EVADER_PPO, EVADER_SIZES, EVADER_WORLDS, PURSUER_PPO, PURSUER_WORLDS,
-    SCENARIO, TEACHER, _ppo, _sizes, train_evader, train_pursuers,
+    BASE, DEMONSTRATION_SEED, EVADER_PPO, EVADER_WORLDS, PURSUER_PPO, PURSUER_WORLDS, SCENARIO, _ppo, train_evader,
+    train_pursuers,
 )  # fmt: skip
 
 TEST_SEED, VALIDATION_SEED = 10_000, 20_000
@@ -310,18 +310,18 @@ def plot_curve(probes: list[Any], lines: dict[str, float], stages: list[str], pa
 # ---------------------------------------------------------------------------------------------- the run
 #: the budgets and sizes of the committed results (the command line's defaults); ``run`` takes each as a keyword
 DEFAULTS: dict[str, int | float] = {
-    "demo_episodes": 256, "greedy_steps": 0, "evader_steps": 600_000, "pursuer_demo_episodes": 32,
+    "greedy_steps": 0, "evader_steps": 600_000, "pursuer_demo_episodes": 32,
     "pursuer_steps": 60_000, "round_steps": 30_000, "episodes": 200, "pursuer_episodes": 100, "probe_episodes": 64,
     "probe_every": 50_000, "pursuer_probe_every": 20_000, "shaping": 1.0, "step_cost": 0.02, "max_steps": 400,
     "rollout": 256, "workers": 2,
 }  # fmt: skip
 SMOKE = {
-    "demo_episodes": 2, "greedy_steps": 128, "evader_steps": 128, "pursuer_demo_episodes": 1, "pursuer_steps": 96,
+    "greedy_steps": 128, "evader_steps": 128, "pursuer_demo_episodes": 1, "pursuer_steps": 96,
     "round_steps": 48, "episodes": 4, "pursuer_episodes": 2, "probe_episodes": 2, "probe_every": 10_000,
     "pursuer_probe_every": 10_000, "max_steps": 30, "rollout": 8, "workers": 1, "cache": None, "out": None,
     "scripted": ["hide_dash"], "variants": ["reference"],
 }  # fmt: skip
-ZERO_ALLOWED = ("demo_episodes", "greedy_steps", "pursuer_demo_episodes")
+ZERO_ALLOWED = ("greedy_steps", "pursuer_demo_episodes")
 
 
 def run(
@@ -387,22 +387,19 @@ def _run(
     learned = evader_run["best"][-1].path
     names = {learned: LEARNED_EVADER}
     evader_stages = (["greedy"] if z["greedy_steps"] else []) + ["reference"]
-    fit = evader_run["imitation"]
     print("## The learned evader\n")
     greedy = f"{z['greedy_steps']:,} steps against `greedy`, then " if z["greedy_steps"] else ""
     ppo = _describe(_ppo(EVADER_PPO, int(z["rollout"]), EVADER_WORLDS))
-    print(f"PPO ({ppo}; MlpPolicy 64x64) on a {EVADER_WORLDS}-world `EvaderVecEnv`. "
-          + (f"Warm start (the first row): the policy cloned from `{TEACHER}` on {z['demo_episodes']} demonstration "
-             f"episodes against `reference` (executed actions perturbed by N(0, {DART_NOISE}²), recorded ones "
-             f"`{TEACHER}`'s own; its escape rate there {fit['demo_escape_rate']:.2f}; action MSE {fit['actions']:.4f}), "
-             f"the critic fitted to the demonstrations' returns, exploration noise exp({CLONE_LOG_STD}). " if fit else "")
-          + f"Then PPO: {greedy}{z['evader_steps']:,} steps against `reference`. Reward: escape +10, capture -10 "
+    print(f"PPO ({ppo}; MlpPolicy 64x64) on a {EVADER_WORLDS}-world `EvaderVecEnv`, the network's action a correction "
+          f"added to `{BASE}`'s (a residual policy; the first row is the network before training: `{BASE}` to a "
+          f"near-zero correction). "
+          f"Then PPO: {greedy}{z['evader_steps']:,} steps against `reference`. Reward: escape +10, capture -10 "
           f"(the scenario's distance and zone terms off), {z['shaping']} per metre toward the nearest goal "
           f"(potential-based), -{z['step_cost']} per step; {evader_run['seconds'] / 60:.0f} min of training (probes "
           f"excluded), at commit {evader_run['commit']}. The learned evader is the probe at "
           f"{evader_run['best'][-1].timesteps:,} steps, the best of the `reference` stage on the validation "
           f"seeds.\n")  # fmt: skip
-    _curve_table(evader_run["probes"], evader_stages)
+    _curve_table(evader_run["probes"], evader_stages, f"`{BASE}` (before PPO)")
 
     # 2. the test against the coverage variants
     evaders = [learned, *scripted]
@@ -431,7 +428,7 @@ def _run(
     baseline = evaluate_pairs([("reference", best_scripted)], validation, max_steps, workers, cache, commits)
 
     # 4. the pursuers
-    pursuer_run = train_pursuers(out, learned, z, validation, resume, _sizes(z, EVADER_SIZES))
+    pursuer_run = train_pursuers(out, learned, z, validation, resume)
     teams = {
         "untrained": pursuer_run["untrained"],
         "learned vs hide_dash": pursuer_run["best"][0].path,
@@ -452,7 +449,7 @@ def _run(
           f"commit {pursuer_run['commit']}. "
           f"Each team is the best probe of its stage against `hide_dash` on the validation seeds; `untrained` is the "
           f"network before cloning.\n")  # fmt: skip
-    _curve_table(pursuer_run["probes"], ["hide_dash", LEARNED_EVADER])
+    _curve_table(pursuer_run["probes"], ["hide_dash", LEARNED_EVADER], "clone (before PPO)")
     seeds = test[: int(z["pursuer_episodes"])]
     team_results = evaluate_pairs([(t, e) for e in evaders for t in teams.values()], seeds, max_steps, workers, cache, commits)
     print(f"\nEscape rate (95 % interval); pursuer-steps in zones; {len(seeds)} test seeds:\n")
@@ -492,11 +489,11 @@ def _describe(ppo: dict[str, Any]) -> str:
     return ", ".join(f"{k}={v}" for k, v in ppo.items())
 
 
-def _curve_table(probes: list[Any], stages: list[str]) -> None:
+def _curve_table(probes: list[Any], stages: list[str], start: str) -> None:
     print("| steps | stage | escape rate (validation) | capture rate | training time (min) |")
     print("|---|---|---|---|---|")
     for p in probes:
-        stage = "clone (before PPO)" if p.stage < 0 else f"vs {stages[p.stage]}"
+        stage = start if p.stage < 0 else f"vs {stages[p.stage]}"
         print(f"| {p.timesteps:,} | {stage} | {p.escape_rate:.3f} | {p.capture_rate:.3f} | {p.seconds / 60:.1f} |")
 
 

@@ -6,6 +6,7 @@ pieces).  ``benchmarks/adversary.py`` (its module docstring, sections 1 and 4) s
 
 from __future__ import annotations
 
+import hashlib
 import json
 import sys
 import time
@@ -18,18 +19,19 @@ import report
 SCENARIO = "paper_escape"
 #: the training reward: the reach-avoid game alone (the evader's side of it)
 REACH_AVOID = {"distance_weight": 0.0, "zone_penalty": 0.0}
-EVADER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4, "ent_coef": 0.0}
+#: the residual's exploration noise starts at exp(-1) = 0.37 of the action range (SB3's default, 1, would bury ``BASE``)
+EVADER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4, "ent_coef": 0.0,
+              "policy_kwargs": {"log_std_init": -1.0}}  # fmt: skip
 #: gSDE: exploration noise that varies smoothly with the state, so that waypoints do not jump from step to step (each
 #: jump of a target costs the safe inner loop an RMPC solve: with independent noise per step training is 6x slower)
 PURSUER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4, "use_sde": True,
                "policy_kwargs": {"log_std_init": -1.0}}  # fmt: skip
 EVADER_WORLDS, PURSUER_WORLDS = 16, 8
-DEMONSTRATION_SEED = 30_000  # the teachers' demonstrations for the clones
-#: the evader's teacher: of the scripted evaders the one that escapes the reference most (the test table shows it),
-#: and memoryless with goals (its action is a function of the observation), so a network can copy it
-TEACHER = "dash"
-DART_NOISE = 0.3  # its demonstrations' executed actions are perturbed (recorded: its own), so the clone sees recoveries
-CLONE_EPOCHS, CLONE_LOG_STD = 30, -1.0  # cloning passes; the clones' exploration noise (log std)
+DEMONSTRATION_SEED = 30_000  # the reference's demonstrations for the pursuers' clone
+#: the evader's base (``train.residual``): of the scripted evaders the one that escapes the reference most (the test
+#: table shows it), and memoryless (its action is a function of the observation), so a correction can be learned on it
+BASE = "dash"
+CLONE_EPOCHS, CLONE_LOG_STD = 30, -1.0  # cloning passes; the clone's exploration noise (log std)
 
 
 def _ppo(base: dict[str, Any], rollout: int, slots: int) -> dict[str, Any]:
@@ -38,14 +40,10 @@ def _ppo(base: dict[str, Any], rollout: int, slots: int) -> dict[str, Any]:
 
 
 def train_evader(out: Path, z: dict[str, Any], probe_seeds: list[int], resume: bool = False) -> dict[str, Any]:
-    """The evader's curriculum (section 1 of the module docstring): the clone of ``TEACHER`` (probed first), then
-    the PPO stages; the learned evader is ``best[-1]``.  With ``resume`` a finished run in ``out/evader`` with the
-    same sizes is read back instead."""
-    from stable_baselines3 import PPO
-
+    """The evader's curriculum (section 1 of the module docstring): a residual on ``BASE`` (probed first: ``BASE``
+    itself, to a near-zero correction), PPO through the stages; the learned evader is ``best[-1]``.  With ``resume``
+    a finished run in ``out/evader`` with the same sizes is read back instead."""
     from train.curriculum import Stage, learn_stages
-    from train.imitation import demonstrations, imitate
-    from train.views import EvaderVecEnv
 
     overrides = {**REACH_AVOID, "max_steps": int(z["max_steps"])}
     folder = out / "evader"
@@ -53,33 +51,21 @@ def train_evader(out: Path, z: dict[str, Any], probe_seeds: list[int], resume: b
     if resume and (saved := read_run(folder, sizes)) is not None:
         return saved
     folder.mkdir(parents=True, exist_ok=True)
-    model = PPO("MlpPolicy", EvaderVecEnv(SCENARIO, n_envs=EVADER_WORLDS, opponent="greedy", **overrides), seed=0,
-                device="cpu", **_ppo(EVADER_PPO, int(z["rollout"]), EVADER_WORLDS))  # fmt: skip
-    fit = None
-    if z["demo_episodes"]:
-        seeds = range(DEMONSTRATION_SEED, DEMONSTRATION_SEED + int(z["demo_episodes"]))
-        demos = demonstrations(TEACHER, "reference", SCENARIO, seeds, DART_NOISE, max_steps=int(z["max_steps"]))
-        fit = imitate(model, demos, SCENARIO, z["shaping"], z["step_cost"], epochs=CLONE_EPOCHS, log_std=CLONE_LOG_STD)
-        fit["demo_escape_rate"] = sum(e.outcome == "escaped" for e in demos) / len(demos)
-    model.save(folder / "clone.zip")
     stages = [Stage("greedy", int(z["greedy_steps"]))] if z["greedy_steps"] else []
     stages.append(Stage("reference", int(z["evader_steps"])))
     result = learn_stages(
         "evader", stages, folder, SCENARIO, "reference", probe_seeds, int(z["probe_every"]), n_envs=EVADER_WORLDS,
-        seed=0, overrides=overrides, shaping=z["shaping"], step_cost=z["step_cost"], start_from=folder / "clone.zip",
-        log=_log,
+        seed=0, overrides=overrides, shaping=z["shaping"], step_cost=z["step_cost"],
+        ppo=_ppo(EVADER_PPO, int(z["rollout"]), EVADER_WORLDS), log=_log, residual=BASE,
     )  # fmt: skip
-    return write_run(folder, sizes, {**result, "imitation": fit})
+    return write_run(folder, sizes, result)
 
 
-def train_pursuers(
-    out: Path, evader: str, z: dict[str, Any], probe_seeds: list[int], resume: bool = False,
-    evader_sizes: dict[str, Any] | None = None,
-) -> dict[str, Any]:  # fmt: skip
+def train_pursuers(out: Path, evader: str, z: dict[str, Any], probe_seeds: list[int], resume: bool = False) -> dict[str, Any]:
     """Waypoint-mode pursuers: the clone of the reference's targets (probed first), PPO against ``hide_dash``, then
     a round against the learned ``evader``, probed against ``hide_dash``: the first team is ``best[0]``, the one
-    after the round ``best[1]``.  With ``resume`` a finished run in ``out/pursuers`` with the same sizes (and the
-    same ``evader_sizes``, the sizes of the evader its round played) is read back instead."""
+    after the round ``best[1]``.  With ``resume`` a finished run in ``out/pursuers`` with the same sizes, whose round
+    played the same ``evader`` (the digest of its file), is read back instead."""
     from stable_baselines3 import PPO
 
     from train.curriculum import Stage, learn_stages
@@ -87,7 +73,7 @@ def train_pursuers(
     from train.views import SharedPursuersVecEnv
 
     folder = out / "pursuers"
-    sizes = {**_sizes(z, PURSUER_SIZES), "evader": evader_sizes}
+    sizes = {**_sizes(z, PURSUER_SIZES), "evader": hashlib.sha256(Path(evader).read_bytes()).hexdigest()[:16]}
     if resume and (saved := read_run(folder, sizes)) is not None:
         return saved
     folder.mkdir(parents=True, exist_ok=True)
@@ -112,7 +98,7 @@ def train_pursuers(
 
 
 #: the sizes a trained side depends on: a run in ``--out`` is reused (``--resume``) only when they are the same
-EVADER_SIZES = ("demo_episodes", "greedy_steps", "evader_steps", "probe_episodes", "probe_every", "shaping",
+EVADER_SIZES = ("greedy_steps", "evader_steps", "probe_episodes", "probe_every", "shaping",
                 "step_cost", "max_steps", "rollout")  # fmt: skip
 PURSUER_SIZES = ("pursuer_demo_episodes", "pursuer_steps", "round_steps", "probe_episodes", "pursuer_probe_every",
                  "max_steps", "rollout")  # fmt: skip

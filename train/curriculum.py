@@ -35,6 +35,7 @@ from pursuit_env.scenarios import load_scenario
 
 from .batch_eval import run_episodes, summarize
 from .policies import check_spec
+from .residual import RESIDUAL_BASES, ResidualActions, ResidualPolicy
 from .views import EvaderVecEnv, SharedPursuersVecEnv
 from .waypoints import pursuer_action_size
 
@@ -162,6 +163,7 @@ def learn_stages(
     ppo: dict[str, Any] | None = None,
     start_from: str | Path | None = None,
     log: Any = None,
+    residual: str | None = None,
 ) -> dict[str, Any]:
     """Train ``side`` through ``stages``; returns ``{"untrained", "model", "best", "probes", "seconds"}``: the paths of
     the untrained and the final model, ``best[k]`` the best probe of stage ``k`` (a ``Probe``, its model copied to
@@ -184,19 +186,27 @@ def learn_stages(
     :param ppo: keyword arguments of ``stable_baselines3.PPO`` (``device="cpu"`` and the seed are set here).
     :param start_from: a saved PPO model to go on training (its hyper-parameters; ``ppo`` is then ignored), or None.
     :param log: called with a line of text after every probe (e.g. ``print``), or None.
+    :param residual: the evader learns a correction to this memoryless scripted evader's action
+        (``train.residual``; one of ``RESIDUAL_BASES``), or None: the action itself.
     """
     import torch
 
     _check(side, stages, probe_opponent, every, action_mode)
+    if residual is not None:
+        choice("residual", residual, RESIDUAL_BASES)
+        if side != "evader":
+            raise ValueError(f"residual is for the evader's side, got side={side!r}")
     torch.set_num_threads(1)  # as pursuit-train: the simulation, not the small network, is the work
     out = Path(out)
     (out / "probes").mkdir(parents=True, exist_ok=True)
     overrides = dict(overrides or {})
-    sidecar = json.dumps({"side": side, "algo": "ppo", "action_mode": action_mode, "scenario": scenario})
+    config = {"side": side, "algo": "ppo", "action_mode": action_mode, "scenario": scenario}
+    sidecar = json.dumps({**config, "residual": residual} if residual else config)
     probe_overrides = {k: v for k, v in overrides.items() if k == "max_steps"}
 
     def measure(model: Any) -> dict[str, Any]:
-        pair = (probe_opponent, model) if side == "evader" else ((model, action_mode), probe_opponent)
+        played = ResidualPolicy(model, residual, scenario) if residual else model
+        pair = (probe_opponent, played) if side == "evader" else ((model, action_mode), probe_opponent)
         return summarize(run_episodes(*pair, scenario, probe_seeds, len(probe_seeds), **probe_overrides))
 
     probes: list[Probe] = []
@@ -205,7 +215,8 @@ def learn_stages(
     gamma = model.gamma if model is not None else (ppo or {}).get("gamma", 0.99)
     for k, stage in enumerate(stages):
         shape = (shaping, gamma, step_cost)
-        venv = _venv(side, scenario, stage, n_envs, seed + 1000 * k, {**overrides, **stage.overrides}, shape, action_mode)
+        fields = {**overrides, **stage.overrides}
+        venv = _venv(side, scenario, stage, n_envs, seed + 1000 * k, fields, shape, action_mode, residual)
         callback = _Probes(every, measure, out, k, probes, clock, log)
         if k == 0:
             if model is None:
@@ -260,10 +271,17 @@ def _best(probes: list[Probe], k: int, side: str, out: Path, sidecar: str) -> Pr
     return dataclasses.replace(chosen, path=str(out / f"best_{k}.zip"))
 
 
-def _venv(side: str, scenario: str, stage: Stage, n_envs: int, seed: int, overrides: dict, shape: tuple, mode: str):
-    """The stage's training VecEnv; ``shape``: the evader's ``(weight, gamma, step_cost)`` of ``GoalShaping``."""
+def _venv(
+    side: str, scenario: str, stage: Stage, n_envs: int, seed: int, overrides: dict, shape: tuple, mode: str,
+    residual: str | None = None,
+) -> VecEnv:  # fmt: skip
+    """The stage's training VecEnv; ``shape``: the evader's ``(weight, gamma, step_cost)`` of ``GoalShaping``;
+    ``residual``: the base of a residual evader (its wrapper sits on the evader env, whose observations it reads)."""
     if side == "evader":
-        venv: VecEnv = VecMonitor(EvaderVecEnv(scenario, n_envs=n_envs, opponent=stage.opponent, **overrides))
+        venv: VecEnv = EvaderVecEnv(scenario, n_envs=n_envs, opponent=stage.opponent, **overrides)
+        if residual:
+            venv = ResidualActions(venv, residual, load_scenario(scenario, **overrides))
+        venv = VecMonitor(venv)
         if shape[0] or shape[2]:
             venv = GoalShaping(venv, load_scenario(scenario, **overrides), *shape)
     else:

@@ -40,7 +40,8 @@ def describe_pursuers(spec: Any) -> str:
 
 
 def load_model(path: str | Path) -> Any:
-    """Load a saved Stable-Baselines3 model, whichever of PPO/SAC/TD3/A2C saved it."""
+    """Load a saved Stable-Baselines3 model, whichever of PPO/SAC/TD3/A2C saved it; a residual evader's
+    (``"residual"`` in its ``.json``) comes with its base added (``train.residual.ResidualPolicy``)."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"saved model {str(path)!r} does not exist")
@@ -53,10 +54,22 @@ def load_model(path: str | Path) -> Any:
     order = ([recorded] if recorded in SB3_ALGORITHMS else []) + [a for a in SB3_ALGORITHMS if a != recorded]
     for name in order:
         try:
-            return getattr(sb3, name).load(path, device="cpu")
+            model = getattr(sb3, name).load(path, device="cpu")
         except Exception as exc:  # try the next algorithm, report all at the end
             errors.append(f"{name}: {type(exc).__name__}")
+            continue
+        return _with_base(model, model_config(path))
     raise ValueError(f"{str(path)!r} is not a loadable SB3 model ({'; '.join(errors)})")
+
+
+def _with_base(model: Any, config: dict[str, Any]) -> Any:
+    """A residual evader's correction ``model`` with its base added (``train.residual``), as its sidecar says; any
+    other model as it is."""
+    if not config.get("residual"):
+        return model
+    from .residual import ResidualPolicy
+
+    return ResidualPolicy(model, config["residual"], config.get("scenario", "paper_escape"))
 
 
 class ModelEvader:
