@@ -310,18 +310,18 @@ def plot_curve(probes: list[Any], lines: dict[str, float], stages: list[str], pa
 # ---------------------------------------------------------------------------------------------- the run
 #: the budgets and sizes of the committed results (the command line's defaults); ``run`` takes each as a keyword
 DEFAULTS: dict[str, int | float] = {
-    "greedy_steps": 0, "evader_steps": 600_000, "pursuer_demo_episodes": 32,
+    "greedy_steps": 0, "critic_steps": 50_000, "evader_steps": 600_000, "pursuer_demo_episodes": 32,
     "pursuer_steps": 60_000, "round_steps": 30_000, "episodes": 200, "pursuer_episodes": 100, "probe_episodes": 64,
     "probe_every": 50_000, "pursuer_probe_every": 20_000, "shaping": 1.0, "step_cost": 0.02, "max_steps": 400,
     "rollout": 256, "workers": 2,
 }  # fmt: skip
 SMOKE = {
-    "greedy_steps": 128, "evader_steps": 128, "pursuer_demo_episodes": 1, "pursuer_steps": 96,
+    "greedy_steps": 128, "critic_steps": 64, "evader_steps": 128, "pursuer_demo_episodes": 1, "pursuer_steps": 96,
     "round_steps": 48, "episodes": 4, "pursuer_episodes": 2, "probe_episodes": 2, "probe_every": 10_000,
     "pursuer_probe_every": 10_000, "max_steps": 30, "rollout": 8, "workers": 1, "cache": None, "out": None,
     "scripted": ["hide_dash"], "variants": ["reference"],
 }  # fmt: skip
-ZERO_ALLOWED = ("greedy_steps", "pursuer_demo_episodes")
+ZERO_ALLOWED = ("greedy_steps", "critic_steps", "pursuer_demo_episodes")
 
 
 def run(
@@ -386,9 +386,12 @@ def _run(
     evader_run = train_evader(out, z, validation, resume)
     learned = evader_run["best"][-1].path
     names = {learned: LEARNED_EVADER}
-    evader_stages = (["greedy"] if z["greedy_steps"] else []) + ["reference"]
+    critic = ["reference (critic only)"] if z["critic_steps"] else []
+    evader_stages = (["greedy"] if z["greedy_steps"] else []) + critic + ["reference"]
     print("## The learned evader\n")
     greedy = f"{z['greedy_steps']:,} steps against `greedy`, then " if z["greedy_steps"] else ""
+    if z["critic_steps"]:
+        greedy += f"{z['critic_steps']:,} steps of the critic alone (the policy frozen: a warm-up on `{BASE}`'s values), then "
     ppo = _describe(_ppo(EVADER_PPO, int(z["rollout"]), EVADER_WORLDS))
     print(f"PPO ({ppo}; MlpPolicy 64x64) on a {EVADER_WORLDS}-world `EvaderVecEnv`, the network's action a correction "
           f"added to `{BASE}`'s (a residual policy; the first row is the network before training: `{BASE}` to a "

@@ -20,7 +20,7 @@ SCENARIO = "paper_escape"
 #: the training reward: the reach-avoid game alone (the evader's side of it)
 REACH_AVOID = {"distance_weight": 0.0, "zone_penalty": 0.0}
 #: the residual's exploration noise starts at exp(-1) = 0.37 of the action range (SB3's default, 1, would bury ``BASE``)
-EVADER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4, "ent_coef": 0.0,
+EVADER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 1e-4, "ent_coef": 0.0,
               "policy_kwargs": {"log_std_init": -1.0}}  # fmt: skip
 #: gSDE: exploration noise that varies smoothly with the state, so that waypoints do not jump from step to step (each
 #: jump of a target costs the safe inner loop an RMPC solve: with independent noise per step training is 6x slower)
@@ -52,6 +52,8 @@ def train_evader(out: Path, z: dict[str, Any], probe_seeds: list[int], resume: b
         return saved
     folder.mkdir(parents=True, exist_ok=True)
     stages = [Stage("greedy", int(z["greedy_steps"]))] if z["greedy_steps"] else []
+    if z["critic_steps"]:
+        stages.append(Stage("reference", int(z["critic_steps"]), critic_only=True))
     stages.append(Stage("reference", int(z["evader_steps"])))
     result = learn_stages(
         "evader", stages, folder, SCENARIO, "reference", probe_seeds, int(z["probe_every"]), n_envs=EVADER_WORLDS,
@@ -98,7 +100,7 @@ def train_pursuers(out: Path, evader: str, z: dict[str, Any], probe_seeds: list[
 
 
 #: the sizes a trained side depends on: a run in ``--out`` is reused (``--resume``) only when they are the same
-EVADER_SIZES = ("greedy_steps", "evader_steps", "probe_episodes", "probe_every", "shaping",
+EVADER_SIZES = ("greedy_steps", "critic_steps", "evader_steps", "probe_episodes", "probe_every", "shaping",
                 "step_cost", "max_steps", "rollout")  # fmt: skip
 PURSUER_SIZES = ("pursuer_demo_episodes", "pursuer_steps", "round_steps", "probe_episodes", "pursuer_probe_every",
                  "max_steps", "rollout")  # fmt: skip

@@ -104,3 +104,23 @@ def test_bad_arguments_raise_value_errors_naming_them(tmp_path, kwargs, message)
     arguments = {"side": "evader", "stages": [Stage("greedy", 10)], "out": tmp_path, **kwargs}
     with pytest.raises(ValueError, match=message):
         learn_stages(**arguments)
+
+
+def test_a_critic_only_stage_moves_the_critic_and_not_the_policy(tmp_path):
+    stages = [Stage("greedy", 64, critic_only=True), Stage("greedy", 64)]  # 2 rollouts of 8 steps in 4 worlds each
+    result = learn_stages(
+        "evader", stages, tmp_path, probe_opponent="greedy", probe_seeds=[20_000], every=64, n_envs=4,
+        overrides={"max_steps": 20}, ppo=TINY,
+    )  # fmt: skip
+    untrained, warm, trained = (load_model(p) for p in [result["untrained"], *(b.path for b in result["best"])])
+
+    def policy(m):
+        return [*m.policy.mlp_extractor.policy_net.parameters(), *m.policy.action_net.parameters(), m.policy.log_std]
+
+    def critic(m):
+        return [*m.policy.mlp_extractor.value_net.parameters(), *m.policy.value_net.parameters()]
+
+    assert all(torch.equal(a, b) for a, b in zip(policy(untrained), policy(warm), strict=True))
+    assert not all(torch.equal(a, b) for a, b in zip(critic(untrained), critic(warm), strict=True))
+    assert not all(torch.equal(a, b) for a, b in zip(policy(warm), policy(trained), strict=True))  # then it learns
+    assert [p.escape_rate for p in result["probes"] if p.stage <= 0] == [result["probes"][0].escape_rate] * 2

@@ -46,11 +46,14 @@ SIDES = ("evader", "pursuers")
 class Stage:
     """One stage of a curriculum: ``timesteps`` SB3 steps against ``opponent`` (a pursuer policy when the evader
     learns, an evader when the pursuers learn; a name or a saved model), with ``overrides`` of the scenario's fields
-    on top of the run's."""
+    on top of the run's.  With ``critic_only`` the policy is frozen and only the value function learns: a warm-up
+    that fits the critic to the policy training starts from (a clone, a residual's base) before PPO's first updates
+    move the policy on a random critic's advantages."""
 
     opponent: str
     timesteps: int
     overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
+    critic_only: bool = False
 
 
 @dataclasses.dataclass
@@ -231,6 +234,7 @@ def learn_stages(
             callback.stage = k
         else:
             model.set_env(venv)
+        _freeze_policy(model, stage.critic_only)
         model.learn(stage.timesteps, callback=callback, reset_num_timesteps=False)
         if probes[-1].timesteps != model.num_timesteps:
             callback.probe()
@@ -245,6 +249,15 @@ def learn_stages(
         "probes": probes,
         "seconds": clock[0] + time.perf_counter() - clock[1],
     }
+
+
+def _freeze_policy(model: Any, frozen: bool) -> None:
+    """Freeze (or free) the policy's own parameters (its network, mean layer and log std; SB3's PPO keeps the critic's
+    apart): with no gradient, Adam leaves them as they are."""
+    policy = model.policy
+    parts = [policy.mlp_extractor.policy_net, policy.action_net]
+    for parameter in [p for part in parts for p in part.parameters()] + [policy.log_std]:
+        parameter.requires_grad_(not frozen)
 
 
 def _check(side: str, stages: Sequence[Stage], probe_opponent: str, every: int, action_mode: str) -> None:
