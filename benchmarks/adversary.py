@@ -311,17 +311,18 @@ def plot_curve(probes: list[Any], lines: dict[str, float], stages: list[str], pa
 #: the budgets and sizes of the committed results (the command line's defaults); ``run`` takes each as a keyword
 DEFAULTS: dict[str, int | float] = {
     "greedy_steps": 0, "critic_steps": 50_000, "evader_steps": 600_000, "pursuer_demo_episodes": 32,
-    "pursuer_steps": 60_000, "round_steps": 30_000, "episodes": 200, "pursuer_episodes": 100, "probe_episodes": 64,
-    "probe_every": 50_000, "pursuer_probe_every": 20_000, "shaping": 1.0, "step_cost": 0.02, "max_steps": 400,
-    "rollout": 256, "workers": 2,
+    "pursuer_critic_steps": 20_000, "pursuer_steps": 60_000, "round_steps": 30_000, "episodes": 200,
+    "pursuer_episodes": 100, "probe_episodes": 64, "probe_every": 50_000, "pursuer_probe_every": 20_000,
+    "shaping": 1.0, "step_cost": 0.02, "max_steps": 400, "rollout": 256, "workers": 2,
 }  # fmt: skip
 SMOKE = {
-    "greedy_steps": 128, "critic_steps": 64, "evader_steps": 128, "pursuer_demo_episodes": 1, "pursuer_steps": 96,
-    "round_steps": 48, "episodes": 4, "pursuer_episodes": 2, "probe_episodes": 2, "probe_every": 10_000,
-    "pursuer_probe_every": 10_000, "max_steps": 30, "rollout": 8, "workers": 1, "cache": None, "out": None,
+    "greedy_steps": 128, "critic_steps": 64, "evader_steps": 128, "pursuer_demo_episodes": 1,
+    "pursuer_critic_steps": 48, "pursuer_steps": 96, "round_steps": 48, "episodes": 4, "pursuer_episodes": 2,
+    "probe_episodes": 2, "probe_every": 10_000, "pursuer_probe_every": 10_000, "max_steps": 30, "rollout": 8,
+    "workers": 1, "cache": None, "out": None,
     "scripted": ["hide_dash"], "variants": ["reference"],
 }  # fmt: skip
-ZERO_ALLOWED = ("greedy_steps", "critic_steps", "pursuer_demo_episodes")
+ZERO_ALLOWED = ("greedy_steps", "critic_steps", "pursuer_demo_episodes", "pursuer_critic_steps")
 
 
 def run(
@@ -434,8 +435,8 @@ def _run(
     pursuer_run = train_pursuers(out, learned, z, validation, resume)
     teams = {
         "untrained": pursuer_run["untrained"],
-        "learned vs hide_dash": pursuer_run["best"][0].path,
-        "after the round": pursuer_run["best"][1].path,
+        "learned vs hide_dash": pursuer_run["best"][-2].path,
+        "after the round": pursuer_run["best"][-1].path,
         "greedy": "greedy",
         "reference": "reference",
     }
@@ -447,12 +448,15 @@ def _run(
           + (f"Warm start (the first row): the waypoints cloned from `reference`'s targets (the evader while seen, "
              f"the coverage points while it hides) on {z['pursuer_demo_episodes']} demonstration episodes against "
              f"`hide_dash` (action MSE {errors['actions']:.4f}). " if errors else "")
+          + (f"The critic alone first, {z['pursuer_critic_steps']:,} pursuer-steps (the policy frozen). "
+             if z["pursuer_critic_steps"] else "")
           + f"Then PPO: {z['pursuer_steps']:,} pursuer-steps against `hide_dash`, then {z['round_steps']:,} against "
           f"the learned evader (a round); reward: the scenario's; {pursuer_run['seconds'] / 60:.0f} min of training, at "
           f"commit {pursuer_run['commit']}. "
           f"Each team is the best probe of its stage against `hide_dash` on the validation seeds; `untrained` is the "
           f"network before cloning.\n")  # fmt: skip
-    _curve_table(pursuer_run["probes"], ["hide_dash", LEARNED_EVADER], "clone (before PPO)")
+    pursuer_stages = (["hide_dash (critic only)"] if z["pursuer_critic_steps"] else []) + ["hide_dash", LEARNED_EVADER]
+    _curve_table(pursuer_run["probes"], pursuer_stages, "clone (before PPO)")
     seeds = test[: int(z["pursuer_episodes"])]
     team_results = evaluate_pairs([(t, e) for e in evaders for t in teams.values()], seeds, max_steps, workers, cache, commits)
     print(f"\nEscape rate (95 % interval); pursuer-steps in zones; {len(seeds)} test seeds:\n")
@@ -478,7 +482,7 @@ def _run(
         plot_curve(evader_run["probes"], scripted_line, evader_stages, results_dir / "adversary_evader_curve.png",
                    "escape rate vs reference (validation seeds)")  # fmt: skip
         team_lines = {f"hide_dash vs {t}": escape_rate(lines[(t, "hide_dash")]) for t in ("greedy", "reference")}
-        plot_curve(pursuer_run["probes"], team_lines, ["hide_dash", LEARNED_EVADER],
+        plot_curve(pursuer_run["probes"], team_lines, pursuer_stages,
                    results_dir / "adversary_pursuer_curve.png", "escape rate of hide_dash (validation seeds)")  # fmt: skip
         plot_escapes(results[("reference", learned)], results[("reference", "hide_dash")],
                      results_dir / "adversary_escapes.png", "learned evader vs reference")  # fmt: skip

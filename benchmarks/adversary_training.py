@@ -24,7 +24,7 @@ EVADER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 1e-4, "ent_coe
               "policy_kwargs": {"log_std_init": -1.0}}  # fmt: skip
 #: gSDE: exploration noise that varies smoothly with the state, so that waypoints do not jump from step to step (each
 #: jump of a target costs the safe inner loop an RMPC solve: with independent noise per step training is 6x slower)
-PURSUER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4, "use_sde": True,
+PURSUER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 1e-4, "use_sde": True,
                "policy_kwargs": {"log_std_init": -1.0}}  # fmt: skip
 EVADER_WORLDS, PURSUER_WORLDS = 16, 8
 DEMONSTRATION_SEED = 30_000  # the reference's demonstrations for the pursuers' clone
@@ -64,10 +64,10 @@ def train_evader(out: Path, z: dict[str, Any], probe_seeds: list[int], resume: b
 
 
 def train_pursuers(out: Path, evader: str, z: dict[str, Any], probe_seeds: list[int], resume: bool = False) -> dict[str, Any]:
-    """Waypoint-mode pursuers: the clone of the reference's targets (probed first), PPO against ``hide_dash``, then
-    a round against the learned ``evader``, probed against ``hide_dash``: the first team is ``best[0]``, the one
-    after the round ``best[1]``.  With ``resume`` a finished run in ``out/pursuers`` with the same sizes, whose round
-    played the same ``evader`` (the digest of its file), is read back instead."""
+    """Waypoint-mode pursuers: the clone of the reference's targets (probed first), a critic-only warm-up and PPO
+    against ``hide_dash``, then a round against the learned ``evader``, probed against ``hide_dash``: the first team
+    is ``best[-2]``, the one after the round ``best[-1]``.  With ``resume`` a finished run in ``out/pursuers`` with
+    the same sizes, whose round played the same ``evader`` (the digest of its file), is read back instead."""
     from stable_baselines3 import PPO
 
     from train.curriculum import Stage, learn_stages
@@ -91,7 +91,8 @@ def train_pursuers(out: Path, evader: str, z: dict[str, Any], probe_seeds: list[
         data = teach_pursuers(model, "reference", "hide_dash", SCENARIO, seeds, max_steps=max_steps)
         errors = fit(model, *data, epochs=CLONE_EPOCHS, log_std=CLONE_LOG_STD)
     model.save(folder / "clone.zip")
-    stages = [Stage("hide_dash", int(z["pursuer_steps"])), Stage(evader, int(z["round_steps"]))]
+    stages = [Stage("hide_dash", int(z["pursuer_critic_steps"]), critic_only=True)] if z["pursuer_critic_steps"] else []
+    stages += [Stage("hide_dash", int(z["pursuer_steps"])), Stage(evader, int(z["round_steps"]))]
     result = learn_stages(
         "pursuers", stages, folder, SCENARIO, "hide_dash", probe_seeds, int(z["pursuer_probe_every"]), n_envs=PURSUER_WORLDS,
         seed=100, overrides={"max_steps": max_steps}, action_mode="waypoint", start_from=folder / "clone.zip", log=_log,
@@ -102,8 +103,8 @@ def train_pursuers(out: Path, evader: str, z: dict[str, Any], probe_seeds: list[
 #: the sizes a trained side depends on: a run in ``--out`` is reused (``--resume``) only when they are the same
 EVADER_SIZES = ("greedy_steps", "critic_steps", "evader_steps", "probe_episodes", "probe_every", "shaping",
                 "step_cost", "max_steps", "rollout")  # fmt: skip
-PURSUER_SIZES = ("pursuer_demo_episodes", "pursuer_steps", "round_steps", "probe_episodes", "pursuer_probe_every",
-                 "max_steps", "rollout")  # fmt: skip
+PURSUER_SIZES = ("pursuer_demo_episodes", "pursuer_critic_steps", "pursuer_steps", "round_steps", "probe_episodes",
+                 "pursuer_probe_every", "max_steps", "rollout")  # fmt: skip
 RUN_FILE = "run.json"
 
 
