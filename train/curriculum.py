@@ -194,17 +194,13 @@ def learn_stages(
     """
     import torch
 
-    _check(side, stages, probe_opponent, every, action_mode)
-    if residual is not None:
-        choice("residual", residual, RESIDUAL_BASES)
-        if side != "evader":
-            raise ValueError(f"residual is for the evader's side, got side={side!r}")
+    _check(side, stages, probe_opponent, every, action_mode, residual)
     torch.set_num_threads(1)  # as pursuit-train: the simulation, not the small network, is the work
     out = Path(out)
     (out / "probes").mkdir(parents=True, exist_ok=True)
     overrides = dict(overrides or {})
-    config = {"side": side, "algo": "ppo", "action_mode": action_mode, "scenario": scenario}
-    sidecar = json.dumps({**config, "residual": residual} if residual else config)
+    sidecar = json.dumps({"side": side, "algo": "ppo", "action_mode": action_mode, "scenario": scenario}
+                         | ({"residual": residual} if residual else {}))  # fmt: skip
     probe_overrides = {k: v for k, v in overrides.items() if k == "max_steps"}
 
     def measure(model: Any) -> dict[str, Any]:
@@ -260,9 +256,15 @@ def _freeze_policy(model: Any, frozen: bool) -> None:
         parameter.requires_grad_(not frozen)
 
 
-def _check(side: str, stages: Sequence[Stage], probe_opponent: str, every: int, action_mode: str) -> None:
+def _check(
+    side: str, stages: Sequence[Stage], probe_opponent: str, every: int, action_mode: str, residual: str | None
+) -> None:
     """ValueError naming the first bad argument of ``learn_stages``."""
     choice("side", side, SIDES)
+    if residual is not None:
+        choice("residual", residual, RESIDUAL_BASES)
+        if side != "evader":
+            raise ValueError(f"residual is for the evader's side, got side={side!r}")
     if not stages:
         raise ValueError("stages must hold at least one Stage")
     opponents = "pursuers" if side == "evader" else "evader"
