@@ -451,7 +451,8 @@ def _run(
           + (f"The critic alone first, {z['pursuer_critic_steps']:,} pursuer-steps (the policy frozen). "
              if z["pursuer_critic_steps"] else "")
           + f"Then PPO: {z['pursuer_steps']:,} pursuer-steps against `hide_dash`, then {z['round_steps']:,} against "
-          f"the learned evader (a round); reward: the scenario's; {pursuer_run['seconds'] / 60:.0f} min of training, at "
+          f"the learned evader (a round); reward: capture +10, escape -10 (the distance and zone terms off); "
+          f"{pursuer_run['seconds'] / 60:.0f} min of training, at "
           f"commit {pursuer_run['commit']}. "
           f"Each team is the best probe of its stage against `hide_dash` on the validation seeds; `untrained` is the "
           f"network before cloning.\n")  # fmt: skip

@@ -17,7 +17,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # report.py beside thi
 import report
 
 SCENARIO = "paper_escape"
-#: the training reward: the reach-avoid game alone (the evader's side of it)
+#: the training reward of both sides: the reach-avoid game alone (the scenario's distance term would teach the pursuers
+#: to chase, which ``hide_dash`` exploits: PPO on it took their clone from 0.406 to 0.766 escapes in 20k pursuer-steps)
 REACH_AVOID = {"distance_weight": 0.0, "zone_penalty": 0.0}
 #: the residual's exploration noise starts at exp(-1) = 0.37 of the action range (SB3's default, 1, would bury ``BASE``)
 EVADER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 1e-4, "ent_coef": 0.0,
@@ -95,7 +96,8 @@ def train_pursuers(out: Path, evader: str, z: dict[str, Any], probe_seeds: list[
     stages += [Stage("hide_dash", int(z["pursuer_steps"])), Stage(evader, int(z["round_steps"]))]
     result = learn_stages(
         "pursuers", stages, folder, SCENARIO, "hide_dash", probe_seeds, int(z["pursuer_probe_every"]), n_envs=PURSUER_WORLDS,
-        seed=100, overrides={"max_steps": max_steps}, action_mode="waypoint", start_from=folder / "clone.zip", log=_log,
+        seed=100, overrides={**REACH_AVOID, "max_steps": max_steps}, action_mode="waypoint", start_from=folder / "clone.zip",
+        log=_log,
     )  # fmt: skip
     return write_run(folder, sizes, {**result, "untrained": str(untrained), "imitation": errors})
 
