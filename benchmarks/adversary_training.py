@@ -17,8 +17,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # report.py beside thi
 import report
 
 SCENARIO = "paper_escape"
-#: the training reward of both sides: the reach-avoid game alone (the scenario's distance term would teach the pursuers
-#: to chase, which ``hide_dash`` exploits: PPO on it took their clone from 0.406 to 0.766 escapes in 20k pursuer-steps)
+#: the training reward of both sides: the reach-avoid game alone (the outcome the benchmark measures; the scenario's
+#: distance and zone terms pay for holding out and for chasing)
 REACH_AVOID = {"distance_weight": 0.0, "zone_penalty": 0.0}
 #: the residual's exploration noise starts at exp(-1) = 0.37 of the action range (SB3's default, 1, would bury ``BASE``)
 EVADER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 1e-4, "ent_coef": 0.0,
