@@ -8,8 +8,8 @@ pursuers, and where the reference lets the evader through.
 1. The evader.  A residual policy (``train.residual``): the network's action is a correction added to ``dash``'s
    (of the scripted evaders the one that escapes the reference most, and memoryless), so training starts at ``dash``
    and the learned evader is measured against it on equal terms.  PPO (``train.curriculum``) on a 16-world
-   ``EvaderVecEnv``: ``--greedy-steps``
-   against ``greedy`` (0 by default), ``--evader-steps`` against ``reference``.  Training reward: the reach-avoid
+   ``EvaderVecEnv``: ``--greedy-steps`` against ``greedy`` (0 by default), ``--critic-steps`` against ``reference``
+   with the policy frozen (the critic's warm-up), ``--evader-steps`` against ``reference``.  Training reward: the reach-avoid
    outcome alone (escape +10, capture -10; the scenario's distance and zone terms, which pay for holding out, off),
    potential-based shaping toward the nearest goal (``--shaping`` per metre) and ``--step-cost`` per step (time
    counts).  Every ``--probe-every`` steps the model plays ``--probe-episodes`` validation seeds against the
@@ -23,8 +23,9 @@ pursuers, and where the reference lets the evader through.
    then; a figure of the escapes.
 4. The pursuers: one shared network in waypoint mode (a target point per pursuer, flown by the reference's safe inner
    loop), cloned from the reference's targets on ``--pursuer-demo-episodes`` demonstrations against ``hide_dash``,
-   then PPO with gSDE exploration for ``--pursuer-steps`` pursuer-steps against ``hide_dash`` and a round of
-   ``--round-steps`` against the learned evader, probed against ``hide_dash``.  The untrained network, both learned
+   then PPO with gSDE exploration (after ``--pursuer-critic-steps`` of the critic alone) for ``--pursuer-steps``
+   pursuer-steps against ``hide_dash`` and a round of ``--round-steps`` against the learned evader, probed against
+   ``hide_dash``; reward: the reach-avoid outcome alone, as the evader's.  The untrained network, both learned
    teams, ``greedy`` and the reference against every evader on the first ``--pursuer-episodes`` test seeds.
 
 Episodes are ``--max-steps`` long (400, ``pursuit-eval``'s default).  Rows of named policies on both sides (the

@@ -108,6 +108,7 @@ EVADER_SIZES = ("greedy_steps", "critic_steps", "evader_steps", "probe_episodes"
 PURSUER_SIZES = ("pursuer_demo_episodes", "pursuer_critic_steps", "pursuer_steps", "round_steps", "probe_episodes",
                  "pursuer_probe_every", "max_steps", "rollout")  # fmt: skip
 RUN_FILE = "run.json"
+PROBE_LISTS = ("probes", "best")  # a result's lists of ``train.curriculum.Probe``
 
 
 def _sizes(z: dict[str, Any], names: tuple[str, ...]) -> dict[str, Any]:
@@ -122,10 +123,9 @@ def write_run(folder: Path, sizes: dict[str, Any], result: dict[str, Any]) -> di
     def relative(path: str) -> str:
         return Path(path).resolve().relative_to(folder.resolve()).as_posix()
 
-    saved = {k: v for k, v in result.items() if k not in ("best", "probes")}
-    saved.update(model=relative(result["model"]), untrained=relative(result["untrained"]))
-    saved["probes"] = [{**asdict(p), "path": relative(p.path)} for p in result["probes"]]
-    saved["best"] = [{**asdict(p), "path": relative(p.path)} for p in result["best"]]
+    saved = {**result, "model": relative(result["model"]), "untrained": relative(result["untrained"])}
+    for key in PROBE_LISTS:
+        saved[key] = [{**asdict(p), "path": relative(p.path)} for p in result[key]]
     commit = report.git_commit(Path(__file__).resolve().parent)
     (folder / RUN_FILE).write_text(json.dumps({"sizes": sizes, "commit": commit, "result": saved}, indent=1))
     return {**result, "commit": commit}
@@ -145,8 +145,8 @@ def read_run(folder: Path, sizes: dict[str, Any]) -> dict[str, Any] | None:
         _log(f"--resume: {path} was trained with other sizes ({saved['sizes']}, now {sizes}); training")
         return None
     result = dict(saved["result"])
-    result["probes"] = [Probe(**{**p, "path": str(folder / p["path"])}) for p in result["probes"]]
-    result["best"] = [Probe(**{**p, "path": str(folder / p["path"])}) for p in result["best"]]
+    for key in PROBE_LISTS:
+        result[key] = [Probe(**{**p, "path": str(folder / p["path"])}) for p in result[key]]
     result.update(model=str(folder / result["model"]), untrained=str(folder / result["untrained"]))
     missing = [p for p in [result["model"], result["untrained"], *(b.path for b in result["best"])] if not Path(p).is_file()]
     if missing:

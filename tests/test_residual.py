@@ -78,3 +78,13 @@ def test_a_saved_residual_plays_with_its_base(tmp_path):
         BaseActions("dash", SCENARIO)(observations[0])[0], loaded.model.predict(observations[0], deterministic=True)[0]
     )
     assert single.shape == (2,) and np.array_equal(single, one.astype(np.float32))
+
+
+def test_a_residual_sidecar_without_its_scenario_is_refused(tmp_path):
+    model = PPO(
+        "MlpPolicy", EvaderVecEnv(SCENARIO, n_envs=1, opponent="greedy"), seed=0, device="cpu", n_steps=8, batch_size=8
+    )
+    model.save(tmp_path / "model.zip")
+    (tmp_path / "model.json").write_text(json.dumps({"side": "evader", "algo": "ppo", "residual": "dash"}))
+    with pytest.raises(ValueError, match="must name its scenario"):
+        load_model(tmp_path / "model.zip")

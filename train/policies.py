@@ -69,7 +69,9 @@ def _with_base(model: Any, config: dict[str, Any]) -> Any:
         return model
     from .residual import ResidualPolicy
 
-    return ResidualPolicy(model, config["residual"], config.get("scenario", "paper_escape"))
+    if "scenario" not in config:
+        raise ValueError(f"a residual evader's .json must name its scenario (the base reads its map), got {config}")
+    return ResidualPolicy(model, config["residual"], config["scenario"])
 
 
 class ModelEvader:

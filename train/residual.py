@@ -86,7 +86,6 @@ class ResidualPolicy:
     def __init__(self, model: Any, base: str, scenario: Scenario | str) -> None:
         self.model = model
         self.base = BaseActions(base, scenario)
-        self.observation_space, self.action_space = model.observation_space, model.action_space
 
     def predict(
         self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = False
