@@ -34,8 +34,9 @@ from pursuit_env.observations import evader_layout
 from pursuit_env.scenarios import load_scenario
 
 from .batch_eval import run_episodes, summarize
-from .policies import check_spec
-from .residual import RESIDUAL_BASES, ResidualActions, ResidualPolicy
+from .policies import check_spec, with_high_level
+from .residual import RESIDUAL_BASES, ResidualActions
+from .switch import SWITCHES, SwitchActions
 from .views import EvaderVecEnv, SharedPursuersVecEnv
 from .waypoints import pursuer_action_size
 
@@ -167,6 +168,7 @@ def learn_stages(
     start_from: str | Path | None = None,
     log: Any = None,
     residual: str | None = None,
+    switch: str | None = None,
 ) -> dict[str, Any]:
     """Train ``side`` through ``stages``; returns ``{"untrained", "model", "best", "probes", "seconds"}``: the paths of
     the untrained and the final model, ``best[k]`` the best probe of stage ``k`` (a ``Probe``, its model copied to
@@ -191,20 +193,21 @@ def learn_stages(
     :param log: called with a line of text after every probe (e.g. ``print``), or None.
     :param residual: the evader learns a correction to this memoryless scripted evader's action
         (``train.residual``; one of ``RESIDUAL_BASES``), or None: the action itself.
+    :param switch: the evader's action is a switch between this pair of skills (``train.switch``; one of
+        ``SWITCHES``), or None; at most one of ``residual`` and ``switch``.
     """
     import torch
 
-    _check(side, stages, probe_opponent, every, action_mode, residual)
+    high = _check(side, stages, probe_opponent, every, action_mode, residual, switch)
     torch.set_num_threads(1)  # as pursuit-train: the simulation, not the small network, is the work
     out = Path(out)
     (out / "probes").mkdir(parents=True, exist_ok=True)
     overrides = dict(overrides or {})
-    sidecar = json.dumps({"side": side, "algo": "ppo", "action_mode": action_mode, "scenario": scenario}
-                         | ({"residual": residual} if residual else {}))  # fmt: skip
+    sidecar = json.dumps({"side": side, "algo": "ppo", "action_mode": action_mode, "scenario": scenario} | high)
     probe_overrides = {k: v for k, v in overrides.items() if k == "max_steps"}
 
     def measure(model: Any) -> dict[str, Any]:
-        played = ResidualPolicy(model, residual, scenario) if residual else model
+        played = with_high_level(model, {"scenario": scenario, **high})
         pair = (probe_opponent, played) if side == "evader" else ((model, action_mode), probe_opponent)
         return summarize(run_episodes(*pair, scenario, probe_seeds, len(probe_seeds), **probe_overrides))
 
@@ -215,11 +218,12 @@ def learn_stages(
     for k, stage in enumerate(stages):
         shape = (shaping, gamma, step_cost)
         fields = {**overrides, **stage.overrides}
-        venv = _venv(side, scenario, stage, n_envs, seed + 1000 * k, fields, shape, action_mode, residual)
+        venv = _venv(side, scenario, stage, n_envs, seed + 1000 * k, fields, shape, action_mode, high)
         callback = _Probes(every, measure, out, k, probes, clock, log)
         if k == 0:
             if model is None:
                 model = PPO("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, **(ppo or {}))
+                _start_switch(model, high)
             else:
                 model.set_env(venv)
             _save(model, out / "untrained.zip", sidecar)
@@ -247,6 +251,20 @@ def learn_stages(
     }
 
 
+#: a fresh switching evader's mean switch (``train.switch``): its last layer's bias, so that the untrained network runs
+#: (plays ``dash``) wherever it is (the layer's weights, SB3's orthogonal init with gain 0.01, move the mean by at
+#: most 0.08) and explores hiding through its noise
+SWITCH_START = -1.0
+
+
+def _start_switch(model: Any, high: dict[str, str]) -> None:
+    import torch
+
+    if "switch" in high:
+        with torch.no_grad():
+            model.policy.action_net.bias.fill_(SWITCH_START)
+
+
 def _freeze_policy(model: Any, frozen: bool) -> None:
     """Freeze (or free) the policy's own parameters (its network, mean layer and log std; SB3's PPO keeps the critic's
     apart): with no gradient, Adam leaves them as they are."""
@@ -257,14 +275,21 @@ def _freeze_policy(model: Any, frozen: bool) -> None:
 
 
 def _check(
-    side: str, stages: Sequence[Stage], probe_opponent: str, every: int, action_mode: str, residual: str | None
-) -> None:
-    """ValueError naming the first bad argument of ``learn_stages``."""
+    side: str, stages: Sequence[Stage], probe_opponent: str, every: int, action_mode: str, residual: str | None,
+    switch: str | None,
+) -> dict[str, str]:  # fmt: skip
+    """ValueError naming the first bad argument of ``learn_stages``; returns the evader's high level for the sidecar
+    (``{"residual": base}``, ``{"switch": pair}`` or ``{}``)."""
     choice("side", side, SIDES)
-    if residual is not None:
-        choice("residual", residual, RESIDUAL_BASES)
+    high = {}
+    for name, value, allowed in (("residual", residual, RESIDUAL_BASES), ("switch", switch, SWITCHES)):
+        if value is None:
+            continue
+        high[name] = choice(name, value, allowed)
         if side != "evader":
-            raise ValueError(f"residual is for the evader's side, got side={side!r}")
+            raise ValueError(f"{name} is for the evader's side, got side={side!r}")
+    if len(high) > 1:
+        raise ValueError(f"at most one of residual and switch, got residual={residual!r} and switch={switch!r}")
     if not stages:
         raise ValueError("stages must hold at least one Stage")
     opponents = "pursuers" if side == "evader" else "evader"
@@ -274,6 +299,7 @@ def _check(
     check_spec(opponents, probe_opponent)
     integer("every", every, low=1)
     pursuer_action_size(action_mode)
+    return high
 
 
 def _best(probes: list[Probe], k: int, side: str, out: Path, sidecar: str) -> Probe:
@@ -288,14 +314,18 @@ def _best(probes: list[Probe], k: int, side: str, out: Path, sidecar: str) -> Pr
 
 def _venv(
     side: str, scenario: str, stage: Stage, n_envs: int, seed: int, overrides: dict, shape: tuple, mode: str,
-    residual: str | None = None,
+    high: dict[str, str] | None = None,
 ) -> VecEnv:  # fmt: skip
     """The stage's training VecEnv; ``shape``: the evader's ``(weight, gamma, step_cost)`` of ``GoalShaping``;
-    ``residual``: the base of a residual evader (its wrapper sits on the evader env, whose observations it reads)."""
+    ``high``: the evader's high level, ``{"residual": base}`` or ``{"switch": pair}`` (its wrapper sits on the evader
+    env, whose observations it reads)."""
     if side == "evader":
         venv: VecEnv = EvaderVecEnv(scenario, n_envs=n_envs, opponent=stage.opponent, **overrides)
-        if residual:
-            venv = ResidualActions(venv, residual, load_scenario(scenario, **overrides))
+        high = high or {}
+        if "residual" in high:
+            venv = ResidualActions(venv, high["residual"], load_scenario(scenario, **overrides))
+        if "switch" in high:
+            venv = SwitchActions(venv, high["switch"], load_scenario(scenario, **overrides))
         venv = VecMonitor(venv)
         if shape[0] or shape[2]:
             venv = GoalShaping(venv, load_scenario(scenario, **overrides), *shape)

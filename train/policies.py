@@ -41,7 +41,8 @@ def describe_pursuers(spec: Any) -> str:
 
 def load_model(path: str | Path) -> Any:
     """Load a saved Stable-Baselines3 model, whichever of PPO/SAC/TD3/A2C saved it; a residual evader's
-    (``"residual"`` in its ``.json``) comes with its base added (``train.residual.ResidualPolicy``)."""
+    (``"residual"`` in its ``.json``) comes with its base added (``train.residual.ResidualPolicy``), a switching
+    evader's (``"switch"``) with its skills (``train.switch.SwitchPolicy``)."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"saved model {str(path)!r} does not exist")
@@ -58,20 +59,26 @@ def load_model(path: str | Path) -> Any:
         except Exception as exc:  # try the next algorithm, report all at the end
             errors.append(f"{name}: {type(exc).__name__}")
             continue
-        return _with_base(model, model_config(path))
+        return with_high_level(model, model_config(path))
     raise ValueError(f"{str(path)!r} is not a loadable SB3 model ({'; '.join(errors)})")
 
 
-def _with_base(model: Any, config: dict[str, Any]) -> Any:
-    """A residual evader's correction ``model`` with its base added (``train.residual``), as its sidecar says; any
-    other model as it is."""
-    if not config.get("residual"):
-        return model
-    from .residual import ResidualPolicy
+def with_high_level(model: Any, config: dict[str, Any]) -> Any:
+    """The evader as its sidecar ``config`` says it plays: a residual's correction ``model`` with its base added
+    (``train.residual``), a switch ``model`` with its skills (``train.switch``); any other model as it is."""
+    if config.get("residual"):
+        from .residual import ResidualPolicy as Played
 
+        kind, name = "residual", config["residual"]
+    elif config.get("switch"):
+        from .switch import SwitchPolicy as Played
+
+        kind, name = "switching", config["switch"]
+    else:
+        return model
     if "scenario" not in config:
-        raise ValueError(f"a residual evader's .json must name its scenario (the base reads its map), got {config}")
-    return ResidualPolicy(model, config["residual"], config["scenario"])
+        raise ValueError(f"a {kind} evader's .json must name its scenario (the skills read its map), got {config}")
+    return Played(model, name, config["scenario"])
 
 
 class ModelEvader:
