@@ -5,9 +5,10 @@ pursuers, and where the reference lets the evader through.
         [--episodes 200] [--pursuer-episodes N] [--probe-episodes N] [--max-steps 400] [--workers 2] [--cache DIR]
         [--out runs/adversary] [--smoke] [--results-dir DIR]      (every size: see DEFAULTS and --help)
 
-1. The evader.  A residual policy (``train.residual``): the network's action is a correction added to ``dash``'s
-   (of the scripted evaders the one that escapes the reference most, and memoryless), so training starts at ``dash``
-   and the learned evader is measured against it on equal terms.  PPO (``train.curriculum``) on a 16-world
+1. The evader.  A switching policy (``train.switch``): each step the network chooses between ``dash``'s run for a
+   goal (of the scripted evaders the one that escapes the reference most) and hiding in the zone; its untrained
+   network runs everywhere, so training starts at ``dash`` and the learned evader is measured against it on equal
+   terms.  PPO with gSDE exploration (``train.curriculum``) on a 16-world
    ``EvaderVecEnv``: ``--greedy-steps`` against ``greedy`` (0 by default), ``--critic-steps`` against ``reference``
    with the policy frozen (the critic's warm-up), ``--evader-steps`` against ``reference``.  Training reward: the reach-avoid
    outcome alone (escape +10, capture -10; the scenario's distance and zone terms, which pay for holding out, off),
@@ -395,9 +396,9 @@ def _run(
     if z["critic_steps"]:
         greedy += f"{z['critic_steps']:,} steps of the critic alone (the policy frozen: a warm-up on `{BASE}`'s values), then "
     ppo = _describe(_ppo(EVADER_PPO, int(z["rollout"]), EVADER_WORLDS))
-    print(f"PPO ({ppo}; MlpPolicy 64x64) on a {EVADER_WORLDS}-world `EvaderVecEnv`, the network's action a correction "
-          f"added to `{BASE}`'s (a residual policy; the first row is the network before training: `{BASE}` to a "
-          f"near-zero correction). "
+    print(f"PPO ({ppo}; MlpPolicy 64x64) on a {EVADER_WORLDS}-world `EvaderVecEnv`, the network's action a switch "
+          f"between `{BASE}`'s run for a goal and hiding in the zone (`train.switch`; the first row is the network "
+          f"before training, which runs everywhere: `{BASE}`). "
           f"Then PPO: {greedy}{z['evader_steps']:,} steps against `reference`. Reward: escape +10, capture -10 "
           f"(the scenario's distance and zone terms off), {z['shaping']} per metre toward the nearest goal "
           f"(potential-based), -{z['step_cost']} per step; {evader_run['seconds'] / 60:.0f} min of training (probes "

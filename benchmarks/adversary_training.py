@@ -20,8 +20,9 @@ SCENARIO = "paper_escape"
 #: the training reward of both sides: the reach-avoid game alone (the outcome the benchmark measures; the scenario's
 #: distance and zone terms pay for holding out and for chasing)
 REACH_AVOID = {"distance_weight": 0.0, "zone_penalty": 0.0}
-#: the residual's exploration noise starts at exp(-1) = 0.37 of the action range (SB3's default, 1, would bury ``BASE``)
-EVADER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 1e-4, "ent_coef": 0.0,
+#: gSDE for the switch (``train.switch``): noise that varies smoothly with the state explores hiding for a while in a
+#: region, where independent noise per step would flicker between the skills (and blend their directions)
+EVADER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4, "ent_coef": 0.0, "use_sde": True,
               "policy_kwargs": {"log_std_init": -1.0}}  # fmt: skip
 #: gSDE: exploration noise that varies smoothly with the state, so that waypoints do not jump from step to step (each
 #: jump of a target costs the safe inner loop an RMPC solve: with independent noise per step training is 6x slower)
@@ -29,9 +30,10 @@ PURSUER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 1e-4, "use_sd
                "policy_kwargs": {"log_std_init": -1.0}}  # fmt: skip
 EVADER_WORLDS, PURSUER_WORLDS = 16, 8
 DEMONSTRATION_SEED = 30_000  # the reference's demonstrations for the pursuers' clone
-#: the evader's base (``train.residual``): of the scripted evaders the one that escapes the reference most (the test
-#: table shows it), and memoryless (its action is a function of the observation), so a correction can be learned on it
-BASE = "dash"
+#: the evader's skills (``train.switch``): each step the network chooses between ``BASE``'s run and hiding in the zone;
+#: its untrained network plays ``BASE``, of the scripted evaders the one that escapes the reference most (the test
+#: table shows it)
+SWITCH, BASE = "hide_or_dash", "dash"
 CLONE_EPOCHS, CLONE_LOG_STD = 30, -1.0  # cloning passes; the clone's exploration noise (log std)
 
 
@@ -41,14 +43,14 @@ def _ppo(base: dict[str, Any], rollout: int, slots: int) -> dict[str, Any]:
 
 
 def train_evader(out: Path, z: dict[str, Any], probe_seeds: list[int], resume: bool = False) -> dict[str, Any]:
-    """The evader's curriculum (section 1 of the module docstring): a residual on ``BASE`` (probed first: ``BASE``
-    itself, to a near-zero correction), PPO through the stages; the learned evader is ``best[-1]``.  With ``resume``
+    """The evader's curriculum (section 1 of the module docstring): a switch between ``BASE`` and hiding (probed
+    first: ``BASE`` itself), PPO through the stages; the learned evader is ``best[-1]``.  With ``resume``
     a finished run in ``out/evader`` with the same sizes is read back instead."""
     from train.curriculum import Stage, learn_stages
 
     overrides = {**REACH_AVOID, "max_steps": int(z["max_steps"])}
     folder = out / "evader"
-    sizes = _sizes(z, EVADER_SIZES)
+    sizes = {**_sizes(z, EVADER_SIZES), "switch": SWITCH}
     if resume and (saved := read_run(folder, sizes)) is not None:
         return saved
     folder.mkdir(parents=True, exist_ok=True)
@@ -59,7 +61,7 @@ def train_evader(out: Path, z: dict[str, Any], probe_seeds: list[int], resume: b
     result = learn_stages(
         "evader", stages, folder, SCENARIO, "reference", probe_seeds, int(z["probe_every"]), n_envs=EVADER_WORLDS,
         seed=0, overrides=overrides, shaping=z["shaping"], step_cost=z["step_cost"],
-        ppo=_ppo(EVADER_PPO, int(z["rollout"]), EVADER_WORLDS), log=_log, residual=BASE,
+        ppo=_ppo(EVADER_PPO, int(z["rollout"]), EVADER_WORLDS), log=_log, switch=SWITCH,
     )  # fmt: skip
     return write_run(folder, sizes, result)
 
