@@ -313,8 +313,8 @@ def plot_curve(probes: list[Any], lines: dict[str, float], stages: list[str], pa
 #: the budgets and sizes of the committed results (the command line's defaults); ``run`` takes each as a keyword
 DEFAULTS: dict[str, int | float] = {
     "greedy_steps": 0, "critic_steps": 0, "evader_steps": 400_000, "pursuer_demo_episodes": 32,
-    "pursuer_critic_steps": 20_000, "pursuer_steps": 60_000, "round_steps": 30_000, "episodes": 200,
-    "pursuer_episodes": 100, "probe_episodes": 64, "probe_every": 50_000, "pursuer_probe_every": 20_000,
+    "pursuer_critic_steps": 20_000, "pursuer_steps": 300_000, "round_steps": 100_000, "episodes": 200,
+    "pursuer_episodes": 100, "probe_episodes": 64, "probe_every": 50_000, "pursuer_probe_every": 30_000,
     "shaping": 1.0, "step_cost": 0.02, "max_steps": 400, "rollout": 256, "workers": 2,
 }  # fmt: skip
 SMOKE = {

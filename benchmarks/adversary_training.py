@@ -25,16 +25,18 @@ REACH_AVOID = {"distance_weight": 0.0, "zone_penalty": 0.0}
 EVADER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-4, "ent_coef": 0.0, "use_sde": True,
               "policy_kwargs": {"log_std_init": -1.0}}  # fmt: skip
 #: gSDE: exploration noise that varies smoothly with the state, so that waypoints do not jump from step to step (each
-#: jump of a target costs the safe inner loop an RMPC solve: with independent noise per step training is 6x slower)
-PURSUER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 1e-4, "use_sde": True,
-               "policy_kwargs": {"log_std_init": -1.0}}  # fmt: skip
+#: jump of a target costs the safe inner loop an RMPC solve: with independent noise per step training is 6x slower).
+#: Fine-tuning the clone needs small steps: at log std -5 the waypoints' noise is about 0.04 (actions in [-1, 1]), and
+#: learning rate 3e-5 (at log std -1 and 1e-4, or -3 and 1e-5, PPO undid the clone within 10k pursuer-steps)
+PURSUER_PPO = {"batch_size": 256, "gamma": 0.995, "learning_rate": 3e-5, "use_sde": True,
+               "policy_kwargs": {"log_std_init": -5.0}}  # fmt: skip
 EVADER_WORLDS, PURSUER_WORLDS = 16, 8
 DEMONSTRATION_SEED = 30_000  # the reference's demonstrations for the pursuers' clone
 #: the evader's skills (``train.switch``): each step the network chooses between ``BASE``'s run and hiding in the zone;
 #: its untrained network plays ``BASE``, of the scripted evaders the one that escapes the reference most (the test
 #: table shows it)
 SWITCH, BASE = "hide_or_dash", "dash"
-CLONE_EPOCHS, CLONE_LOG_STD = 30, -1.0  # cloning passes; the clone's exploration noise (log std)
+CLONE_EPOCHS, CLONE_LOG_STD = 30, -5.0  # cloning passes; the clone's exploration noise (log std, as PURSUER_PPO's)
 
 
 def _ppo(base: dict[str, Any], rollout: int, slots: int) -> dict[str, Any]:
