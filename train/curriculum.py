@@ -253,7 +253,7 @@ def learn_stages(
 
 #: a fresh switching evader's mean switch (``train.switch``): its last layer's bias, so that the untrained network runs
 #: (plays ``dash``) wherever it is (the layer's weights, SB3's orthogonal init with gain 0.01, move the mean by at
-#: most 0.08) and explores hiding through its noise (with gSDE at log std -1, in about a third of its rollouts' states)
+#: most 0.08) and explores hiding through its noise (a start at -1 explored too little: ``docs/design.md``)
 SWITCH_START = -0.3
 
 
