@@ -284,8 +284,8 @@ def plot_escapes(episodes: list[dict], compare: list[dict], path: Path, title: s
 
 
 def plot_curve(probes: list[Any], lines: dict[str, float], stages: list[str], path: Path, ylabel: str) -> None:
-    """The learning curve (validation escape rate against training steps), stage starts dotted, reference rates of
-    other policies on the same seeds dashed."""
+    """The learning curve (validation escape rate against training steps), stage starts dotted and named, reference
+    rates of other policies on the same seeds dashed."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -293,12 +293,15 @@ def plot_curve(probes: list[Any], lines: dict[str, float], stages: list[str], pa
     FigureCanvasAgg(fig)
     ax = fig.subplots()
     ax.plot([p.timesteps for p in probes], [p.escape_rate for p in probes], "o-", color="tab:red", ms=3, label="learned")
+    start = 0  # a stage starts where the one before it ended (its last probe)
     for k, name in enumerate(stages):
-        starts = [p.timesteps for p in probes if p.stage == k]
-        if starts and k:
-            ax.axvline(min(starts), color="0.6", ls=":", lw=1)
-        if starts:
-            ax.text(min(starts), 1.01, f" vs {name}", fontsize=7, va="bottom")
+        steps = [p.timesteps for p in probes if p.stage == k]
+        if not steps:
+            continue
+        if k:
+            ax.axvline(start, color="0.6", ls=":", lw=1)
+        ax.text(start, 0.98, f" vs {name}", fontsize=7, va="top", rotation=90)
+        start = max(steps)
     for k, (label, value) in enumerate(lines.items()):
         ax.axhline(value, ls="--", lw=1, color=f"C{k}", label=label)
     ax.set_ylim(0, 1)
