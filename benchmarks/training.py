@@ -1,6 +1,6 @@
 """PPO training speed against each opponent (env steps per second of ``model.learn``, rollouts and updates).
 
-    python benchmarks/training.py [--steps 2048] [--quick] [--repeats 1] [--opponents NAME ...] [--smoke]
+    python benchmarks/training.py [--steps 8192] [--quick] [--repeats 3] [--opponents NAME ...] [--smoke]
                                   [--results-dir DIR]
 
 Rows: the evader learning against each pursuer policy: on one batched ``EvaderVecEnv`` of 16 worlds (the reference
@@ -9,8 +9,9 @@ the reference also four workers on the two cores, which smooths the lock-step st
 pursuers learning with parameter sharing (``SharedPursuersVecEnv``; a step there is one pursuer-step, so a world
 step counts n).  Torch runs one thread per process.  Each row first learns for one rollout
 (not timed: worker start-up, the first compilation of the cvxpy problems), then times ``model.learn`` over the
-steps that follow (rollouts and updates, as in a long run).  With ``--repeats N`` each row is measured N times (a
-fresh model and fresh workers each time) and the median is printed, with the range.  The table is written to
+steps that follow (rollouts and updates, as in a long run: 8192 steps are four rollouts and updates of the 16-world
+rows; a row of one rollout is as much timing noise as signal).  Each row is measured ``--repeats`` times (a fresh
+model and fresh workers each time) and the median is printed, with the range.  The table is written to
 ``benchmarks/results/training.md`` (see ``report.py``).
 """
 
@@ -70,7 +71,7 @@ def _batched_tracker(venv):
     return getattr(opponent, "tracker", None)
 
 
-def run(steps: int = 2048, quick: bool = False, repeats: int = 1, opponents: tuple[str, ...] | None = None) -> None:
+def run(steps: int = 8192, quick: bool = False, repeats: int = 3, opponents: tuple[str, ...] | None = None) -> None:
     """Print the table: a row per (learner, opponent, worlds, processes, action mode); ``opponents`` picks rows."""
     checks.integer("steps", steps, 1)
     checks.integer("repeats", repeats, 1)
@@ -112,11 +113,11 @@ def _env_name(side: str, n_envs: int, subprocess: bool, batched: bool) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--steps", type=int, default=2048)
+    parser.add_argument("--steps", type=int, default=8192)
     parser.add_argument("--quick", action="store_true", help="a quarter of the steps")
-    parser.add_argument("--repeats", type=int, default=1, help="measurements per row (the median is printed)")
+    parser.add_argument("--repeats", type=int, default=3, help="measurements per row (the median is printed)")
     parser.add_argument("--opponents", nargs="+", default=None, help="only the rows against these opponents")
-    report.main(__file__, parser, run, argv, smoke={"steps": 32, "opponents": ["greedy", "hide"]})
+    report.main(__file__, parser, run, argv, smoke={"steps": 32, "repeats": 1, "opponents": ["greedy", "hide"]})
 
 
 if __name__ == "__main__":
