@@ -480,8 +480,9 @@ def _run(
           f"{'fewer' if better else 'NOT fewer'} escapes than `greedy` and the untrained policy; pursuer-steps in "
           f"zones of the three waypoint-mode teams against every evader: {zone}.")  # fmt: skip
 
-    print(f"\nEpisodes ran at commits {', '.join(sorted(commits))}" + (f" (cached chunks read from `{cache}`)" if cache
-          else "") + f"; the whole run took {(time.perf_counter() - started) / 60:.0f} min.")  # fmt: skip
+    where = f" (cached chunks read from `{report._relative(Path(cache).resolve())}`)" if cache else ""
+    print(f"\nEpisodes ran at commits {', '.join(sorted(commits))}{where}; the whole run took "
+          f"{(time.perf_counter() - started) / 60:.0f} min.")  # fmt: skip
     if results_dir is not None:
         results_dir.mkdir(parents=True, exist_ok=True)
         scripted_line = {f"{best_scripted} vs reference": escape_rate(baseline[("reference", best_scripted)])}
