@@ -1,4 +1,4 @@
-"""Switching evaders (``train.switch``): the switch rule, the checks on its arguments, a switch that always runs
+"""Switching evaders (``train.switch``): the switch rule and its skills, the checks on its arguments, a switch that always runs
 training on and playing ``dash`` to the bit, the hide skill ending still inside the zone, and a saved switching model
 loading with its skills."""
 
@@ -13,17 +13,20 @@ from train.batch_eval import run_episodes
 from train.curriculum import Stage, learn_stages
 from train.policies import load_model
 from train.residual import BaseActions
-from train.switch import Skills, SwitchActions, SwitchPolicy, switch_action
+from train.switch import Skills, SwitchActions, SwitchPolicy, hides
 from train.views import EvaderVecEnv
 
 SCENARIO = "paper_escape"
 
 
-def test_the_switch_picks_hide_above_zero_and_run_elsewhere():
-    run = np.array([[1.0, 0.0], [0.0, 1.0], [0.5, 0.5]])
-    hide = -run
-    chosen = switch_action(run, hide, np.array([[0.25], [0.0], [-1.0]]))
-    assert np.array_equal(chosen, [[-1.0, 0.0], [0.0, 1.0], [0.5, 0.5]])
+def test_the_switch_hides_above_zero_and_runs_elsewhere():
+    assert hides(np.array([[0.25], [0.0], [-1.0]])).tolist() == [True, False, False]
+    assert hides(np.array([1e-9, -1e-9])).tolist() == [True, False]  # (n,) as (n, 1)
+    observations = EvaderVecEnv(SCENARIO, n_envs=2, opponent="greedy").reset()
+    skills = Skills("hide_or_dash", SCENARIO)
+    chosen = skills(observations, np.array([[1.0], [-1.0]]))
+    assert np.array_equal(chosen[0], skills(observations[:1], np.ones(1))[0])  # a row's skill reads only its row
+    assert np.array_equal(chosen[1], BaseActions("dash", SCENARIO)(observations[1:])[0])
 
 
 def test_bad_switch_arguments_are_refused():
@@ -63,10 +66,13 @@ def test_the_hide_skill_drives_into_the_nearest_zone_and_stays():
     skills = Skills("hide_or_dash", SCENARIO)
     for _ in range(150):
         observations, _, dones, _ = wrapped.step(np.ones((1, 1), np.float32))
-        assert not dones[0]  # the greedy pursuers cannot follow it in; no goal is ever reached
+        assert not dones[0]  # this episode: not caught on the way in, and a hidden evader reaches no goal
     position = skills.dash.layout.split(observations[0].astype(float))["own_position"]
     assert shapely.contains_xy(scenario.polygons[0], *position)
-    assert np.abs(skills(observations)[1]).max() < 1e-5  # at the pole (to float32's rounding of the observation): still
+    # at the pole, still: the action is the float32 rounding of the observed position (at most one spacing of
+    # float32 per coordinate, the arena's coordinates below 4 m) over a step's length
+    rounding = np.spacing(np.float32(4.0)) / (scenario.evader_speed * scenario.dt)
+    assert np.abs(skills(observations, np.ones(1))).max() <= rounding
 
 
 def test_a_saved_switch_plays_with_its_skills_and_starts_as_dash(tmp_path):
@@ -80,7 +86,7 @@ def test_a_saved_switch_plays_with_its_skills_and_starts_as_dash(tmp_path):
     assert isinstance(loaded, SwitchPolicy)
     observations = EvaderVecEnv(SCENARIO, n_envs=2, opponent="greedy").reset()
     switch = loaded.model.predict(observations, deterministic=True)[0]
-    expected = switch_action(*Skills("hide_or_dash", SCENARIO)(observations), switch).astype(np.float32)
+    expected = Skills("hide_or_dash", SCENARIO)(observations, switch).astype(np.float32)
     assert np.array_equal(loaded.predict(observations, deterministic=True)[0], expected)
     assert loaded.predict(observations[0], deterministic=True)[0].shape == (2,)
     untrained = load_model(result["untrained"])  # the switch starts at "run": the untrained evader plays dash

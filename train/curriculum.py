@@ -36,11 +36,13 @@ from pursuit_env.scenarios import load_scenario
 from .batch_eval import run_episodes, summarize
 from .policies import check_spec, with_high_level
 from .residual import RESIDUAL_BASES, ResidualActions
-from .switch import SWITCHES, SwitchActions
+from .switch import SWITCHES, SwitchActions, start_at_run
 from .views import EvaderVecEnv, SharedPursuersVecEnv
 from .waypoints import pursuer_action_size
 
 SIDES = ("evader", "pursuers")
+#: the evader's high levels (``train.high_level``): the training wrapper of each kind a sidecar names
+HIGH_LEVELS = {"residual": ResidualActions, "switch": SwitchActions}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -223,7 +225,8 @@ def learn_stages(
         if k == 0:
             if model is None:
                 model = PPO("MlpPolicy", venv, seed=seed, device="cpu", verbose=0, **(ppo or {}))
-                _start_switch(model, high)
+                if "switch" in high:
+                    start_at_run(model)
             else:
                 model.set_env(venv)
             _save(model, out / "untrained.zip", sidecar)
@@ -249,20 +252,6 @@ def learn_stages(
         "probes": probes,
         "seconds": clock[0] + time.perf_counter() - clock[1],
     }
-
-
-#: a fresh switching evader's mean switch (``train.switch``): its last layer's bias, so that the untrained network runs
-#: (plays ``dash``) wherever it is (the layer's weights, SB3's orthogonal init with gain 0.01, move the mean by at
-#: most 0.08) and explores hiding through its noise (a start at -1 explored too little: ``docs/design.md``)
-SWITCH_START = -0.3
-
-
-def _start_switch(model: Any, high: dict[str, str]) -> None:
-    import torch
-
-    if "switch" in high:
-        with torch.no_grad():
-            model.policy.action_net.bias.fill_(SWITCH_START)
 
 
 def _freeze_policy(model: Any, frozen: bool) -> None:
@@ -321,14 +310,12 @@ def _venv(
     env, whose observations it reads)."""
     if side == "evader":
         venv: VecEnv = EvaderVecEnv(scenario, n_envs=n_envs, opponent=stage.opponent, **overrides)
-        high = high or {}
-        if "residual" in high:
-            venv = ResidualActions(venv, high["residual"], load_scenario(scenario, **overrides))
-        if "switch" in high:
-            venv = SwitchActions(venv, high["switch"], load_scenario(scenario, **overrides))
+        world = load_scenario(scenario, **overrides)
+        for kind, name in (high or {}).items():
+            venv = HIGH_LEVELS[kind](venv, name, world)
         venv = VecMonitor(venv)
         if shape[0] or shape[2]:
-            venv = GoalShaping(venv, load_scenario(scenario, **overrides), *shape)
+            venv = GoalShaping(venv, world, *shape)
     else:
         venv = VecMonitor(SharedPursuersVecEnv(scenario, n_envs=n_envs, evader=stage.opponent, action_mode=mode, **overrides))
     venv.seed(seed)

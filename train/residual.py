@@ -13,7 +13,7 @@ that scenario; the sidecar ``.json`` names both).
 
 - :class:`ResidualActions`: the training side, an SB3 ``VecEnvWrapper`` whose actions are corrections;
 - :class:`ResidualPolicy`: the playing side, the saved or live model with the base added, with SB3's ``predict``;
-- :func:`residual_action`: the one rule both apply.
+- :func:`residual_action`: the one rule both apply (``BaseActions.corrected``, through ``train.high_level``).
 """
 
 from __future__ import annotations
@@ -21,12 +21,14 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env import VecEnv
 
 from pursuit_env.checks import choice
 from pursuit_env.evaders import make_evader_policy
 from pursuit_env.scenario import Scenario
 from pursuit_env.scenarios import load_scenario
+
+from .high_level import HighLevelActions, HighLevelPolicy
 
 __all__ = ["RESIDUAL_BASES", "BaseActions", "ResidualActions", "ResidualPolicy", "residual_action"]
 
@@ -53,43 +55,25 @@ class BaseActions:
         rows = np.asarray(observations).reshape(-1, np.shape(observations)[-1])
         return np.stack([self.policy(row) for row in rows])
 
+    def corrected(self, observations: np.ndarray, corrections: np.ndarray) -> np.ndarray:
+        """The residual evader's actions: the base's for ``observations`` plus ``corrections`` (the rule of
+        ``train.high_level``)."""
+        return residual_action(self(observations), corrections)
 
-class ResidualActions(VecEnvWrapper):
-    """An evader VecEnv (``EvaderVecEnv`` or copies of ``EvaderEnv``) whose actions are corrections to ``base``'s:
-    each step the base acts on every world's last observation and the learner's action is added
-    (:func:`residual_action`).  Wrap the evader env itself (its observations are what the base reads)."""
+
+class ResidualActions(HighLevelActions):
+    """An evader VecEnv whose actions are corrections to ``base``'s: each step the base acts on every world's last
+    observation and the learner's action is added (:func:`residual_action`; ``train.high_level``)."""
 
     def __init__(self, venv: VecEnv, base: str, scenario: Scenario | str) -> None:
-        super().__init__(venv)
         self.base = BaseActions(base, scenario)
-        self._observations: np.ndarray | None = None
-
-    def reset(self) -> np.ndarray:
-        self._observations = self.venv.reset()
-        return self._observations
-
-    def step_async(self, actions: np.ndarray) -> None:
-        if self._observations is None:
-            raise RuntimeError("ResidualActions.step_async before reset")
-        self.venv.step_async(residual_action(self.base(self._observations), actions).astype(np.float32))
-
-    def step_wait(self) -> Any:
-        observations, rewards, dones, infos = self.venv.step_wait()
-        self._observations = observations  # after an episode's end, the next one's first observation (SB3's rule)
-        return observations, rewards, dones, infos
+        super().__init__(venv, self.base.corrected)
 
 
-class ResidualPolicy:
-    """A trained correction ``model`` (an SB3 model) with its ``base`` added: the evader as it plays.  Has SB3's
-    ``predict`` (one observation or a batch), so everything that plays a saved evader model plays it."""
+class ResidualPolicy(HighLevelPolicy):
+    """A trained correction ``model`` (an SB3 model) with its ``base`` added: the evader as it plays, with SB3's
+    ``predict`` (``train.high_level``)."""
 
     def __init__(self, model: Any, base: str, scenario: Scenario | str) -> None:
-        self.model = model
         self.base = BaseActions(base, scenario)
-
-    def predict(
-        self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = False
-    ) -> tuple[np.ndarray, Any]:
-        correction, state = self.model.predict(observation, state, episode_start, deterministic)
-        action = residual_action(self.base(observation).reshape(np.shape(correction)), correction)
-        return action.astype(np.float32), state
+        super().__init__(model, self.base.corrected)

@@ -8,15 +8,16 @@ The two skills are memoryless functions of the evader's observation of its scena
   pursuers see only where it went in).
 
 The network's action is one number, the *switch* ``s`` in ``[-1, 1]``: the evader hides when ``s > 0`` and runs
-otherwise (:func:`switch_action`).  It is the evader's counterpart of the pursuers' waypoint mode: the network learns
+otherwise (:func:`hides`).  It is the evader's counterpart of the pursuers' waypoint mode: the network learns
 when, not how.  Of the scripted evaders ``dash`` escapes the reference most and ``hide_dash`` (hide, wait, leave,
 run) next; the two together escape on more of the test seeds than either alone, so the room a learned evader has is
 in choosing between them from what it sees (``docs/design.md``, "Learned adversary").  A switch of -1 everywhere
 plays ``dash`` to the bit.
 
-- :class:`Skills`: both skills' actions for a batch of evader observations;
+- :class:`Skills`: the rule, the chosen skill's action for a batch of evader observations and switches;
 - :class:`SwitchActions`: the training side, an SB3 ``VecEnvWrapper`` whose actions are switches;
-- :class:`SwitchPolicy`: the playing side, the saved or live model with its skills, with SB3's ``predict``.
+- :class:`SwitchPolicy`: the playing side, the saved or live model with its skills, with SB3's ``predict``;
+- :func:`start_at_run`: a fresh network that plays ``dash`` (``learn_stages`` starts a switch with it).
 
 A switching model plays the scenario it was trained on (the skills read its zones and goals; the sidecar ``.json``
 names both).
@@ -28,27 +29,34 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env import VecEnv
 
 from pursuit_env.checks import choice
 from pursuit_env.evaders import DashEvader
 from pursuit_env.scenario import Scenario
 from pursuit_env.scenarios import load_scenario
 
-__all__ = ["SWITCHES", "Skills", "SwitchActions", "SwitchPolicy", "switch_action"]
+from .high_level import HighLevelActions, HighLevelPolicy
+
+__all__ = ["SWITCHES", "SWITCH_START", "Skills", "SwitchActions", "SwitchPolicy", "hides", "start_at_run"]
 
 #: the skill pairs a switch can be learned over
 SWITCHES = ("hide_or_dash",)
+#: a fresh switch network's last bias (:func:`start_at_run`): its layer's weights (SB3's orthogonal init, gain 0.01) move
+#: the mean by at most 0.08, so the untrained network runs (plays ``dash``) wherever it is, and explores hiding through
+#: its noise (a start at -1 explored too little: ``docs/design.md``)
+SWITCH_START = -0.3
 
 
-def switch_action(run: np.ndarray, hide: np.ndarray, switch: np.ndarray) -> np.ndarray:
-    """The evader's actions (n, 2): ``hide`` where the switch (n,) or (n, 1) is above 0, ``run`` elsewhere."""
-    hiding = np.reshape(np.asarray(switch, dtype=np.float64), (-1, 1)) > 0.0
-    return np.where(hiding, hide, run)
+def hides(switch: np.ndarray) -> np.ndarray:
+    """Where the evader hides, shape (n,): the switch (n,) or (n, 1) above 0; elsewhere it runs."""
+    return np.reshape(np.asarray(switch, dtype=np.float64), -1) > 0.0
 
 
 class Skills:
-    """The skills' actions for each row of a batch of evader observations of ``scenario`` (module docstring).
+    """The rule of a switching evader (``train.high_level``): for each row of a batch of evader observations of
+    ``scenario`` and its switch, the chosen skill's action (module docstring).  Only the chosen skill is computed:
+    ``dash``'s planning is most of a training step's cost.
 
     :param name: the skill pair, one of ``SWITCHES``.
     :param scenario: the world the observations come from; it must have goals (to run to) and zones (to hide in).
@@ -66,54 +74,39 @@ class Skills:
         self.dash.reset(self.scenario, np.random.default_rng(0))  # memoryless: the generator is never drawn from
         self.poles = [self.dash.interior_point(k) for k in range(len(self.scenario.polygons))]
 
-    def __call__(self, observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(run, hide)``: each skill's action for every observation, both shape (n, 2), float64."""
+    def __call__(self, observations: np.ndarray, switch: np.ndarray) -> np.ndarray:
+        """The evader's actions (n, 2), float64: ``hide``'s where :func:`hides`, ``run``'s (``dash``'s) elsewhere."""
         rows = np.asarray(observations).reshape(-1, np.shape(observations)[-1])
-        run = np.stack([self.dash(row) for row in rows]).astype(np.float64)
-        hide = np.stack([self._hide(row) for row in rows])
-        return run, hide
+        return np.stack(
+            [self._hide(row) if hide else self.dash(row) for row, hide in zip(rows, hides(switch), strict=True)]
+        ).astype(np.float64)
 
     def _hide(self, observation: np.ndarray) -> np.ndarray:
         position = self.dash.layout.split(np.asarray(observation, dtype=float))["own_position"]
         return self.dash.toward(position, self.poles[self.dash.nearest_zone(position)])
 
 
-class SwitchActions(VecEnvWrapper):
-    """An evader VecEnv (``EvaderVecEnv`` or copies of ``EvaderEnv``) whose actions are switches, shape (1,) in
-    ``[-1, 1]``: each step both skills act on every world's last observation and the switch picks one
-    (:func:`switch_action`).  Wrap the evader env itself (its observations are what the skills read)."""
+def start_at_run(model: Any) -> None:
+    """Set a fresh switch network's last bias to ``SWITCH_START``: it then runs (plays ``dash``) wherever it is."""
+    import torch
+
+    with torch.no_grad():
+        model.policy.action_net.bias.fill_(SWITCH_START)
+
+
+class SwitchActions(HighLevelActions):
+    """An evader VecEnv whose actions are switches, shape (1,) in ``[-1, 1]``: each step the chosen skill acts on
+    every world's last observation (:class:`Skills`; ``train.high_level``)."""
 
     def __init__(self, venv: VecEnv, name: str, scenario: Scenario | str) -> None:
-        super().__init__(venv, action_space=spaces.Box(-1.0, 1.0, (1,), np.float32))
         self.skills = Skills(name, scenario)
-        self._observations: np.ndarray | None = None
-
-    def reset(self) -> np.ndarray:
-        self._observations = self.venv.reset()
-        return self._observations
-
-    def step_async(self, actions: np.ndarray) -> None:
-        if self._observations is None:
-            raise RuntimeError("SwitchActions.step_async before reset")
-        self.venv.step_async(switch_action(*self.skills(self._observations), actions).astype(np.float32))
-
-    def step_wait(self) -> Any:
-        observations, rewards, dones, infos = self.venv.step_wait()
-        self._observations = observations  # after an episode's end, the next one's first observation (SB3's rule)
-        return observations, rewards, dones, infos
+        super().__init__(venv, self.skills, spaces.Box(-1.0, 1.0, (1,), np.float32))
 
 
-class SwitchPolicy:
-    """A trained switch ``model`` (an SB3 model) with its skills: the evader as it plays.  Has SB3's ``predict``
-    (one observation or a batch), so everything that plays a saved evader model plays it."""
+class SwitchPolicy(HighLevelPolicy):
+    """A trained switch ``model`` (an SB3 model) with its skills: the evader as it plays, with SB3's ``predict``
+    (``train.high_level``)."""
 
     def __init__(self, model: Any, name: str, scenario: Scenario | str) -> None:
-        self.model = model
         self.skills = Skills(name, scenario)
-
-    def predict(
-        self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = False
-    ) -> tuple[np.ndarray, Any]:
-        switch, state = self.model.predict(observation, state, episode_start, deterministic)
-        action = switch_action(*self.skills(observation), switch)
-        return action.reshape((*np.shape(observation)[:-1], 2)).astype(np.float32), state
+        super().__init__(model, self.skills)
